@@ -1,0 +1,61 @@
+# One entry point for users and CI. `make demo` and `make test` set everything up on a fresh machine.
+SHELL := /bin/bash
+PY ?= python3.11
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: setup up down logs status demo test test-fast lint compose-check bench clean
+
+$(STAMP): pyproject.toml
+	@command -v $(PY) >/dev/null || { echo "need $(PY) (Python 3.11) on PATH"; exit 1; }
+	@test -d $(VENV) || $(PY) -m venv $(VENV)
+	$(BIN)/pip install -q --upgrade pip
+	# torch is pinned to 2.13.0 in pyproject.toml: the CPU build; anything else pulls CUDA
+	$(BIN)/pip install -q -e '.[dev]'
+	@touch $(STAMP)
+
+setup: $(STAMP)
+	@$(BIN)/python -c "from services.stack.redis_server import find_redis_server as f; print('redis-server:', f())"
+
+up: setup
+	$(BIN)/ifr up
+
+down:
+	@if [ -x $(BIN)/ifr ]; then $(BIN)/ifr down; else echo "nothing to stop (no venv)"; fi
+
+logs:
+	$(BIN)/ifr logs
+
+status:
+	$(BIN)/ifr status
+
+demo: up
+	$(BIN)/ifr status
+
+lint: setup
+	$(BIN)/ruff check services tests bench
+	$(BIN)/mypy
+
+# Compose reads its secrets from .env; make one from the local stack's (gitignored, mode 600).
+.env:
+	@$(BIN)/python -c "from services.stack.local import LocalStack as S; s=S().secrets(); \
+	open('.env','w').write(''.join(f'{k}={v}\n' for k,v in s.items()))" && chmod 600 .env
+
+compose-check: setup .env
+	@command -v docker-compose >/dev/null || { echo "need docker-compose (apt-get install docker-compose)"; exit 1; }
+	docker-compose config -q && echo "docker-compose.yml: valid"
+
+# The README's test command: lint, the compose file, then every suite (slow ones included).
+test: setup lint compose-check
+	$(BIN)/pytest -q
+
+# Day-to-day: skip the suites marked slow.
+test-fast: setup
+	$(BIN)/pytest -q -m "not slow"
+
+bench: setup
+	@for b in bench/bench_*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
+
+clean: down
+	rm -rf var .pytest_cache .mypy_cache .ruff_cache

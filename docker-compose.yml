@@ -1,0 +1,91 @@
+# The same system as `make up`: same variables, same ports. Secrets come from .env
+# (`make .env` writes one; never commit it). Redis is reachable only inside the compose network.
+# Compose file format 2.4: the newest that both Debian's docker-compose 1.29 (used by CI to validate)
+# and Docker Compose v2 accept with `depends_on: condition: service_healthy`.
+version: "2.4"
+
+x-service-env: &service-env
+  IFR_REDIS_URL: redis://:${IFR_REDIS_PASSWORD:?set IFR_REDIS_PASSWORD in .env (make .env)}@redis:6379/0
+  IFR_AUTH_SECRET: ${IFR_AUTH_SECRET:?set IFR_AUTH_SECRET in .env (make .env)}
+  IFR_ENV_URL: http://env:8001
+  IFR_MODEL_URL: http://model:8002
+  IFR_ORCH_URL: http://orchestrator:8003
+  IFR_DATA_DIR: /data/benchmark
+  IFR_MODEL_STORE: /data/models
+  IFR_LOG_LEVEL: ${IFR_LOG_LEVEL:-INFO}
+
+x-readyz: &readyz
+  interval: 10s
+  timeout: 3s
+  retries: 5
+  start_period: 30s
+
+services:
+  redis:
+    image: redis:7.2-bookworm
+    command: ["redis-server", "--appendonly", "yes", "--appendfsync", "everysec",
+              "--requirepass", "${IFR_REDIS_PASSWORD}"]
+    volumes:
+      - redis-data:/data
+    healthcheck:
+      test: ["CMD-SHELL", "redis-cli -a \"$$REDIS_PASSWORD\" --no-auth-warning ping | grep -q PONG"]
+      interval: 5s
+      timeout: 3s
+      retries: 10
+    environment:
+      REDIS_PASSWORD: ${IFR_REDIS_PASSWORD}
+    restart: unless-stopped
+
+  env:
+    build: {context: ., dockerfile: services/env/Dockerfile}
+    environment:
+      <<: *service-env
+      IFR_ENV_HOST: 0.0.0.0
+      IFR_ENV_PORT: "8001"
+    ports: ["8001:8001"]
+    volumes:
+      - benchmark:/data/benchmark
+    depends_on:
+      redis: {condition: service_healthy}
+    healthcheck:
+      <<: *readyz
+      test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8001/readyz', timeout=2)"]
+    restart: unless-stopped
+
+  model:
+    build: {context: ., dockerfile: services/model/Dockerfile}
+    environment:
+      <<: *service-env
+      IFR_MODEL_HOST: 0.0.0.0
+      IFR_MODEL_PORT: "8002"
+    ports: ["8002:8002"]
+    volumes:
+      - models:/data/models
+    depends_on:
+      redis: {condition: service_healthy}
+      env: {condition: service_healthy}
+    healthcheck:
+      <<: *readyz
+      test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8002/readyz', timeout=2)"]
+    restart: unless-stopped
+
+  orchestrator:
+    build: {context: ., dockerfile: services/orchestrator/Dockerfile}
+    environment:
+      <<: *service-env
+      IFR_ORCH_HOST: 0.0.0.0
+      IFR_ORCH_PORT: "8003"
+    ports: ["8003:8003"]
+    depends_on:
+      redis: {condition: service_healthy}
+      env: {condition: service_healthy}
+      model: {condition: service_healthy}
+    healthcheck:
+      <<: *readyz
+      test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8003/readyz', timeout=2)"]
+    restart: unless-stopped
+
+volumes:
+  redis-data:
+  models:
+  benchmark:

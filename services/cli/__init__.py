@@ -1,0 +1,1 @@
+"""The `ifr` command line: the local stack, status, tokens, and (from other modules) data and evaluation."""

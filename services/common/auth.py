@@ -1,0 +1,130 @@
+"""Access tokens and their scopes, for every service and for remote evaluation later.
+
+A token is ``ifr1.<payload>.<signature>``: base64url JSON claims ``{sub, scp, iat, exp, jti}`` signed
+with HMAC-SHA256 under the shared ``IFR_AUTH_SECRET``. Services verify without a database; the
+subject is who owns an episode, a session or a submission.
+
+Scopes, each implying the ones below it:
+- ``admin``: model management (promote checkpoints), tokens, everything else;
+- ``evaluator``: ground truth (relations, categories, states), replay streams, scoring;
+- ``participant``: scenes as an agent may see them, own episodes and sessions.
+"""
+
+from __future__ import annotations
+
+import base64
+import hashlib
+import hmac
+import json
+import time
+import uuid
+from dataclasses import dataclass
+from typing import Annotated, Literal
+
+from fastapi import Depends, Request
+
+from services.common.errors import ApiError
+
+Scope = Literal["participant", "evaluator", "admin"]
+_RANK: dict[str, int] = {"participant": 0, "evaluator": 1, "admin": 2}
+_PREFIX = "ifr1"
+
+
+@dataclass(frozen=True)
+class Principal:
+    subject: str
+    scopes: frozenset[str]
+    token_id: str
+    expires_at: float | None
+
+    def has(self, scope: Scope) -> bool:
+        return any(_RANK.get(s, -1) >= _RANK[scope] for s in self.scopes)
+
+
+def _b64(data: bytes) -> str:
+    return base64.urlsafe_b64encode(data).rstrip(b"=").decode()
+
+
+def _unb64(text: str) -> bytes:
+    return base64.urlsafe_b64decode(text + "=" * (-len(text) % 4))
+
+
+def _sign(secret: str, payload: str) -> str:
+    return _b64(hmac.new(secret.encode(), payload.encode(), hashlib.sha256).digest())
+
+
+def issue_token(secret: str, subject: str, scopes: list[str], ttl_seconds: float | None = None) -> str:
+    unknown = set(scopes) - set(_RANK)
+    if unknown or not scopes:
+        raise ValueError(f"scopes must be a non-empty subset of {sorted(_RANK)}, got {scopes}")
+    if not subject:
+        raise ValueError("subject must not be empty")
+    now = time.time()
+    claims = {
+        "sub": subject,
+        "scp": sorted(set(scopes)),
+        "iat": int(now),
+        "exp": int(now + ttl_seconds) if ttl_seconds else None,
+        "jti": uuid.uuid4().hex,
+    }
+    payload = _b64(json.dumps(claims, separators=(",", ":")).encode())
+    return f"{_PREFIX}.{payload}.{_sign(secret, payload)}"
+
+
+def verify_token(secret: str, token: str) -> Principal:
+    """The token's principal, or ApiError 401 saying what is wrong with it."""
+    parts = token.split(".")
+    if len(parts) != 3 or parts[0] != _PREFIX:
+        raise ApiError(401, "invalid_token", "malformed access token")
+    _, payload, signature = parts
+    if not hmac.compare_digest(_sign(secret, payload), signature):
+        raise ApiError(401, "invalid_token", "access token signature does not verify")
+    try:
+        claims = json.loads(_unb64(payload))
+        principal = Principal(
+            subject=str(claims["sub"]),
+            scopes=frozenset(claims["scp"]),
+            token_id=str(claims["jti"]),
+            expires_at=float(claims["exp"]) if claims.get("exp") else None,
+        )
+    except (ValueError, KeyError, TypeError):
+        raise ApiError(401, "invalid_token", "access token claims are unreadable") from None
+    if principal.expires_at is not None and principal.expires_at < time.time():
+        raise ApiError(401, "token_expired", "access token has expired")
+    return principal
+
+
+def bearer_token(request: Request) -> str | None:
+    header = request.headers.get("authorization")
+    if not header:
+        return None
+    kind, _, value = header.partition(" ")
+    if kind.lower() != "bearer" or not value:
+        raise ApiError(401, "invalid_token", "Authorization header must be 'Bearer <token>'")
+    return value.strip()
+
+
+def require(scope: Scope):  # noqa: ANN201 - returns a FastAPI dependency
+    """A dependency that yields the caller's Principal if it holds ``scope``: 401 without a valid
+    token, 403 with a valid token that lacks the scope. The secret is ``app.state.auth_secret``."""
+
+    async def dependency(request: Request) -> Principal:
+        token = bearer_token(request)
+        if token is None:
+            raise ApiError(401, "missing_token", "this endpoint needs 'Authorization: Bearer <token>'")
+        principal = verify_token(request.app.state.auth_secret, token)
+        if not principal.has(scope):
+            raise ApiError(403, "insufficient_scope", f"this endpoint needs the '{scope}' scope")
+        return principal
+
+    return dependency
+
+
+ParticipantDep = Annotated[Principal, Depends(require("participant"))]
+EvaluatorDep = Annotated[Principal, Depends(require("evaluator"))]
+AdminDep = Annotated[Principal, Depends(require("admin"))]
+
+
+def may_access(principal: Principal, owner: str) -> bool:
+    """Owners reach their own resources; evaluators and admins reach everyone's."""
+    return principal.subject == owner or principal.has("evaluator")

@@ -1,0 +1,27 @@
+"""The interaction budget, defined once for the whole system (the paper's release computed a "10%"
+budget as ``int((N + 1) * p) + 1``; see reference notes §6). Every service and baseline calls this."""
+
+from __future__ import annotations
+
+import math
+
+
+def interaction_budget(num_objects: int, *, count: int | None = None, fraction: float | None = None) -> int:
+    """How many interactions an episode on a scene of ``num_objects`` objects may spend.
+
+    Exactly one of ``count`` (an absolute number, capped at ``num_objects``) or ``fraction`` (of the
+    scene's objects, in (0, 1]) is given. A fraction rounds DOWN, with a floor of one interaction:
+    ``max(1, floor(fraction * num_objects))`` (a tiny epsilon keeps 0.1 * 30 = 3, not 2.999...).
+    """
+    if num_objects < 1:
+        raise ValueError("a scene has at least one object")
+    if (count is None) == (fraction is None):
+        raise ValueError("give exactly one of count or fraction")
+    if count is not None:
+        if count < 0:
+            raise ValueError("count must be >= 0")
+        return min(count, num_objects)
+    assert fraction is not None
+    if not 0.0 < fraction <= 1.0:
+        raise ValueError("fraction must be in (0, 1]")
+    return max(1, math.floor(fraction * num_objects + 1e-9))

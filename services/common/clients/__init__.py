@@ -1,0 +1,1 @@
+"""Typed clients, one module per service; they return the shared wire models."""

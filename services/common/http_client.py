@@ -1,0 +1,111 @@
+"""The base of the typed HTTP clients (env, model, orchestrator): bearer token, request ids, the
+codec on both directions, and the JSON error shape turned back into ``ApiError``."""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+import httpx
+
+from services.common.codec import BINARY_MEDIA_TYPE, pack, unpack
+from services.common.errors import ApiError
+
+
+def _headers(token: str | None, binary: bool) -> dict[str, str]:
+    headers = {"accept": BINARY_MEDIA_TYPE if binary else "application/json"}
+    if token:
+        headers["authorization"] = f"Bearer {token}"
+    return headers
+
+
+def _encode(body: dict[str, Any] | None, binary_body: bool) -> tuple[bytes | None, dict[str, str]]:
+    if body is None:
+        return None, {}
+    if binary_body:
+        return pack(body), {"content-type": BINARY_MEDIA_TYPE}
+    return json.dumps(body, allow_nan=False).encode(), {"content-type": "application/json"}
+
+
+def decode_response(response: httpx.Response) -> Any:
+    if response.status_code >= 400:
+        raise _as_error(response)
+    if response.status_code == 204 or not response.content:
+        return None
+    if response.headers.get("content-type", "").startswith(BINARY_MEDIA_TYPE):
+        return unpack(response.content)
+    return response.json()
+
+
+def _as_error(response: httpx.Response) -> ApiError:
+    try:
+        err = response.json()["error"]
+        return ApiError(response.status_code, err["code"], err["message"])
+    except (ValueError, KeyError, TypeError):
+        return ApiError(response.status_code, "http_error", response.text[:200] or response.reason_phrase)
+
+
+class ServiceClient:
+    """Synchronous client; ``binary=True`` asks for (and sends) the binary encoding."""
+
+    def __init__(
+        self, base_url: str, token: str | None = None, *, timeout: float = 30.0,
+        transport: httpx.BaseTransport | None = None,
+    ) -> None:
+        self.base_url = base_url.rstrip("/")
+        self.token = token
+        self._http = httpx.Client(base_url=self.base_url, timeout=timeout, transport=transport)
+
+    def request(
+        self, method: str, path: str, *, body: dict[str, Any] | None = None,
+        params: dict[str, Any] | None = None, binary: bool = False, binary_body: bool = False,
+    ) -> Any:
+        content, extra = _encode(body, binary_body)
+        response = self._http.request(
+            method, path, content=content, params=params, headers={**_headers(self.token, binary), **extra}
+        )
+        return decode_response(response)
+
+    def close(self) -> None:
+        self._http.close()
+
+    def __enter__(self) -> ServiceClient:
+        return self
+
+    def __exit__(self, *_: object) -> None:
+        self.close()
+
+
+class AsyncServiceClient:
+    """The asyncio twin of ``ServiceClient``, for services calling services."""
+
+    def __init__(
+        self, base_url: str, token: str | None = None, *, timeout: float = 30.0,
+        transport: httpx.AsyncBaseTransport | None = None,
+    ) -> None:
+        self.base_url = base_url.rstrip("/")
+        self.token = token
+        self._http = httpx.AsyncClient(base_url=self.base_url, timeout=timeout, transport=transport)
+
+    async def request(
+        self, method: str, path: str, *, body: dict[str, Any] | None = None,
+        params: dict[str, Any] | None = None, binary: bool = False, binary_body: bool = False,
+    ) -> Any:
+        content, extra = _encode(body, binary_body)
+        response = await self._http.request(
+            method, path, content=content, params=params, headers={**_headers(self.token, binary), **extra}
+        )
+        return decode_response(response)
+
+    async def ready_problem(self) -> str | None:
+        """None if the service's /readyz is 200, else why not (for the caller's own /readyz)."""
+        try:
+            response = await self._http.get("/readyz", timeout=2.0)
+        except httpx.HTTPError as exc:
+            return f"{self.base_url} unreachable: {exc.__class__.__name__}"
+        if response.status_code == 200:
+            return None
+        return f"{self.base_url} not ready: {_as_error(response).message}"
+
+    async def aclose(self) -> None:
+        await self._http.aclose()

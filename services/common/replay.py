@@ -1,0 +1,85 @@
+"""The replay record: one interaction in a training scene and the row it revealed (notes §1, §3).
+
+Written to a Redis Stream ``ifr:replay:<name>`` (field ``record``, JSON) by whoever explores (the
+env service, atomically with the interaction, when an episode names a stream), read by the model
+service's training jobs, kept across loops (the release trained each loop on that loop's data only).
+"""
+
+from __future__ import annotations
+
+import re
+import time
+from collections import defaultdict
+from typing import Any, Literal
+
+import numpy as np
+from pydantic import BaseModel, Field, model_validator
+from redis.asyncio import Redis
+
+STREAM_FIELD = b"record"
+_NAME = re.compile(r"^[a-z0-9][a-z0-9._-]{0,63}$")
+
+
+class ReplayRecord(BaseModel):
+    schema_version: Literal[1] = 1
+    scene_id: str
+    episode_id: str
+    step: int = Field(ge=0, description="0-based position of this interaction in its episode")
+    object_id: int = Field(ge=0, description="the object acted on (row i)")
+    num_objects: int = Field(ge=1)
+    changed: list[int] = Field(description="sorted ids j with e_ij = 1: the responders that changed state")
+    reward: float | None = None
+    policy_version: str | None = None
+    model_version: str | None = None
+    recorded_at: float = Field(default_factory=time.time)
+
+    @model_validator(mode="after")
+    def _in_range(self) -> ReplayRecord:
+        if self.object_id >= self.num_objects:
+            raise ValueError("object_id must be < num_objects")
+        if any(j < 0 or j >= self.num_objects for j in self.changed):
+            raise ValueError("changed ids must be in [0, num_objects)")
+        self.changed = sorted(set(self.changed))
+        return self
+
+    def row(self) -> np.ndarray:
+        """The observed row e_i as bool [num_objects]."""
+        out = np.zeros(self.num_objects, dtype=bool)
+        out[self.changed] = True
+        return out
+
+
+def stream_key(name: str) -> str:
+    if not _NAME.match(name):
+        raise ValueError(f"replay stream name {name!r} must match {_NAME.pattern}")
+    return f"ifr:replay:{name}"
+
+
+async def append_replay(redis: Redis, name: str, record: ReplayRecord) -> str:
+    entry_id: Any = await redis.xadd(stream_key(name), {STREAM_FIELD: record.model_dump_json()})
+    return entry_id.decode() if isinstance(entry_id, bytes) else str(entry_id)
+
+
+async def read_replay(
+    redis: Redis, name: str, *, start: str = "-", end: str = "+", batch: int = 1000
+) -> list[ReplayRecord]:
+    """Every record of the stream between ``start`` and ``end`` (inclusive), in stream order."""
+    key = stream_key(name)
+    records: list[ReplayRecord] = []
+    cursor = start
+    while True:
+        entries: Any = await redis.xrange(key, min=cursor, max=end, count=batch)
+        for _, fields in entries:
+            records.append(ReplayRecord.model_validate_json(fields[STREAM_FIELD]))
+        if len(entries) < batch:
+            return records
+        last = entries[-1][0].decode()
+        cursor = "(" + last
+
+
+def group_trajectories(records: list[ReplayRecord]) -> dict[tuple[str, str], list[ReplayRecord]]:
+    """(scene_id, episode_id) -> its records in step order; a repeated step keeps the first."""
+    groups: dict[tuple[str, str], dict[int, ReplayRecord]] = defaultdict(dict)
+    for record in records:
+        groups[(record.scene_id, record.episode_id)].setdefault(record.step, record)
+    return {key: [steps[s] for s in sorted(steps)] for key, steps in groups.items()}

@@ -1,0 +1,189 @@
+"""Wire models of the model service: priors, posteriors, robot sessions, training jobs, model versions.
+
+A scene is named by its env-service id or sent inline (a robot's own segmented objects). Shapes are
+checked against the serving network at the route (the point count depends on the model version).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from pydantic import BaseModel, Field, model_validator
+
+from services.common.adaptation import DECISION_THRESHOLD, STOP_THRESHOLD
+from services.common.codec import Array
+
+JobState = Literal["PENDING", "RUNNING", "SUCCEEDED", "FAILED", "STOPPED"]
+TERMINAL_JOB_STATES: frozenset[str] = frozenset({"SUCCEEDED", "FAILED", "STOPPED"})
+StopReason = Literal["confident", "budget_spent", "all_touched"]
+
+
+class InlineScene(BaseModel):
+    """A scene carried in the request: N objects, P points each (P as the model's config says)."""
+
+    points: Array = Field(description="FP32 [N, P, 3]: zero-centred, unit-sized clouds (P = 2048 by default)")
+    centres: Array = Field(description="FP32 [N, 3]: object centres, metres")
+    scales: Array = Field(description="FP32 [N]: isotropic scales, metres")
+
+
+class SceneInput(BaseModel):
+    """Exactly one of ``scene_id`` (an env-service scene, fetched and cached) or ``scene`` (inline)."""
+
+    scene_id: str | None = Field(None, min_length=1, max_length=200)
+    scene: InlineScene | None = None
+    model_version: str | None = Field(None, description="pin a version; default: the promoted one")
+
+    @model_validator(mode="after")
+    def _one_scene(self) -> SceneInput:
+        if (self.scene_id is None) == (self.scene is None):
+            raise ValueError("give exactly one of scene_id or scene")
+        return self
+
+
+class PriorRequest(SceneInput):
+    pass
+
+
+class PriorResponse(BaseModel):
+    model_version: str
+    trained: bool = Field(description="false for a randomly initialised version")
+    num_objects: int
+    binary_prior: Array = Field(description="FP32 [N, N]: R^b, BR-Prior-Net's r^b_ij")
+    scene_prior: Array = Field(description="FP32 [N, N]: R^s, SR-Prior-Net's r_ij (no observed rows)")
+    reused_features: bool = Field(description="true when the scene's encodings came from the cache")
+
+
+class Observation(BaseModel):
+    """One interaction: acting on ``object_id`` changed exactly the objects in ``changed`` (row i)."""
+
+    object_id: int = Field(ge=0)
+    changed: list[int] = Field(default_factory=list, description="ids j with e_ij = 1")
+
+
+class PosteriorRequest(SceneInput):
+    observed: list[Observation] = Field(default_factory=list, description="rows observed so far")
+    tau: float = Field(DECISION_THRESHOLD, gt=0.0, lt=1.0, description="final graph is R > tau")
+
+
+class PosteriorResponse(BaseModel):
+    model_version: str
+    trained: bool
+    num_objects: int
+    posterior: Array = Field(description="FP32 [N, N]: R^(t), observed rows written in")
+    graph: Array = Field(description="BOOL [N, N]: posterior > tau")
+    tau: float
+
+
+class SessionCreate(SceneInput):
+    budget_count: int | None = Field(None, ge=0, description="interactions allowed (capped at N)")
+    budget_fraction: float | None = Field(None, gt=0.0, le=1.0, description="or a fraction of N")
+    stop_threshold: float = Field(STOP_THRESHOLD, gt=0.0, lt=0.5)
+    tau: float = Field(DECISION_THRESHOLD, gt=0.0, lt=1.0)
+
+    @model_validator(mode="after")
+    def _one_budget(self) -> SessionCreate:
+        if self.budget_count is not None and self.budget_fraction is not None:
+            raise ValueError("give at most one of budget_count or budget_fraction")
+        return self
+
+
+class SessionState(BaseModel):
+    """A robot session after its last update: the belief, the graph it implies and what to do next."""
+
+    session_id: str
+    owner: str
+    model_version: str = Field(description="the version the session started with; it keeps answering")
+    trained: bool
+    num_objects: int
+    steps: int = Field(description="interactions observed so far")
+    touched: list[int]
+    belief: Array = Field(description="FP32 [N, N]: the prior, then the posterior after each observation")
+    graph: Array = Field(description="BOOL [N, N]: belief > tau")
+    next_object: int | None = Field(description="the object to act on next (None when stopping)")
+    stop: bool
+    reason: StopReason | None
+    uncertainty: float = Field(description="max_j min(r_ij, 1 - r_ij) of the next (or best left) object")
+    budget: int | None
+    budget_left: int | None
+    stop_threshold: float
+    tau: float
+    expires_at: float = Field(description="unix time after which an idle session is gone")
+
+
+class JobRequest(BaseModel):
+    """A training job on a replay stream (reference notes §3)."""
+
+    job_id: str | None = Field(
+        None, pattern=r"^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$",
+        description="client-chosen id: resubmitting the same request returns the same job",
+    )
+    kind: Literal["br", "sr", "both"] = Field(description="train BR-Prior-Net, SR-Net, or BR then SR")
+    replay_stream: str = Field(pattern=r"^[a-z0-9][a-z0-9._-]{0,63}$", description="ifr:replay:<name>")
+    epochs: int = Field(8, ge=1, le=1000)
+    seed: int = 0
+    batch_size: int = Field(64, ge=1, le=65536, description="BR pairs per batch")
+    lr: float = Field(1e-3, gt=0.0, le=1.0)
+    weight_decay: float = Field(1e-4, ge=0.0, le=1.0)
+    base_version: str | None = Field(None, description="start from this version; default: the promoted")
+    net_config: dict[str, Any] | None = Field(
+        None, description="start from a random init of NetConfig.tiny() / NetConfig() with these fields "
+        "(key 'preset': 'tiny' | 'paper'); excludes base_version",
+    )
+
+    @model_validator(mode="after")
+    def _one_start(self) -> JobRequest:
+        if self.base_version is not None and self.net_config is not None:
+            raise ValueError("give at most one of base_version or net_config")
+        return self
+
+
+class EpochProgress(BaseModel):
+    stage: str
+    epoch: int
+    epochs: int
+    loss: float
+    heldout_precision: float
+    heldout_recall: float
+
+
+class JobStatus(BaseModel):
+    job_id: str
+    owner: str
+    status: JobState
+    message: str | None = None
+    request: JobRequest
+    created_at: float
+    started_at: float | None = None
+    finished_at: float | None = None
+    stop_requested: bool = False
+    progress: EpochProgress | None = Field(None, description="the last finished epoch")
+    history: list[EpochProgress] = Field(default_factory=list, description="every finished epoch")
+    result_version: str | None = Field(None, description="the model version the job wrote")
+
+
+class JobPage(BaseModel):
+    items: list[JobStatus]
+    next_page_token: str | None = None
+
+
+class JobLogs(BaseModel):
+    job_id: str
+    logs: str
+
+
+class ModelVersion(BaseModel):
+    version: str
+    trained: bool
+    created_at: float
+    promoted: bool
+    parent: str | None = Field(None, description="the version training started from")
+    job_id: str | None = None
+    config: dict[str, Any] = Field(description="the NetConfig of the version")
+    metrics: dict[str, float] = Field(default_factory=dict, description="last held-out figures")
+
+
+class ModelPage(BaseModel):
+    items: list[ModelVersion]
+    next_page_token: str | None = None
+    promoted: str | None
+    serving: str | None = Field(description="the version this replica is answering with")

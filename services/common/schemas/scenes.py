@@ -1,0 +1,67 @@
+"""Scenes on the wire: what a listing shows, what an agent may see, and the evaluator-only ground truth.
+
+``SceneView`` must never grow a category, a state or a relation: those are ``GroundTruth``, served
+only with an evaluator or admin token (api-conventions: ground truth is never reachable by a policy).
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, Field
+
+from services.common.codec import Array
+
+RoomType = Literal["kitchen", "bathroom", "bedroom", "living_room"]
+Split = Literal["train", "test", "ood"]
+
+
+class SceneSummary(BaseModel):
+    scene_id: str = Field(examples=["kitchen-train-0007"])
+    room_type: str
+    split: str
+    num_objects: int = Field(ge=1)
+
+
+class ScenePage(BaseModel):
+    items: list[SceneSummary]
+    next_page_token: str | None = Field(
+        default=None, description="pass as page_token for the next page; null on the last page"
+    )
+
+
+class SceneView(BaseModel):
+    """What the paper's agent sees of a scene (notes §1): per object an id, a unit point cloud, a
+    centre and a scale. Object ``i`` of the arrays has id ``object_ids[i]`` (== i)."""
+
+    scene_id: str
+    room_type: str
+    split: str
+    num_objects: int = Field(ge=1)
+    object_ids: list[int]
+    points: Array = Field(description="FP32 [N, 2048, 3]: zero-centred point clouds, bounding-box diagonal 1")
+    centres: Array = Field(description="FP32 [N, 3]: object centres in the room frame, metres, z up")
+    scales: Array = Field(description="FP32 [N]: isotropic scale (bounding-box diagonal), metres")
+
+
+class ObjectTruth(BaseModel):
+    id: int
+    category: str = Field(examples=["LightSwitch"])
+    variant: str
+    initial_state: dict[str, bool] = Field(description="AI2-THOR state names, e.g. isToggled, isOpen")
+
+
+class RelationTruth(BaseModel):
+    trigger: int
+    responder: int
+    type: str = Field(examples=["LightSwitch->CeilingLamp"])
+
+
+class GroundTruth(BaseModel):
+    """Evaluator/admin only: categories, initial states and the relation graph of a scene."""
+
+    scene_id: str
+    num_objects: int
+    objects: list[ObjectTruth]
+    relations: list[RelationTruth]
+    adjacency: Array = Field(description="BOOL [N, N]: adjacency[i, j] when acting on i changes j")

@@ -1,0 +1,90 @@
+"""The orchestrator app. It calls the env and model services with a token it mints for itself
+(subject ``orchestrator``, scope ``evaluator``: it reads ground truth to score evaluations).
+This first version serves the system's status; exploration and evaluation routes come next."""
+
+from __future__ import annotations
+
+import asyncio
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+from typing import Any
+
+from fastapi import APIRouter, FastAPI, Request
+from pydantic import BaseModel
+
+from services.common.app import create_service_app
+from services.common.auth import ParticipantDep, issue_token
+from services.common.http_client import AsyncServiceClient
+from services.orchestrator.config import OrchestratorSettings
+
+VERSION = "0.1.0"
+DEPENDENCIES = ("env", "model")
+
+
+class DependencyStatus(BaseModel):
+    url: str
+    ready: bool
+    problem: str | None = None
+    info: dict[str, Any] = {}
+
+
+class SystemStatus(BaseModel):
+    orchestrator: str
+    dependencies: dict[str, DependencyStatus]
+
+
+def _client(app: FastAPI, name: str) -> AsyncServiceClient:
+    client: AsyncServiceClient = app.state.clients[name]
+    return client
+
+
+async def _dependency_status(client: AsyncServiceClient) -> DependencyStatus:
+    problem = await client.ready_problem()
+    info: dict[str, Any] = {}
+    if problem is None:
+        answer = await client.request("GET", "/readyz")
+        info = answer.get("info", {}) if isinstance(answer, dict) else {}
+    return DependencyStatus(url=client.base_url, ready=problem is None, problem=problem, info=info)
+
+
+status_router = APIRouter(prefix="/v1", tags=["status"])
+
+
+@status_router.get("/status", response_model=SystemStatus, summary="Readiness of every service it calls")
+async def system_status(request: Request, _: ParticipantDep) -> SystemStatus:
+    app = request.app
+    answers = await asyncio.gather(*(_dependency_status(_client(app, n)) for n in DEPENDENCIES))
+    return SystemStatus(orchestrator=VERSION, dependencies=dict(zip(DEPENDENCIES, answers, strict=True)))
+
+
+def create_app(settings: OrchestratorSettings | None = None) -> FastAPI:
+    settings = settings or OrchestratorSettings()  # type: ignore[call-arg]
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        token = issue_token(app.state.auth_secret, "orchestrator", ["evaluator"])
+        app.state.clients = {
+            "env": AsyncServiceClient(settings.env_url, token),
+            "model": AsyncServiceClient(settings.model_url, token),
+        }
+        try:
+            yield
+        finally:
+            await asyncio.gather(*(c.aclose() for c in app.state.clients.values()))
+
+    def ready_check(name: str):  # noqa: ANN202
+        async def check(app: FastAPI) -> str | None:
+            return await _client(app, name).ready_problem()
+
+        return check
+
+    return create_service_app(
+        service="orchestrator",
+        version=VERSION,
+        settings=settings,
+        description="PPO exploration, the explore-train loop and test-time adaptation over the env and "
+        "model services.",
+        routers=[status_router],
+        ready_checks={name: ready_check(name) for name in DEPENDENCIES},
+        lifespan=lifespan,
+    )

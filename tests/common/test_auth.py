@@ -1,0 +1,34 @@
+import pytest
+
+from services.common.auth import issue_token, verify_token
+from services.common.errors import ApiError
+
+SECRET = "s" * 32
+
+
+def test_token_carries_subject_and_implied_scopes() -> None:
+    p = verify_token(SECRET, issue_token(SECRET, "alice", ["evaluator"]))
+    assert p.subject == "alice"
+    assert p.has("participant") and p.has("evaluator") and not p.has("admin")
+
+
+def test_tampered_or_foreign_tokens_are_refused() -> None:
+    token = issue_token(SECRET, "alice", ["participant"])
+    head, payload, sig = token.split(".")
+    forged = issue_token(SECRET, "alice", ["admin"]).split(".")[1]
+    for bad in (f"{head}.{forged}.{sig}", issue_token("x" * 32, "alice", ["admin"]), "nonsense"):
+        with pytest.raises(ApiError) as err:
+            verify_token(SECRET, bad)
+        assert err.value.status == 401
+
+
+def test_expired_token_is_refused() -> None:
+    token = issue_token(SECRET, "alice", ["participant"], ttl_seconds=-10)
+    with pytest.raises(ApiError) as err:
+        verify_token(SECRET, token)
+    assert err.value.code == "token_expired"
+
+
+def test_unknown_scope_cannot_be_issued() -> None:
+    with pytest.raises(ValueError):
+        issue_token(SECRET, "alice", ["root"])
