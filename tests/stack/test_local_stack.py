@@ -1,0 +1,69 @@
+"""`make up` for real: Redis and the three services as processes, the same code the Makefile runs."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import httpx
+import pytest
+from typer.testing import CliRunner
+
+from services.cli.main import app as cli
+from services.stack.local import PREFIXES, SERVICES, LocalStack
+from services.stack.processes import alive
+from services.stack.redis_server import free_port
+
+
+@pytest.fixture
+def stack_env(tmp_path: Path, data_dir: Path) -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items() if not k.startswith("IFR_")}
+    env.update({f"{PREFIXES[n]}PORT": str(free_port()) for n in SERVICES})
+    env.update(IFR_REDIS_PORT=str(free_port()), IFR_DATA_DIR=str(data_dir), OMP_NUM_THREADS="1",
+               IFR_VAR_DIR=str(tmp_path / "var"))
+    return env
+
+
+@pytest.fixture
+def stack(tmp_path: Path, stack_env: dict[str, str]):
+    s = LocalStack(tmp_path / "var", base_env=stack_env)
+    yield s
+    s.down()
+
+
+def _cli(env: dict[str, str], *args: str):
+    return CliRunner().invoke(cli, list(args), env=env)
+
+
+def test_up_brings_everything_to_ready_and_down_leaves_nothing(stack: LocalStack, stack_env) -> None:
+    urls = stack.up(timeout=90)
+    assert set(urls) == set(SERVICES)
+    for url in urls.values():
+        assert httpx.get(f"{url}/readyz", timeout=5).status_code == 200
+    pids = stack.running()
+    assert set(pids) == {*SERVICES, "redis"}
+
+    ok = _cli(stack_env, "status")
+    assert ok.exit_code == 0, ok.output
+    assert ok.output.count("ready") >= 3 and "NOT" not in ok.output
+
+    # Redis goes away: every service reports 503 with the reason, then recovers when it is back
+    redis = stack.redis()
+    redis.pid = pids["redis"]
+    redis.stop()
+    for url in urls.values():
+        r = httpx.get(f"{url}/readyz", timeout=10)
+        assert r.status_code == 503 and "redis" in r.json()["error"]["message"]
+    redis.start()
+    for url in urls.values():
+        assert httpx.get(f"{url}/readyz", timeout=10).status_code == 200
+
+    assert set(stack.down()) == {*SERVICES, "redis"}
+    assert not any(alive(pid) for pid in pids.values())
+    assert stack.running() == {}
+
+
+def test_status_against_a_stopped_stack_says_so_and_fails(stack_env) -> None:
+    result = _cli(stack_env, "status")
+    assert result.exit_code == 1
+    assert "DOWN" in result.output and "make up" in result.output
