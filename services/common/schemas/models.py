@@ -114,7 +114,8 @@ class JobRequest(BaseModel):
     """A training job on a replay stream (reference notes §3)."""
 
     job_id: str | None = Field(
-        None, pattern=r"^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$",
+        None,
+        pattern=r"^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$",
         description="client-chosen id: resubmitting the same request returns the same job",
     )
     kind: Literal["br", "sr", "both"] = Field(description="train BR-Prior-Net, SR-Net, or BR then SR")
@@ -126,7 +127,8 @@ class JobRequest(BaseModel):
     weight_decay: float = Field(1e-4, ge=0.0, le=1.0)
     base_version: str | None = Field(None, description="start from this version; default: the promoted")
     net_config: dict[str, Any] | None = Field(
-        None, description="start from a random init of NetConfig.tiny() / NetConfig() with these fields "
+        None,
+        description="start from a random init of NetConfig.tiny() / NetConfig() with these fields "
         "(key 'preset': 'tiny' | 'paper'); excludes base_version",
     )
 

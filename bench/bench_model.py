@@ -1,0 +1,206 @@
+"""Model-service networks: the fast CPU path against a straightforward eager port, in one run.
+
+    .venv/bin/python bench/bench_model.py [--objects 70] [--repeats 7] [--threads 2] [--bundle DIR]
+
+Prints (a) scene prior for one scene (encode + N^2 pair head + SR-Net), reference vs fast, with a
+breakdown; (b) a posterior update with features cached; (c) BR-Net training throughput in
+objects/s; (d) accuracy of the fast path against the float32 reference. Figures, not assertions.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from services.model.nets.bundle import ModelBundle, load_bundle  # noqa: E402
+from services.model.nets.config import NetConfig  # noqa: E402
+from services.model.nets.edges import edges_from_config  # noqa: E402
+from services.model.nets.fast import FastEncoder  # noqa: E402
+from services.model.nets.pointnet2 import build_neighbourhoods  # noqa: E402
+from services.model.nets.predictor import Predictor  # noqa: E402
+from services.model.nets.reference import ReferenceEncoder  # noqa: E402
+from services.model.training import weighted_bce  # noqa: E402
+
+
+def scene(n: int, n_points: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A synthetic room: unit-sized clouds of spheres, boxes, discs and rods; centres in metres."""
+    rng = np.random.default_rng(seed)
+    clouds = []
+    for k in range(n):
+        kind = k % 4
+        p = rng.normal(size=(n_points, 3))
+        if kind == 0:
+            p /= np.linalg.norm(p, axis=1, keepdims=True)
+        elif kind == 1:
+            p = rng.uniform(-1, 1, (n_points, 3))
+            axis = rng.integers(0, 3, n_points)
+            p[np.arange(n_points), axis] = np.sign(p[np.arange(n_points), axis])
+        elif kind == 2:
+            p[:, 2] *= 0.02
+            p[:, :2] /= np.maximum(np.linalg.norm(p[:, :2], axis=1, keepdims=True), 1.0)
+        else:
+            p[:, 1:] *= 0.03
+            p[:, 0] = rng.uniform(-1, 1, n_points)
+        p = p * rng.uniform(0.6, 1.0, 3)
+        clouds.append((0.5 * p / np.abs(p).max()).astype(np.float32))
+    centres = rng.uniform([0, 0, 0], [6, 6, 2.5], (n, 3)).astype(np.float32)
+    return np.stack(clouds), centres, rng.uniform(0.1, 1.5, n).astype(np.float32)
+
+
+def calibrated_bundle(config: NetConfig, points: np.ndarray) -> ModelBundle:
+    """Random weights with BatchNorm statistics of real batches, so features have a real scale."""
+    bundle = ModelBundle.random_init(config, seed=0)
+    bns = [m for m in bundle.br.modules() if isinstance(m, torch.nn.modules.batchnorm._BatchNorm)]
+    for m in bns:
+        m.momentum = 1.0  # running stats := this batch's stats
+    bundle.br.train()
+    with torch.no_grad():
+        bundle.br(torch.from_numpy(points[:16]))
+    for m in bns:
+        m.momentum = 0.1
+    bundle.br.eval()
+    return bundle
+
+
+def timed(fn: Callable[[], object], repeats: int, warmup: int = 1) -> list[float]:
+    for _ in range(warmup):
+        fn()
+    out = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        out.append(time.perf_counter() - t)
+    return out
+
+
+def p50(xs: list[float]) -> float:
+    return statistics.median(xs)
+
+
+def reference_scene_prior(bundle, ref: ReferenceEncoder, points, centres, scales, batch: int = 10):
+    """The eager path: 1x1-conv encoder with on-the-fly FPS and grouping, then the pair head and SR
+    net on explicitly concatenated pair inputs (N^2 rows), all float32."""
+    with torch.no_grad():
+        xyz = torch.from_numpy(points)
+        feats = torch.cat([ref(xyz[s : s + batch]) for s in range(0, len(xyz), batch)])
+        n = feats.shape[0]
+        i, j = torch.meshgrid(torch.arange(n), torch.arange(n), indexing="ij")
+        i, j = i.reshape(-1), j.reshape(-1)
+        rb = torch.sigmoid(bundle.br.head(feats[i], feats[j], i == j)).view(n, n)
+        c, s = torch.from_numpy(centres), torch.from_numpy(scales)
+        edges = edges_from_config(rb, c, bundle.config)
+        z = bundle.sr.embed(feats[None], c[None], s[None], edges[None])[0]
+        x = torch.cat([z[i], z[j], edges.reshape(-1, 1)], dim=1)
+        rs = torch.sigmoid(bundle.sr.dec_rest(torch.relu(bundle.sr.dec_first(x)))).view(n, n)
+    return feats.numpy(), rb.numpy(), rs.numpy()
+
+
+def br_train_step(bundle, encode: Callable[[torch.Tensor], torch.Tensor], xyz, opt) -> None:
+    """One BR training step on all ordered pairs of a batch of objects (random 0/1 targets)."""
+    feats = encode(xyz)
+    logits = bundle.br.head.all_pairs(feats)
+    target = (torch.rand(logits.shape, generator=torch.Generator().manual_seed(0)) < 0.1).float()
+    loss = weighted_bce(logits, target, bundle.config.pos_weight)
+    opt.zero_grad(set_to_none=True)
+    loss.backward()
+    opt.step()
+
+
+def bench_training(bundle, points, batch: int, steps: int) -> tuple[float, float]:
+    """Objects/s of BR training: eager reference (on-the-fly grouping, conv) vs ours (cached grouping)."""
+    xyz = torch.from_numpy(points[:batch])
+    nbhd = build_neighbourhoods(xyz, bundle.config)  # computed once per cloud in training
+    bundle.br.train()
+    ref = ReferenceEncoder.from_encoder(bundle.br.encoder).train()
+    opt_ref = torch.optim.Adam([*ref.parameters(), *bundle.br.head.parameters()], lr=1e-5)
+    t_ref = timed(lambda: br_train_step(bundle, ref, xyz, opt_ref), max(1, steps // 2), warmup=0)
+    opt = torch.optim.Adam(bundle.br.parameters(), lr=1e-5)
+    t_fast = timed(lambda: br_train_step(bundle, lambda x: bundle.br.encode(x, nbhd), xyz, opt), steps)
+    bundle.br.eval()
+    return batch / p50(t_ref), batch / p50(t_fast)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--objects", type=int, default=70)
+    ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--ref-repeats", type=int, default=2)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--train-batch", type=int, default=16)
+    ap.add_argument("--train-steps", type=int, default=4)
+    ap.add_argument("--bundle", type=Path, default=None, help="a saved bundle instead of a calibrated random init")
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    config = NetConfig()
+    points, centres, scales = scene(args.objects, config.n_points)
+    bundle = load_bundle(args.bundle) if args.bundle else calibrated_bundle(config, points)
+    n = args.objects
+    print(f"# {n} objects x {config.n_points} points, paper widths, {torch.get_num_threads()} threads, "
+          f"torch {torch.__version__}, bundle {bundle.version}")
+
+    # (a) scene prior, end to end from point clouds
+    ref = ReferenceEncoder.from_encoder(bundle.br.encoder).eval()
+    ref_out: list = []
+    t_ref = timed(lambda: ref_out.append(reference_scene_prior(bundle, ref, points, centres, scales)),
+                  args.ref_repeats, warmup=0)
+    pred = Predictor(bundle, threads=args.threads)
+    fast_out: list = []
+
+    def fast_prior() -> None:
+        feats = pred.encode(points)
+        rb = pred.binary_prior(feats)
+        fast_out.append((feats, rb, pred.scene_prior(feats, centres, scales, rb)))
+
+    t_fast = timed(fast_prior, args.repeats)
+    xyz = torch.from_numpy(points)
+    t_nbhd = timed(lambda: build_neighbourhoods(xyz, config), args.repeats)
+    nbhd = build_neighbourhoods(xyz, config)
+    t_enc = timed(lambda: pred.fast_encoder(xyz, nbhd), args.repeats)
+    feats, rb, rs = fast_out[-1]
+    t_heads = timed(lambda: pred.scene_prior(feats, centres, scales, pred.binary_prior(feats)), args.repeats)
+    gflop = 3.36 * n  # encoder MACs x 2 at the paper's widths (reference-notes: ~3 GFLOP / object)
+    print("\n(a) scene prior (encode + N^2 pair head + SR net), p50 seconds")
+    print(f"  reference eager fp32   {p50(t_ref):8.3f}")
+    print(f"  fast path ({pred.precision:8s}) {p50(t_fast):8.3f}   speed-up x{p50(t_ref) / p50(t_fast):.1f}")
+    print(f"    neighbourhoods (FPS + ball query)  {p50(t_nbhd):.3f}")
+    print(f"    encoder MLPs                       {p50(t_enc):.3f}  ({gflop / p50(t_enc):.0f} GFLOP/s eq.)")
+    print(f"    pair head + SR net                 {p50(t_heads):.4f}")
+    print(f"  fast, neighbourhoods cached          {p50(t_enc) + p50(t_heads):.3f}"
+          f"   speed-up x{p50(t_ref) / (p50(t_enc) + p50(t_heads)):.1f}")
+
+    # (b) posterior update with cached features and binary prior
+    rng = np.random.default_rng(1)
+    obs = {int(i): rng.random(n) < 0.05 for i in rng.choice(n, 7, replace=False)}
+    t_post = timed(lambda: pred.posterior(feats, centres, scales, rb, obs), 200, warmup=5)
+    print("\n(b) posterior update, features cached, 7 observed rows")
+    print(f"  p50 {p50(t_post) * 1e3:.2f} ms   p90 {np.percentile(t_post, 90) * 1e3:.2f} ms")
+
+    # (c) BR training throughput
+    ref_ops, fast_ops = bench_training(bundle, points, args.train_batch, args.train_steps)
+    print(f"\n(c) BR-Net training (fwd + bwd + Adam, batch of {args.train_batch} objects, all pairs), objects/s")
+    print(f"  reference eager fp32   {ref_ops:7.2f}")
+    print(f"  ours (cached groups)   {fast_ops:7.2f}   speed-up x{fast_ops / ref_ops:.1f}")
+
+    # (d) accuracy against the float32 eager reference
+    r_feats, r_rb, r_rs = ref_out[-1]
+    f32 = FastEncoder(bundle.br.encoder, dtype=torch.float32)(xyz, nbhd).numpy()
+    print("\n(d) accuracy vs float32 reference (max abs diff)")
+    print(f"  features  fast {pred.precision}: {np.abs(feats - r_feats).max():.2e}"
+          f"  (feature scale max {np.abs(r_feats).max():.2f}, mean {np.abs(r_feats).mean():.3f});"
+          f"  fast float32: {np.abs(f32 - r_feats).max():.2e}")
+    print(f"  R^b probabilities: {np.abs(rb - r_rb).max():.2e}    R^s probabilities: {np.abs(rs - r_rs).max():.2e}")
+    print(f"  graph flips at tau={config.tau}: R^s {int(((rs > config.tau) != (r_rs > config.tau)).sum())}"
+          f" of {n * n}")
+
+
+if __name__ == "__main__":
+    main()

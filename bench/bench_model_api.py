@@ -1,0 +1,189 @@
+"""Model service over HTTP against the in-process Predictor, side by side in one run.
+
+    .venv/bin/python bench/bench_model_api.py [--objects 70] [--repeats 7] [--threads 2] [--preset paper]
+
+Starts a private redis-server and a real model service (``python -m services.model``, fresh store:
+a random-init version of the chosen preset), then measures with the binary encoding:
+  (a) scene prior of a new scene (every request encodes its N objects), end to end over HTTP;
+  (b) the same scene again (the encoder-feature cache answers);
+  (c) a robot-session posterior update (POST an observation): round trip, and server side from the
+      service's own latency histogram;
+and the same work on a Predictor in this process (after the service is idle), printed as ratios.
+Figures, not assertions.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import secrets
+import statistics
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import httpx
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from services.common.auth import issue_token  # noqa: E402
+from services.common.clients.model import ModelClient  # noqa: E402
+from services.model.nets.predictor import Predictor  # noqa: E402
+from services.model.store import ModelStore  # noqa: E402
+from services.stack.processes import spawn, stop, wait_ready  # noqa: E402
+from services.stack.redis_server import RedisServer, free_port  # noqa: E402
+
+
+def scene(n: int, n_points: int, seed: int) -> dict[str, np.ndarray]:
+    """Unit-sized clouds (spheres, discs, rods), centres in a 6 x 6 x 2.5 m room."""
+    rng = np.random.default_rng(seed)
+    clouds = []
+    for k in range(n):
+        p = rng.normal(size=(n_points, 3))
+        if k % 3 == 0:
+            p /= np.linalg.norm(p, axis=1, keepdims=True)
+        elif k % 3 == 1:
+            p[:, 2] *= 0.02
+        else:
+            p[:, 1:] *= 0.03
+        clouds.append((0.5 * p / np.abs(p).max()).astype(np.float32))
+    centres = rng.uniform([0, 0, 0], [6, 6, 2.5], (n, 3)).astype(np.float32)
+    return {"points": np.stack(clouds), "centres": centres, "scales": rng.uniform(0.1, 1.5, n).astype(np.float32)}
+
+
+def timed(fn: Callable[[int], object], repeats: int) -> list[float]:
+    out = []
+    for k in range(repeats):
+        started = time.perf_counter()
+        fn(k)
+        out.append(time.perf_counter() - started)
+    return out
+
+
+def p50(xs: list[float]) -> float:
+    return statistics.median(xs)
+
+
+def server_mean(metrics: str, route: str) -> float:
+    """Mean server-side seconds of a route, from the service's Prometheus histogram."""
+
+    def value(kind: str) -> float:
+        pattern = rf'ifr_http_request_seconds_{kind}\{{[^}}]*route="{re.escape(route)}"[^}}]*\}} ([0-9.e+-]+)'
+        return sum(float(m) for m in re.findall(pattern, metrics))
+
+    count = value("count")
+    return value("sum") / count if count else float("nan")
+
+
+def start_stack(root: Path, args: argparse.Namespace) -> tuple[RedisServer, int, str, str]:
+    redis = RedisServer(root / "redis", free_port(), secrets.token_urlsafe(16))
+    redis.start()
+    secret, port = secrets.token_urlsafe(32), free_port()
+    env = {k: v for k, v in os.environ.items() if not k.startswith("IFR_")}
+    env.update(
+        IFR_REDIS_URL=redis.url,
+        IFR_AUTH_SECRET=secret,
+        IFR_MODEL_PORT=str(port),
+        IFR_MODEL_STORE=str(root / "models"),
+        IFR_MODEL_REQUIRE_ENV="false",
+        IFR_MODEL_THREADS=str(args.threads),
+        IFR_MODEL_INIT_PRESET=args.preset,
+        IFR_LOG_LEVEL="WARNING",
+        PYTHONUNBUFFERED="1",
+    )
+    pid = spawn([sys.executable, "-m", "services.model"], env=env, log_path=root / "model.log", pid_path=None)
+    url = f"http://127.0.0.1:{port}"
+    wait_ready(url, timeout=300, pid=pid, log_path=root / "model.log")
+    return redis, pid, url, secret
+
+
+def bench_http(client: ModelClient, scenes: list[dict[str, np.ndarray]], repeats: int) -> dict[str, list[float]]:
+    client.prior(scene=scenes[-1])  # warm-up: first-call allocations, oneDNN kernels
+    cold = timed(lambda k: client.prior(scene=scenes[k]), repeats)
+    cached = timed(lambda k: client.prior(scene=scenes[0]), repeats)
+    state = client.create_session(scene=scenes[0])
+    n = scenes[0]["points"].shape[0]
+    rng = np.random.default_rng(0)
+    order = [int(i) for i in rng.permutation(n)]
+
+    def observe(k: int) -> None:
+        changed = [int(j) for j in np.flatnonzero(rng.uniform(size=n) > 0.95)]
+        client.observe(state.session_id, order[k], changed)
+
+    return {"cold": cold, "cached": cached, "observe": timed(observe, min(n, 5 * repeats))}
+
+
+def bench_local(predictor: Predictor, scenes: list[dict[str, np.ndarray]], repeats: int) -> dict[str, list[float]]:
+    def prior(k: int) -> None:
+        s = scenes[k]
+        feats = predictor.encode(s["points"])
+        predictor.scene_prior(feats, s["centres"], s["scales"], predictor.binary_prior(feats))
+
+    prior(len(scenes) - 1)
+    s = scenes[0]
+    feats = predictor.encode(s["points"])
+    rb = predictor.binary_prior(feats)
+    n = feats.shape[0]
+    observed: dict[int, np.ndarray] = {}
+
+    def posterior(k: int) -> None:
+        observed[k % n] = np.asarray(np.random.default_rng(k).uniform(size=n) > 0.95, dtype=np.float32)
+        predictor.posterior(feats, s["centres"], s["scales"], rb, observed)
+
+    return {"cold": timed(prior, repeats), "posterior": timed(posterior, 5 * repeats)}
+
+
+def report(http: dict[str, list[float]], local: dict[str, list[float]], server: dict[str, float], args) -> None:
+    ms = 1000.0
+    print(
+        f"\nmodel service, {args.objects} objects, preset {args.preset}, {args.threads} torch threads, "
+        f"binary encoding, p50 over {args.repeats} (posterior: {len(http['observe'])}) requests"
+    )
+    print(f"{'':44s}{'HTTP':>12s}{'in-process':>14s}{'ratio':>8s}")
+    rows = [
+        ("scene prior, new scene (encode N + R^b + R^s)", p50(http["cold"]), p50(local["cold"])),
+        ("scene prior, seen scene (feature cache)", p50(http["cached"]), p50(local["cold"])),
+        ("posterior update: session round trip", p50(http["observe"]), p50(local["posterior"])),
+        ("posterior update: server side (mean)", server["observe"], p50(local["posterior"])),
+    ]
+    for name, a, b in rows:
+        print(f"{name:44s}{a * ms:10.1f}ms{b * ms:12.1f}ms{a / b:8.2f}")
+    print(f"{'scene prior, server side (mean, all)':44s}{server['prior'] * ms:10.1f}ms")
+    print("targets: scene prior <= 500 ms p50 over HTTP; posterior update < 10 ms p50 server side")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--objects", type=int, default=70)
+    parser.add_argument("--repeats", type=int, default=7)
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--preset", choices=["paper", "tiny"], default="paper")
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory(prefix="bench-model-api-") as tmp:
+        root = Path(tmp)
+        redis, pid, url, secret = start_stack(root, args)
+        try:
+            client = ModelClient(url, issue_token(secret, "bench", ["participant"]), timeout=300)
+            version = client.models().serving
+            n_points = client.models().items[0].config["n_points"]
+            scenes = [scene(args.objects, n_points, seed=k) for k in range(args.repeats + 1)]
+            http = bench_http(client, scenes, args.repeats)
+            metrics = httpx.get(f"{url}/metrics").text
+            server = {
+                "observe": server_mean(metrics, "/v1/sessions/{session_id}/observations"),
+                "prior": server_mean(metrics, "/v1/priors"),
+            }
+        finally:
+            stop(pid)
+        predictor = Predictor(ModelStore(root / "models").load(str(version)), threads=args.threads)
+        local = bench_local(predictor, scenes, args.repeats)
+        redis.stop()
+    report(http, local, server, args)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,1 @@
+"""The environment service's REST routers (``/v1/scenes``, ``/v1/episodes``) and their dependencies."""

@@ -1,0 +1,233 @@
+"""Lay out one room: shell, floor furniture without overlap, wall items, objects on surfaces.
+
+An Item's box is placed directly (centre and axis-aligned extents in the room frame): the point
+cloud is normalised by the same box, so the geometry and the layout can never disagree. Controls
+and their one-to-one binding are added by controls.py; this module places, it does not relate.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from services.env.benchmark.categories import IN_DISTRIBUTION_VARIANTS, VARIANTS_PER_CATEGORY, by_name
+from services.env.benchmark.placement import GAP, Rect, Room, rect_at, turned
+from services.env.benchmark.pointcloud import VariantShape, variant_shape
+
+TRIES = 40
+
+# centre heights (m) of wall items; None = a category placed by a dedicated rule
+WALL_Z: dict[str, tuple[float, float]] = {
+    "LightSwitch": (1.05, 1.25), "Outlet": (0.25, 0.35), "Thermostat": (1.4, 1.6), "Painting": (1.4, 1.7),
+    "Poster": (1.4, 1.7), "Mirror": (1.45, 1.65), "Calendar": (1.4, 1.6), "Clock": (1.7, 2.0),
+    "WallCabinet": (1.8, 1.9), "WallShelf": (1.3, 1.7), "WallLamp": (1.7, 1.9), "AirConditioner": (2.05, 2.15),
+    "ToiletPaperHanger": (0.65, 0.8), "HandTowelHolder": (0.95, 1.2), "TowelHolder": (1.0, 1.3),
+    "ShowerHead": (1.85, 2.0), "ShowerHandle": (1.0, 1.2), "Television": (1.1, 1.4), "ShowerCurtain": (1.2, 1.3),
+    "RangeHood": (1.75, 1.85),
+}
+CENTRE_FLOOR = {"DiningTable", "CoffeeTable", "KitchenIsland", "Rug", "Ottoman", "BathMat", "Chair", "Stool",
+                "BasketBall", "DogBed", "Dumbbell", "BaseballBat", "TennisRacket", "ArtStand", "BathScale"}
+
+
+@dataclass
+class Item:
+    category: str
+    variant: str
+    geom: VariantShape
+    turns: int  # quarter turns about z from the canonical frame
+    jitter: float  # isotropic size factor of this instance
+    mount: str
+    support: int = -1
+    centre: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    wall: int = -1  # the wall a wall item hangs on / a floor item stands against
+
+    @property
+    def ext(self) -> np.ndarray:
+        return turned(self.geom.extents.astype(np.float64), self.turns) * self.jitter
+
+    @property
+    def bottom(self) -> float:
+        return float(self.centre[2] - self.ext[2] / 2)
+
+    @property
+    def top(self) -> float:
+        return float(self.centre[2] + self.ext[2] / 2)
+
+    def footprint(self) -> Rect:
+        e = self.ext
+        return rect_at(float(self.centre[0]), float(self.centre[1]), float(e[0]), float(e[1]))
+
+    def local_to_room(self, local: np.ndarray) -> np.ndarray:
+        """Canonical-frame offset from the box centre (before turning) to a room position."""
+        x, y, z = local
+        for _ in range(self.turns % 4):
+            x, y = -y, x
+        return self.centre + np.array([x, y, z])
+
+
+@dataclass
+class Layout:
+    rng: np.random.Generator
+    room: Room
+    ood: bool
+    items: list[Item] = field(default_factory=list)
+    bindings: list[tuple[int, int]] = field(default_factory=list)  # one-to-one (trigger, responder)
+    dropped: list[str] = field(default_factory=list)  # categories that found no free place
+
+    def _drop(self, category: str) -> None:
+        self.dropped.append(category)
+
+    # -- making items -----------------------------------------------------------------------
+    def pick_variant(self, category: str) -> str:
+        if self.ood and self.rng.random() < 0.7:  # mostly held-out shapes in the OOD split
+            k = int(self.rng.integers(IN_DISTRIBUTION_VARIANTS, VARIANTS_PER_CATEGORY))
+        else:
+            k = int(self.rng.integers(0, VARIANTS_PER_CATEGORY if self.ood else IN_DISTRIBUTION_VARIANTS))
+        return f"{category}/{k:02d}"
+
+    def make(self, category: str, mount: str, variant: str | None = None, turns: int = 0) -> Item:
+        variant = variant or self.pick_variant(category)
+        small = mount == "surface"  # parts and furniture keep their model size so they fit together
+        jitter = float(self.rng.uniform(0.92, 1.08)) if small else 1.0
+        return Item(category, variant, variant_shape(variant), turns, jitter, mount)
+
+    def add(self, item: Item) -> int:
+        self.items.append(item)
+        return len(self.items) - 1
+
+    # -- floor ------------------------------------------------------------------------------
+    def place_floor(self, category: str, centre_mode: bool | None = None) -> int | None:
+        item = self.make(category, "floor")
+        in_centre = category in CENTRE_FLOOR if centre_mode is None else centre_mode
+        for _ in range(TRIES):
+            if in_centre:
+                item.turns = int(self.rng.integers(0, 4))
+                e = item.ext
+                x = self.rng.uniform(e[0] / 2 + 0.3, max(e[0] / 2 + 0.31, self.room.width - e[0] / 2 - 0.3))
+                y = self.rng.uniform(e[1] / 2 + 0.3, max(e[1] / 2 + 0.31, self.room.depth - e[1] / 2 - 0.3))
+                item.wall = -1
+            else:
+                wall = int(self.rng.integers(0, 4))
+                item.turns, item.wall = wall, wall
+                e = turned(item.geom.extents.astype(np.float64), 0)
+                length = self.room.wall_length(wall)
+                if length < e[0] + 0.1:
+                    continue
+                t = self.rng.uniform(e[0] / 2 + 0.02, length - e[0] / 2 - 0.02)
+                x, y = self.room.wall_point(wall, t, e[1] / 2 + float(self.rng.uniform(0.01, 0.04)))
+            item.centre = np.array([x, y, item.ext[2] / 2])
+            if self.room.floor_free(item.footprint()):
+                self.room.floor.append(item.footprint())
+                self.room.along_wall(item.footprint(), item.top)
+                return self.add(item)
+        self._drop(category)
+        return None
+
+    # -- walls ------------------------------------------------------------------------------
+    def place_wall(self, category: str, wall: int | None = None, t: float | None = None,
+                   z: float | None = None, variant: str | None = None, n0: float = 0.0,
+                   check: bool = True, min_bottom: float | None = None) -> int | None:
+        """A wall item with its back on the wall (or n0 in front of it). Fixed t/z are tried first;
+        check=False for items that cover another wall item on purpose (blinds over a window)."""
+        item = self.make(category, "wall", variant)
+        zr = WALL_Z.get(category, (1.2, 1.6))
+        for attempt in range(TRIES):
+            k = wall if wall is not None else int(self.rng.integers(0, 4))
+            w, d, h = item.geom.extents.astype(np.float64)
+            length = self.room.wall_length(k)
+            if length < w + 0.2:
+                continue
+            tt = t if (t is not None and attempt < TRIES // 2) else float(self.rng.uniform(w / 2 + 0.05, length - w / 2 - 0.05))
+            if t is not None and attempt > 0 and attempt < TRIES // 2:
+                tt = t + float(self.rng.normal(0, 0.1 * attempt))
+            zc = z if z is not None else float(self.rng.uniform(*zr))
+            if min_bottom is not None:
+                zc = max(zc, min_bottom + h / 2)
+            zc = min(zc, self.room.height - h / 2 - 0.03)
+            free = self.room.wall_free(k, tt - w / 2, tt + w / 2, zc - h / 2, zc + h / 2, over_furniture=True)
+            if check and not free:
+                continue
+            x, y = self.room.wall_point(k, tt, n0 + d / 2)
+            item.turns, item.wall, item.centre = k, k, np.array([x, y, zc])
+            self.room.take_wall(k, tt - w / 2, tt + w / 2, zc - h / 2, zc + h / 2)
+            return self.add(item)
+        self._drop(category)
+        return None
+
+    def wall_t(self, item: Item) -> float:
+        """Position along its wall of a wall item or of furniture standing against a wall."""
+        x, y = float(item.centre[0]), float(item.centre[1])
+        return [x, y, self.room.width - x, self.room.depth - y][item.wall]
+
+    # -- ceiling ----------------------------------------------------------------------------
+    def place_ceiling(self, category: str, avoid: float = 0.9) -> int | None:
+        item = self.make(category, "ceiling")
+        for _ in range(TRIES):
+            e = item.ext
+            x = self.rng.uniform(0.2 + e[0] / 2, max(0.21 + e[0] / 2, self.room.width - 0.2 - e[0] / 2))
+            y = self.rng.uniform(0.2 + e[1] / 2, max(0.21 + e[1] / 2, self.room.depth - 0.2 - e[1] / 2))
+            item.centre = np.array([x, y, self.room.height - e[2] / 2])
+            others = [it for it in self.items if it.mount == "ceiling"]
+            if all(np.hypot(*(it.centre[:2] - item.centre[:2])) > avoid for it in others):
+                return self.add(item)
+        self._drop(category)
+        return None
+
+    # -- surfaces ---------------------------------------------------------------------------
+    def supports(self, names: tuple[str, ...]) -> list[int]:
+        return [i for i, it in enumerate(self.items) if it.category in names and len(it.geom.levels)]
+
+    def place_on(self, category: str, support_names: tuple[str, ...], mount: str = "surface",
+                 variant: str | None = None, near: np.ndarray | None = None) -> int | None:
+        """On a preferred support (the one nearest `near` first), else on any support."""
+        item = self.make(category, mount, variant)
+        preferred = self.supports(support_names)
+        if near is not None and preferred:
+            preferred.sort(key=lambda s: float(np.hypot(*(self.items[s].centre[:2] - near[:2]))))
+            for _ in range(TRIES // 2):
+                if self._try_surface(item, preferred[0], near):
+                    return self.add(item)
+        for candidates in (preferred, self.supports(tuple(by_name()))):
+            for _ in range(TRIES if candidates else 0):
+                s = int(candidates[int(self.rng.integers(0, len(candidates)))])
+                if self._try_surface(item, s, None):
+                    return self.add(item)
+        self._drop(category)
+        return None
+
+    def _try_surface(self, item: Item, s: int, near: np.ndarray | None) -> bool:
+        sup = self.items[s]
+        levels = np.sort(sup.geom.levels) * sup.jitter
+        li = int(self.rng.integers(0, len(levels)))
+        z0 = sup.bottom + float(levels[li])
+        headroom = float(levels[li + 1] - levels[li]) - 0.03 if li + 1 < len(levels) else self.room.height - z0 - 0.3
+        item.turns = int(self.rng.integers(0, 4))
+        e = item.ext
+        if e[2] > headroom:
+            return False
+        area = sup.footprint()
+        soft = sup.category in ("Sofa", "ArmChair", "Bed")  # keep off the arms and the headboard
+        inset = 0.1 * min(area.x1 - area.x0, area.y1 - area.y0) if soft else 0.02
+        area = Rect(area.x0 + inset, area.y0 + inset, area.x1 - inset, area.y1 - inset)
+        if area.x1 - area.x0 < e[0] or area.y1 - area.y0 < e[1]:
+            return False
+        if near is not None:
+            x, y = near[:2] + self.rng.normal(0, 0.2, 2)
+        else:
+            x = self.rng.uniform(area.x0 + e[0] / 2, area.x1 - e[0] / 2)
+            y = self.rng.uniform(area.y0 + e[1] / 2, area.y1 - e[1] / 2)
+        item.centre = np.array([x, y, z0 + e[2] / 2])
+        key = (s, li)
+        if not self.room.surface_free(key, item.footprint(), area):
+            return False
+        self.room.take_surface(key, item.footprint())
+        item.support = s
+        return True
+
+
+def keep_out(room: Room, wall: int, t: float, width: float, depth: float) -> None:
+    """Reserve floor in front of a door so that furniture never blocks it."""
+    x, y = room.wall_point(wall, t, depth / 2)
+    w, d = (width, depth) if wall % 2 == 0 else (depth, width)
+    room.floor.append(rect_at(x, y, w + 2 * GAP, d))

@@ -1,0 +1,31 @@
+"""Instantiate the grammar in a laid-out room: the only place scene relations are created.
+
+One-to-one rows come from the layout's bindings (room logic decides which instance drives which);
+self rows apply to every instance of their category; many-to-many rows join every trigger
+instance to every responder instance. Every relation is checked against the grammar table.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+
+from services.env.benchmark.grammar import GRAMMAR, by_name
+
+
+def instantiate(categories: list[str], bindings: list[tuple[int, int]]) -> list[tuple[int, int, str]]:
+    """(trigger, responder, grammar row name) triples, sorted, without duplicates."""
+    table = by_name()
+    found: set[tuple[int, int, str]] = set()
+    for t, r in bindings:
+        row = table[f"{categories[t]}->{categories[r]}"]  # KeyError: a binding outside the grammar
+        assert row.kind == "one_to_one" and not row.is_self
+        found.add((t, r, row.name))
+    where: dict[str, list[int]] = defaultdict(list)
+    for i, c in enumerate(categories):
+        where[c].append(i)
+    for row in GRAMMAR:
+        if row.is_self:
+            found.update((i, i, row.name) for i in where[row.trigger])
+        elif row.kind == "many_to_many":
+            found.update((i, j, row.name) for i in where[row.trigger] for j in where[row.responder])
+    return sorted(found)

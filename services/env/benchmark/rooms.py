@@ -1,0 +1,132 @@
+"""Room types: shell sizes, category pools with presence probabilities and counts, control odds.
+
+Counts here were tuned so that generated statistics match the paper's table (see stats.py and
+the slow test). Controls (switches, remotes, knobs, mice, thermostats, shower handles) are not in
+the pools: layout.py adds them for the appliances they drive, by room logic.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from services.env.benchmark.scene import RoomType
+
+
+@dataclass(frozen=True)
+class Pool:
+    category: str
+    p: float  # probability that the category appears in a scene
+    lo: int = 1
+    hi: int = 1  # count uniform in [lo, hi] when it appears
+
+
+@dataclass(frozen=True)
+class RoomSpec:
+    area: tuple[float, float]  # floor area, square metres
+    height: tuple[float, float]
+    windows: tuple[int, int]
+    pool: tuple[Pool, ...]
+    # probability that a light, fan or blind gets a wall switch (ceiling lamps always do)
+    switch_p: dict[str, float] = field(default_factory=dict)
+    mouse_p: float = 0.6
+    panel_max: int = 3  # switches in the panel by the door
+
+
+def _p(category: str, p: float, lo: int = 1, hi: int = 1) -> Pool:
+    return Pool(category, p, lo, hi)
+
+
+# fmt: off
+ROOMS: dict[RoomType, RoomSpec] = {
+    "kitchen": RoomSpec(
+        area=(20.0, 34.0), height=(2.5, 2.8), windows=(1, 2),
+        switch_p={"CeilingFan": 0.8, "WallLamp": 0.5},
+        pool=(
+            _p("Outlet", 0.9, 2, 4), _p("SmokeDetector", 0.5), _p("GarbageCan", 0.3), _p("HousePlant", 0.4, 1, 2),
+            _p("Painting", 0.3), _p("Clock", 0.4), _p("Calendar", 0.3),
+            _p("CounterTop", 1.0, 3, 5), _p("KitchenIsland", 0.3), _p("Cabinet", 0.6, 1, 3),
+            _p("WallCabinet", 0.9, 2, 5), _p("Fridge", 0.95), _p("Stove", 1.0), _p("RangeHood", 0.5),
+            _p("Sink", 0.9), _p("Dishwasher", 0.25), _p("DiningTable", 0.5), _p("Chair", 0.7, 2, 4),
+            _p("Stool", 0.3, 2, 3), _p("WallShelf", 0.4), _p("CeilingLamp", 0.5), _p("CeilingFan", 0.08),
+            _p("Microwave", 0.85), _p("Toaster", 0.3), _p("CoffeeMachine", 0.25), _p("Kettle", 0.1),
+            _p("Blender", 0.3), _p("Bread", 0.7), _p("Potato", 0.7, 1, 2), _p("Egg", 0.6, 1, 3),
+            _p("Tomato", 0.7, 1, 2), _p("Apple", 0.6, 1, 2), _p("Onion", 0.6, 1, 3), _p("Lettuce", 0.5),
+            _p("Banana", 0.5), _p("Knife", 0.9, 1, 2), _p("ButterKnife", 0.5, 1, 2), _p("Fork", 0.8, 2, 5),
+            _p("Spoon", 0.8, 2, 5), _p("Spatula", 0.6), _p("Ladle", 0.5), _p("Mug", 0.6, 1, 2),
+            _p("Cup", 0.8, 1, 4), _p("Bowl", 0.7, 1, 3), _p("Plate", 0.7, 2, 5), _p("Pot", 0.4), _p("Pan", 0.5),
+            _p("Bottle", 0.7, 1, 4), _p("WineBottle", 0.5, 1, 2), _p("SaltShaker", 0.7), _p("PepperShaker", 0.7),
+            _p("CuttingBoard", 0.6), _p("DishSponge", 0.15), _p("PaperTowelRoll", 0.6), _p("SoapBottle", 0.7),
+            _p("SprayBottle", 0.15), _p("Vase", 0.3), _p("AirConditioner", 0.05),
+        ),
+    ),
+    "bathroom": RoomSpec(
+        area=(5.0, 10.0), height=(2.4, 2.7), windows=(0, 1),
+        switch_p={"ExhaustFan": 0.3, "WallLamp": 0.3}, panel_max=2,
+        pool=(
+            _p("Outlet", 0.8, 1, 3), _p("GarbageCan", 0.25), _p("HousePlant", 0.4), _p("Painting", 0.4),
+            _p("CeilingLamp", 0.85), _p("WallLamp", 0.2),
+            _p("ExhaustFan", 0.4), _p("Toilet", 1.0), _p("Vanity", 1.0), _p("Sink", 1.0), _p("Bathtub", 0.7),
+            _p("ShowerHead", 0.2), _p("ShowerCurtain", 0.5), _p("Mirror", 0.9), _p("ToiletPaper", 0.9, 1, 3),
+            _p("ToiletPaperHanger", 0.9), _p("HandTowel", 0.7, 1, 2), _p("HandTowelHolder", 0.7, 1, 2),
+            _p("Towel", 0.8, 2, 3), _p("TowelHolder", 0.7, 1, 2), _p("ScrubBrush", 0.5), _p("Plunger", 0.4),
+            _p("SprayBottle", 0.45), _p("SoapBar", 0.8, 1, 2), _p("SoapBottle", 0.8, 1, 3), _p("Cloth", 0.5),
+            _p("WallShelf", 0.6), _p("Candle", 0.1), _p("Toothbrush", 0.7, 1, 3), _p("ToothbrushHolder", 0.6),
+            _p("TissueBox", 0.5), _p("BathMat", 0.7), _p("BathScale", 0.3), _p("LaundryHamper", 0.5),
+            _p("WashingMachine", 0.1), _p("Cabinet", 0.5), _p("Bottle", 0.4, 1, 3),
+        ),
+    ),
+    "bedroom": RoomSpec(
+        area=(10.0, 20.0), height=(2.5, 2.8), windows=(1, 2),
+        switch_p={"CeilingFan": 0.8, "WallLamp": 0.4, "FloorLamp": 0.3, "Blinds": 0.2}, mouse_p=0.5,
+        pool=(
+            _p("Outlet", 0.9, 1, 3), _p("SmokeDetector", 0.5), _p("GarbageCan", 0.3), _p("HousePlant", 0.5),
+            _p("Painting", 0.6, 1, 2), _p("Clock", 0.4), _p("CeilingLamp", 0.8), _p("CeilingFan", 0.2),
+            _p("WallLamp", 0.2, 1, 2), _p("Bed", 1.0), _p("Pillow", 0.95, 2, 4), _p("Nightstand", 0.9, 1, 2),
+            _p("Dresser", 0.7), _p("Desk", 0.5), _p("Chair", 0.5), _p("ArmChair", 0.3), _p("Wardrobe", 0.6),
+            _p("Bookshelf", 0.5), _p("Mirror", 0.5), _p("DeskLamp", 0.45), _p("FloorLamp", 0.25),
+            _p("Television", 0.25), _p("TVStand", 0.2), _p("Laptop", 0.35), _p("Keyboard", 0.2),
+            _p("CellPhone", 0.5), _p("AlarmClock", 0.4), _p("Book", 0.7, 1, 4), _p("Notebook", 0.5, 1, 2),
+            _p("Newspaper", 0.15), _p("Pen", 0.4), _p("Pencil", 0.3), _p("CD", 0.4, 1, 3),
+            _p("KeyChain", 0.5), _p("CreditCard", 0.4), _p("Watch", 0.4), _p("Box", 0.5, 1, 2), _p("Vase", 0.4),
+            _p("Poster", 0.4, 1, 2), _p("Blinds", 0.4), _p("Curtains", 0.6), _p("Rug", 0.6),
+            _p("LaundryHamper", 0.4), _p("Safe", 0.1), _p("Candle", 0.15), _p("TeddyBear", 0.4),
+            _p("BasketBall", 0.2), _p("Statue", 0.5), _p("Mug", 0.3), _p("Bottle", 0.4), _p("TissueBox", 0.5),
+            _p("AirConditioner", 0.15), _p("SideTable", 0.2),
+        ),
+    ),
+    "living_room": RoomSpec(
+        area=(16.0, 32.0), height=(2.5, 2.9), windows=(1, 3),
+        switch_p={"CeilingFan": 0.7, "WallLamp": 0.3, "FloorLamp": 0.15, "Blinds": 0.15},
+        pool=(
+            _p("Outlet", 0.9, 2, 4), _p("SmokeDetector", 0.5), _p("GarbageCan", 0.2), _p("HousePlant", 0.7, 1, 3),
+            _p("Painting", 0.7, 1, 3), _p("Clock", 0.5), _p("CeilingLamp", 0.6), _p("CeilingFan", 0.1),
+            _p("WallLamp", 0.15, 1, 2), _p("Sofa", 1.0), _p("ArmChair", 0.7, 1, 2), _p("CoffeeTable", 0.9),
+            _p("SideTable", 0.7, 1, 2), _p("TVStand", 0.7), _p("Television", 0.45), _p("FloorLamp", 0.35),
+            _p("DeskLamp", 0.15), _p("Bookshelf", 0.6), _p("Book", 0.7, 2, 6), _p("Newspaper", 0.4, 1, 2),
+            _p("Pen", 0.3), _p("Pencil", 0.15), _p("CellPhone", 0.4), _p("Laptop", 0.1),
+            _p("Pillow", 0.9, 2, 5), _p("Rug", 0.7), _p("Curtains", 0.6), _p("Blinds", 0.3), _p("Box", 0.5, 1, 2),
+            _p("Statue", 0.6, 1, 3), _p("Vase", 0.7, 1, 3), _p("Candle", 0.1), _p("KeyChain", 0.5),
+            _p("CreditCard", 0.3), _p("Watch", 0.3), _p("Speaker", 0.5, 1, 2), _p("GameConsole", 0.3),
+            _p("VacuumCleaner", 0.1), _p("Ottoman", 0.4), _p("Fireplace", 0.3), _p("Bowl", 0.4), _p("Plate", 0.2),
+            _p("Chair", 0.4, 1, 3), _p("DiningTable", 0.25), _p("AirConditioner", 0.1), _p("Safe", 0.05),
+            _p("Mug", 0.3), _p("TissueBox", 0.3),
+        ),
+    ),
+}
+# fmt: on
+
+# The out-of-distribution split: apartment-style rooms (RoboTHOR-like), a smaller shared pool with
+# categories never seen in train, taller ceilings, and only the geometry variants held out.
+OOD_ONLY_POOL: tuple[Pool, ...] = (
+    _p("Dumbbell", 0.3, 1, 2), _p("BaseballBat", 0.2), _p("TennisRacket", 0.2), _p("DogBed", 0.3),
+    _p("Globe", 0.3), _p("ArtStand", 0.3),
+)
+OOD_CATEGORIES: frozenset[str] = frozenset({
+    "Outlet", "GarbageCan", "HousePlant", "Painting", "CeilingLamp", "FloorLamp", "DeskLamp", "Sofa",
+    "ArmChair", "CoffeeTable", "TVStand", "Television", "Bookshelf", "Book", "CellPhone", "Laptop", "Pillow",
+    "Rug", "Statue", "Candle", "Bed", "Desk", "Chair", "Pen", "CounterTop", "Fridge", "Stove", "Sink",
+    "Microwave", "Bread", "Apple", "Knife", "Toilet", "Vanity", "Mirror", "ToiletPaper", "ToiletPaperHanger",
+    "DiningTable",
+})
+OOD_SCALE = {"area": 1.3, "height": 1.1}
+OOD_BOOST = (0.3, 2)  # OOD rooms are fuller: presence p + 0.3, up to 2 more of each category

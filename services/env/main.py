@@ -1,0 +1,65 @@
+"""Builds the environment service: scenes, budgeted episodes (state in Redis), hidden ground truth.
+
+Nothing is opened at import time: the lifespan opens the benchmark store (and the common factory
+opens Redis); /readyz stays 503 until both answer.
+"""
+
+from __future__ import annotations
+
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+from typing import Any
+
+from fastapi import FastAPI
+from starlette.concurrency import run_in_threadpool
+
+from services.common.app import create_service_app
+from services.env.api import episodes, scenes
+from services.env.benchmark.store import BenchmarkStore
+from services.env.config import EnvSettings
+from services.env.episodes import EpisodeStore
+from services.env.scenes import SceneCache
+
+VERSION = "0.1.0"
+DESCRIPTION = (
+    "Serves the IFR-Explore benchmark: what an agent may see of a scene, budgeted interaction "
+    "episodes whose state lives in Redis, and (to evaluators only) the ground truth. An episode belongs "
+    "to the subject of the token that created it: another participant gets 404, as for an unknown id. "
+    "Scenes come as JSON by default, as application/x-safetensors with '?format=binary' or that Accept."
+)
+
+
+async def _benchmark_ready(app: FastAPI) -> str | None:
+    if getattr(app.state, "scenes", None) is None:
+        return "benchmark store not open yet"
+    return None
+
+
+def _ready_info(app: FastAPI) -> dict[str, Any]:
+    settings: EnvSettings = app.state.settings
+    return {"data_dir": str(settings.data_dir), "benchmark_seed": settings.benchmark_seed}
+
+
+def create_app(settings: EnvSettings | None = None) -> FastAPI:
+    settings = settings or EnvSettings()  # type: ignore[call-arg]  # required values come from the env
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        store = await run_in_threadpool(BenchmarkStore, settings.data_dir, settings.benchmark_seed)
+        app.state.episodes = EpisodeStore(app.state.redis, settings.episode_idle_ttl_s)
+        app.state.scenes = SceneCache(store, settings.scene_cache_size)
+        try:
+            yield
+        finally:
+            app.state.scenes = None
+
+    return create_service_app(
+        service="env",
+        version=VERSION,
+        settings=settings,
+        description=DESCRIPTION,
+        routers=[scenes.router, episodes.router],
+        ready_checks={"benchmark": _benchmark_ready},
+        lifespan=lifespan,
+        ready_info=_ready_info,
+    )

@@ -1,0 +1,138 @@
+"""Loaded scenes for the service and the in-process Gymnasium env: an LRU over the BenchmarkStore, the
+agent's view and the ground truth as wire models, and each object's observation computed once.
+
+The observation of object i is a pure function of the scene (``dynamics.observe``), so it is cached per
+scene as the JSON text the interaction route sends; nothing here knows about episodes or Redis.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+from collections import OrderedDict
+from dataclasses import dataclass, field
+from typing import Any
+
+from services.common.schemas.scenes import GroundTruth, ObjectTruth, RelationTruth, SceneView
+from services.env.benchmark import dynamics
+from services.env.benchmark.scene import Scene
+from services.env.benchmark.store import BenchmarkStore, SceneSummary
+
+
+def observed_changes(scene: Scene, object_id: int) -> list[dict[str, Any]]:
+    """Row ``object_id`` as the wire's ``changed`` list: ``[{object_id, states}]`` sorted by id, plain
+    Python values only (no numpy scalars)."""
+    row = dynamics.observe(scene, object_id)
+    return [{"object_id": int(j), "states": {str(k): bool(v) for k, v in row[j].items()}} for j in sorted(row)]
+
+
+def scene_view(scene: Scene) -> SceneView:
+    return SceneView(
+        scene_id=scene.scene_id,
+        room_type=scene.room_type,
+        split=scene.split,
+        num_objects=scene.num_objects,
+        object_ids=[o.id for o in scene.objects],
+        points=scene.points,
+        centres=scene.centres,
+        scales=scene.scales,
+    )
+
+
+def ground_truth(scene: Scene) -> GroundTruth:
+    return GroundTruth(
+        scene_id=scene.scene_id,
+        num_objects=scene.num_objects,
+        objects=[
+            ObjectTruth(id=o.id, category=o.category, variant=o.variant, initial_state=dict(o.initial_state))
+            for o in scene.objects
+        ],
+        relations=[RelationTruth(trigger=r.trigger, responder=r.responder, type=r.type) for r in scene.relations],
+        adjacency=scene.adjacency(),
+    )
+
+
+@dataclass
+class LoadedScene:
+    """A scene plus what the routes derive from it, each computed on first use."""
+
+    scene: Scene
+    _rows: dict[int, tuple[str, list[int]]] = field(default_factory=dict)
+    _view: SceneView | None = None
+
+    @property
+    def num_objects(self) -> int:
+        return self.scene.num_objects
+
+    def row(self, object_id: int) -> tuple[str, list[int]]:
+        """Row ``object_id``: the ``changed`` list as compact JSON text (the hot path sends it as is)
+        and the ids of the objects that changed."""
+        row = self._rows.get(object_id)
+        if row is None:
+            changes = observed_changes(self.scene, object_id)
+            row = (json.dumps(changes, separators=(",", ":")), [c["object_id"] for c in changes])
+            self._rows[object_id] = row
+        return row
+
+    def view(self) -> SceneView:
+        if self._view is None:
+            self._view = scene_view(self.scene)
+        return self._view
+
+
+class SceneCache:
+    """At most ``capacity`` loaded scenes in process, least recently used evicted first.
+
+    ``get`` never does I/O (the interaction route calls it on the event loop); ``load`` may read or
+    generate a scene, so routes run it in a worker thread on a miss.
+    """
+
+    def __init__(self, store: BenchmarkStore, capacity: int = 32) -> None:
+        self.store = store
+        self.capacity = capacity
+        self._scenes: OrderedDict[str, LoadedScene] = OrderedDict()
+        self._lock = threading.Lock()
+        self._loading: dict[str, threading.Lock] = {}
+        self._listings: dict[tuple[str | None, str | None], list[SceneSummary]] = {}
+
+    def summaries(self, room_type: str | None = None, split: str | None = None) -> list[SceneSummary]:
+        """The store's listing, sorted by id, computed once per filter: without the shipped catalogue
+        the store counts objects by running each scene's layout, which takes seconds."""
+        key = (room_type, split)
+        listed = self._listings.get(key)
+        if listed is None:
+            listed = sorted(self.store.list_scenes(room_type=room_type, split=split), key=lambda s: s.scene_id)
+            self._listings[key] = listed
+        return listed
+
+    def get(self, scene_id: str) -> LoadedScene | None:
+        with self._lock:
+            loaded = self._scenes.get(scene_id)
+            if loaded is not None:
+                self._scenes.move_to_end(scene_id)
+            return loaded
+
+    def load(self, scene_id: str) -> LoadedScene:
+        """The scene, loading it on a miss; KeyError for an unknown id. Concurrent misses on one scene
+        (a burst of requests on a cold replica) load it once: the others wait for that load."""
+        loaded = self.get(scene_id)
+        if loaded is not None:
+            return loaded
+        with self._lock:
+            scene_lock = self._loading.setdefault(scene_id, threading.Lock())
+        try:
+            with scene_lock:
+                loaded = self.get(scene_id)
+                if loaded is None:
+                    loaded = self._insert(scene_id, LoadedScene(self.store.load(scene_id)))
+        finally:
+            with self._lock:
+                self._loading.pop(scene_id, None)
+        return loaded
+
+    def _insert(self, scene_id: str, loaded: LoadedScene) -> LoadedScene:
+        with self._lock:
+            self._scenes[scene_id] = loaded
+            while len(self._scenes) > self.capacity:
+                self._scenes.popitem(last=False)
+        return loaded

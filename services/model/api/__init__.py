@@ -1,0 +1,1 @@
+"""Routers of the model service: inference, robot sessions, training jobs, model management."""

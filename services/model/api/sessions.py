@@ -1,0 +1,71 @@
+"""Robot sessions: create with a scene, post what each interaction changed, read the graph."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, Request, Response
+
+from services.common.auth import ParticipantDep
+from services.common.errors import ErrorResponse
+from services.common.negotiation import BINARY_RESPONSE_DOC, body_doc, parse_body, respond
+from services.common.schemas.models import Observation, SessionCreate, SessionState
+from services.model.api.deps import EnvScenesDep, ServingDep, SessionsDep, SettingsDep, encoded_scene
+
+router = APIRouter(prefix="/v1/sessions", tags=["sessions"])
+_ERRORS: dict[int | str, dict] = {code: {"model": ErrorResponse} for code in (401, 404, 409, 413, 422, 503)}
+_DOC = {**BINARY_RESPONSE_DOC, **_ERRORS}
+
+
+@router.post(
+    "",
+    status_code=201,
+    response_model=SessionState,
+    responses=_DOC,
+    openapi_extra=body_doc(SessionCreate),
+    summary="Start a session: the prior graph, the object to act on first, whether to stop",
+)
+async def create_session(
+    request: Request,
+    principal: ParticipantDep,
+    serving: ServingDep,
+    env: EnvScenesDep,
+    sessions: SessionsDep,
+    settings: SettingsDep,
+) -> Response:
+    body = await parse_body(request, SessionCreate)
+    model = await serving.model(body.model_version)
+    scene, _ = await encoded_scene(body, model, serving, env, settings.max_objects)
+    prior = await serving.scene_prior(model, scene)
+    state = await sessions.create(
+        principal,
+        model,
+        scene,
+        prior,
+        budget_count=body.budget_count,
+        budget_fraction=body.budget_fraction,
+        stop_threshold=body.stop_threshold,
+        tau=body.tau,
+    )
+    return respond(request, state, status_code=201)
+
+
+@router.post(
+    "/{session_id}/observations",
+    response_model=SessionState,
+    responses=_DOC,
+    openapi_extra=body_doc(Observation),
+    summary="Report what acting on an object changed: the posterior, the next object, whether to stop",
+)
+async def observe(request: Request, session_id: str, principal: ParticipantDep, sessions: SessionsDep) -> Response:
+    body = await parse_body(request, Observation)
+    return respond(request, await sessions.observe(session_id, principal, body))
+
+
+@router.get("/{session_id}", response_model=SessionState, responses=_DOC, summary="The session's current graph")
+async def get_session(request: Request, session_id: str, principal: ParticipantDep, sessions: SessionsDep) -> Response:
+    return respond(request, await sessions.get(session_id, principal))
+
+
+@router.delete("/{session_id}", status_code=204, responses=_ERRORS, summary="End a session")
+async def delete_session(session_id: str, principal: ParticipantDep, sessions: SessionsDep) -> Response:
+    await sessions.delete(session_id, principal)
+    return Response(status_code=204)

@@ -1,0 +1,197 @@
+"""``python -m services.model.jobs.worker``: one training job in its own process, off the service's
+event loop. Reads its task (JSON) on stdin, writes JSON events on stdout, one per line:
+
+    {"event": "log", "line": ...}          {"event": "epoch", <EpochProgress>}
+    {"event": "done", "version": ...}      {"event": "stopped"}      {"event": "failed", "message": ...}
+
+The runner turns these into the job record; the worker never writes the record itself, so a worker
+whose service died cannot leave a job RUNNING. SIGTERM means "stop after the current batch".
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import signal
+import sys
+import time
+import traceback
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from services.common.redis_client import open_redis
+from services.common.replay import ReplayRecord, group_trajectories, read_replay
+from services.common.schemas.models import JobRequest
+from services.model.datasets import Trajectory
+from services.model.nets.bundle import ModelBundle
+from services.model.scene_source import EnvScenes
+from services.model.serving import SceneArrays
+from services.model.store import ModelStore, VersionMeta, net_config_from, new_version_name
+from services.model.training import EpochReport, train_br, train_sr
+
+
+@dataclass
+class WorkerTask:
+    job_id: str
+    request: dict[str, Any]
+    base: str | None
+    store: str
+    redis_url: str
+    env_url: str
+    auth_secret: str
+    threads: int | None
+
+
+class SetupError(Exception):
+    """A job that cannot start; the message is what the job record will say."""
+
+
+_stop = False
+
+
+def _emit(event: str, **fields: Any) -> None:
+    print(json.dumps({"event": event, **fields}), flush=True)
+
+
+def _log(line: str) -> None:
+    _emit("log", line=line)
+
+
+def _on_sigterm(*_: object) -> None:
+    global _stop
+    _stop = True
+
+
+async def load_trajectories(task: WorkerTask, stream: str) -> list[Trajectory]:
+    """The replay stream's episodes with their scenes' clouds from the env service."""
+    redis = open_redis(task.redis_url)
+    try:
+        records = await read_replay(redis, stream)
+    finally:
+        await redis.aclose()
+    if not records:
+        raise SetupError(f"replay stream {stream!r} is empty or does not exist")
+    groups = group_trajectories(records)
+    env = EnvScenes(task.env_url, task.auth_secret)
+    scenes: dict[str, SceneArrays] = {}
+    try:
+        for scene_id in sorted({scene for scene, _ in groups}):
+            scenes[scene_id] = await env.fetch(scene_id)
+    except Exception as exc:
+        raise SetupError(f"could not fetch scene clouds from the env service: {exc}") from None
+    finally:
+        await env.aclose()
+    _log(f"read {len(records)} records, {len(groups)} episodes over {len(scenes)} scenes")
+    return [_trajectory(scene_id, episode, steps, scenes[scene_id]) for (scene_id, episode), steps in groups.items()]
+
+
+def _trajectory(scene_id: str, episode: str, steps: list[ReplayRecord], scene: SceneArrays) -> Trajectory:
+    n = scene.points.shape[0]
+    if any(r.num_objects != n for r in steps):
+        raise SetupError(f"episode {episode}: records say {steps[0].num_objects} objects, scene {scene_id} has {n}")
+    return Trajectory(
+        scene_key=f"{scene_id}/{episode}",
+        points=scene.points,
+        centres=scene.centres,
+        scales=scene.scales,
+        steps=[(r.object_id, r.row()) for r in steps],
+    )
+
+
+def starting_bundle(task: WorkerTask, request: JobRequest, store: ModelStore) -> ModelBundle:
+    if request.net_config is not None:
+        spec = dict(request.net_config)
+        try:
+            config = net_config_from(str(spec.pop("preset", "paper")), spec)
+        except (TypeError, ValueError) as exc:
+            raise SetupError(f"net_config: {exc}") from None
+        return ModelBundle.random_init(config, seed=request.seed)
+    if task.base is None:
+        raise SetupError("no base version: promote one or give net_config")
+    return store.load(task.base)
+
+
+def train(bundle: ModelBundle, trajectories: list[Trajectory], request: JobRequest) -> list[EpochReport]:
+    def on_epoch(report: EpochReport) -> None:
+        _emit("epoch", **{k: float(v) if isinstance(v, np.floating) else v for k, v in vars(report).items()})
+        _log(
+            f"{report.stage} epoch {report.epoch}/{report.epochs}: loss {report.loss:.4f} "
+            f"held-out P {report.heldout_precision:.3f} R {report.heldout_recall:.3f}"
+        )
+
+    common: dict[str, Any] = dict(
+        epochs=request.epochs,
+        seed=request.seed,
+        lr=request.lr,
+        weight_decay=request.weight_decay,
+        on_epoch=on_epoch,
+        should_stop=lambda: _stop,
+    )
+    reports: list[EpochReport] = []
+    if request.kind in ("br", "both"):
+        reports += train_br(bundle, trajectories, batch_size=request.batch_size, **common)
+    if request.kind in ("sr", "both") and not _stop:
+        reports += train_sr(bundle, trajectories, **common)
+    return reports
+
+
+def run(task: WorkerTask) -> None:
+    request = JobRequest.model_validate(task.request)
+    store = ModelStore(Path(task.store))
+    try:
+        bundle = starting_bundle(task, request, store)
+        trajectories = asyncio.run(load_trajectories(task, request.replay_stream))
+    except SetupError as exc:
+        _emit("failed", message=f"setup failed: {exc}")
+        return
+    except Exception as exc:
+        _emit("failed", message=f"setup failed: {exc.__class__.__name__}: {exc}")
+        return
+    reports = train(bundle, trajectories, request)
+    if _stop:
+        _emit("stopped")
+        return
+    last = reports[-1] if reports else None
+    metrics = (
+        {}
+        if last is None
+        else {
+            "loss": float(last.loss),
+            "heldout_precision": float(last.heldout_precision),
+            "heldout_recall": float(last.heldout_recall),
+        }
+    )
+    meta = VersionMeta(
+        version=new_version_name("job"),
+        trained=True,
+        created_at=time.time(),
+        parent=None if request.net_config is not None else task.base,
+        job_id=task.job_id,
+        config=bundle.config.to_dict(),
+        metrics=metrics,
+    )
+    bundle.extra = {"job_id": task.job_id}
+    store.add(bundle, meta)
+    _emit("done", version=meta.version)
+
+
+def main() -> None:
+    signal.signal(signal.SIGTERM, _on_sigterm)
+    task = WorkerTask(**json.loads(sys.stdin.readline()))
+    if task.threads:
+        import torch
+
+        torch.set_num_threads(task.threads)
+    try:
+        run(task)
+    except Exception as exc:
+        traceback.print_exc()
+        _emit("failed", message=f"{exc.__class__.__name__}: {exc}")
+        sys.exit(1)
+
+
+if __name__ == "__main__":
+    main()

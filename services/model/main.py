@@ -1,0 +1,140 @@
+"""The model service app: inference (priors, posteriors), robot sessions, training jobs, model store.
+
+``create_app()`` builds everything but loads nothing; the lifespan opens the store, loads the
+promoted version in the background (``/readyz`` is 503 until it is in memory), follows promotions
+made by other replicas, and starts the job runner (which first fails jobs orphaned by a restart).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import time
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+from typing import Any
+
+import anyio
+from fastapi import FastAPI
+
+from services.common.app import ReadyCheck, create_service_app
+from services.model.api import jobs, models, priors, sessions
+from services.model.config import ModelSettings
+from services.model.jobs.records import JobRecords
+from services.model.jobs.runner import JobRunner
+from services.model.nets.bundle import ModelBundle
+from services.model.scene_source import EnvScenes
+from services.model.serving import ModelServing
+from services.model.sessions import SessionStore
+from services.model.store import ModelStore, VersionMeta, net_config_from, new_version_name
+
+log = logging.getLogger("ifr.model")
+VERSION = "0.1.0"
+NO_MODEL = (
+    "the model store has no version: train one (POST /v1/jobs with net_config) and promote it "
+    "(POST /v1/models/{version}/promote, admin token), or set IFR_MODEL_SERVE_RANDOM_INIT=true"
+)
+
+
+def initial_version(store: ModelStore, settings: ModelSettings) -> str | None:
+    """The promoted version; on an empty store a random init (saved, promoted, trained=False) if the
+    settings allow it, else None."""
+    promoted = store.promoted()
+    if promoted is not None or not settings.serve_random_init:
+        return promoted
+    config = net_config_from(settings.init_preset, dict(settings.init_overrides))
+    meta = VersionMeta(version=new_version_name("init"), trained=False, created_at=time.time(), config=config.to_dict())
+    store.add(ModelBundle.random_init(config, seed=0), meta)
+    store.promote(meta.version)
+    log.warning("empty model store: serving random-init version %s (trained: false)", meta.version)
+    return meta.version
+
+
+async def _load_promoted(app: FastAPI, serving: ModelServing, settings: ModelSettings) -> None:
+    try:
+        version = await anyio.to_thread.run_sync(initial_version, serving.store, settings)
+        if version is None:
+            app.state.model_problem = NO_MODEL
+            return
+        serving.current = await anyio.to_thread.run_sync(serving.load_blocking, version)
+        log.info("serving model version %s", version)
+    except Exception as exc:
+        log.exception("could not load a model version")
+        app.state.model_problem = f"loading the model failed: {exc.__class__.__name__}: {exc}"
+
+
+async def _follow_promotions(serving: ModelServing, period_s: float = 2.0) -> None:
+    # another replica (or an operator) may promote: pick it up without a restart
+    while True:
+        await asyncio.sleep(period_s)
+        try:
+            promoted = await anyio.to_thread.run_sync(serving.store.promoted)
+            current = serving.current
+            if promoted and current is not None and promoted != current.version:
+                serving.current = await serving.model(promoted)
+                log.info("now serving %s (promoted elsewhere)", promoted)
+        except Exception:
+            log.exception("checking the promoted version failed")
+
+
+def create_app(settings: ModelSettings | None = None) -> FastAPI:
+    settings = settings or ModelSettings()  # type: ignore[call-arg]
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        store = ModelStore(settings.store)
+        serving = ModelServing(
+            store,
+            threads=settings.threads,
+            max_loaded=settings.loaded_versions,
+            cache_entries=settings.feature_cache_entries,
+            concurrency=settings.inference_concurrency,
+        )
+        app.state.serving = serving
+        app.state.model_problem = "loading the promoted model version"
+        app.state.env_scenes = EnvScenes(settings.env_url, settings.auth_secret.get_secret_value())
+        app.state.sessions = SessionStore(app.state.redis, serving, settings.session_ttl_s)
+        app.state.jobs = JobRecords(app.state.redis)
+        runner = JobRunner(app.state.jobs, settings)
+        app.state.job_runner = runner
+        tasks = [
+            asyncio.create_task(_load_promoted(app, serving, settings)),
+            asyncio.create_task(_follow_promotions(serving)),
+        ]
+        runner.start()
+        try:
+            yield
+        finally:
+            for task in tasks:
+                task.cancel()
+                with contextlib.suppress(asyncio.CancelledError, Exception):
+                    await task
+            await runner.shutdown()
+            await app.state.env_scenes.aclose()
+
+    async def model_check(app: FastAPI) -> str | None:
+        return None if app.state.serving.current is not None else app.state.model_problem
+
+    async def env_check(app: FastAPI) -> str | None:
+        return await app.state.env_scenes.ready_problem()
+
+    def ready_info(app: FastAPI) -> dict[str, Any]:
+        current = app.state.serving.current
+        return {"model_version": current.version, "trained": current.trained} if current else {}
+
+    checks: dict[str, ReadyCheck] = {"model": model_check}
+    if settings.require_env:
+        checks["env"] = env_check
+    return create_service_app(
+        service="model",
+        version=VERSION,
+        settings=settings,
+        description="BR-Prior-Net and SR-Net: scene priors, posteriors, robot sessions, training jobs, "
+        "model versions. Arrays travel as JSON typed arrays or, faster, as safetensors "
+        "(Accept / Content-Type application/x-safetensors).",
+        routers=[priors.router, sessions.router, jobs.router, models.router],
+        ready_checks=checks,
+        lifespan=lifespan,
+        ready_info=ready_info,
+    )

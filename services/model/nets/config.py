@@ -1,0 +1,107 @@
+"""One dataclass with every hyperparameter of the model service's networks and losses.
+
+The defaults are the paper's configuration (reference notes §2-§3); `NetConfig.tiny()` is a
+reduced one for fast tests. The config travels with the weights (config.json of a bundle).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields
+from typing import Any
+
+EDGE_INITS = ("br_prior", "all_ones", "distance_only", "prior_only")
+
+
+@dataclass(frozen=True)
+class NetConfig:
+    # --- PointNet++ encoder (BR-Prior-Net, shared by SR-Net) ---
+    n_points: int = 2048
+    """points per object cloud (zero-centred, unit-sized)."""
+    sa_npoints: tuple[int, ...] = (512, 128, 32, 1)
+    """centres kept by each set-abstraction level."""
+    sa_radii: tuple[float, ...] = (0.2, 0.4, 0.8, 3.2)
+    """ball radius of each level, in units of the unit-sized shape."""
+    sa_nsample: int = 64
+    """neighbours grouped per centre, every level."""
+    sa_mlps: tuple[tuple[int, ...], ...] = ((64, 64, 128), (128, 128, 256), (256, 256, 512), (512, 512, 512))
+    """widths of each level's shared MLP; level 1 sees relative xyz plus xyz as its input feature."""
+    feat_dim: int = 64
+    """object feature after the final Linear 512->64 + BN + ReLU."""
+
+    # --- BR pair head on [f_i, f_j, 1(i == j)] ---
+    pair_hidden: tuple[int, ...] = (64, 16, 4)
+    """hidden widths (BN + ReLU after each), then a linear layer to one logit."""
+
+    # --- SR-Net (SR-Prior-Net = SR-Posterior-Net) ---
+    context_hidden: int = 32
+    """width of the embedding MLP of [scene-centred position, scale] added to the node feature."""
+    sr_self: tuple[int, ...] = (32, 32, 16)
+    """self-branch MLP widths (feat -> 32 -> 32 -> 16)."""
+    sr_gcn: tuple[int, ...] = (32, 32, 16)
+    """GCN branch widths, one GCN layer each (3 layers)."""
+    sr_decoder: tuple[int, ...] = (32, 32, 32)
+    """pair decoder on [z_i, z_j, w_ij] (2*32+1 = 65) -> 32 -> 32 -> 32 -> 1."""
+    edge_init: str = "br_prior"
+    """GCN edge initialisation: one of EDGE_INITS (see nets/edges.py)."""
+    gamma: float = 0.6
+    """scaling of prior and distance edges (paper ablates 0.4 / 0.6 / 0.8 / 1.0)."""
+    near_distance: float = 0.5
+    """metres; objects closer than this get a distance edge."""
+
+    # --- decisions and losses ---
+    tau: float = 0.9
+    """final graph is R > tau; also the threshold of held-out precision / recall."""
+    pos_weight: float = 5.0
+    """BCE weight of positive entries (relations are sparse)."""
+
+    def __post_init__(self) -> None:
+        levels = len(self.sa_npoints)
+        if not (len(self.sa_radii) == len(self.sa_mlps) == levels):
+            raise ValueError("sa_npoints, sa_radii and sa_mlps need one entry per level")
+        if self.edge_init not in EDGE_INITS:
+            raise ValueError(f"edge_init must be one of {EDGE_INITS}, got {self.edge_init!r}")
+        if self.sa_npoints[0] > self.n_points:
+            raise ValueError("first level cannot keep more centres than the cloud has points")
+
+    @property
+    def z_dim(self) -> int:
+        """SR node embedding width: self branch + GCN branch (16 + 16 = 32)."""
+        return self.sr_self[-1] + self.sr_gcn[-1]
+
+    @classmethod
+    def tiny(cls, **overrides: Any) -> NetConfig:
+        """A small configuration for tests: 128 points, narrow widths, same structure."""
+        base: dict[str, Any] = dict(
+            n_points=128,
+            sa_npoints=(32, 8, 4, 1),
+            sa_nsample=8,
+            sa_mlps=((8, 8, 16), (16, 16, 16), (16, 16, 32), (32, 32, 32)),
+            feat_dim=16,
+            pair_hidden=(16, 8, 4),
+            context_hidden=8,
+            sr_self=(8, 8, 8),
+            sr_gcn=(8, 8, 8),
+            sr_decoder=(8, 8, 8),
+        )
+        base.update(overrides)
+        return cls(**base)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict (tuples become lists)."""
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> NetConfig:
+        """Inverse of to_dict; unknown keys are an error so a typo cannot pass silently."""
+        names = {f.name for f in fields(cls)}
+        unknown = set(data) - names
+        if unknown:
+            raise ValueError(f"unknown NetConfig fields: {sorted(unknown)}")
+        kwargs: dict[str, Any] = {}
+        for key, value in data.items():
+            if key == "sa_mlps":
+                value = tuple(tuple(int(w) for w in level) for level in value)
+            elif isinstance(value, list):
+                value = tuple(value)
+            kwargs[key] = value
+        return cls(**kwargs)

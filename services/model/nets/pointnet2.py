@@ -1,0 +1,184 @@
+"""PointNet++ (single-scale grouping) object encoder in pure PyTorch; CPU first, no compiled kernels.
+
+Sampling and grouping depend only on the cloud, never on weights: they are free functions whose
+result (`Neighbourhoods`) is computed once per cloud and reused by every training epoch and by the
+fast inference path (nets/fast.py). Layers work channels-last ([..., C]) with nn.Linear.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor, nn
+
+from services.model.nets.config import NetConfig
+
+
+def farthest_point_sample(xyz: Tensor, npoint: int) -> Tensor:
+    """Farthest point sampling.
+
+    xyz: [B, N, 3] -> idx: [B, npoint] (long), indices into N.
+    Starts at the point farthest from the centroid (not at index 0) so that the sample, and with
+    it the encoder, does not depend on the order of the points. Coordinates are kept as three
+    [B, N] planes and updated in place: npoint sequential steps of a few vector ops each.
+    """
+    b, n, _ = xyz.shape
+    planes = xyz.permute(2, 0, 1).contiguous()  # [3, B, N]
+    batch = torch.arange(b)
+    idx = torch.empty(b, npoint, dtype=torch.long)
+    nearest = torch.full((b, n), float("inf"), dtype=xyz.dtype)
+    d, tmp = torch.empty(b, n, dtype=xyz.dtype), torch.empty(b, n, dtype=xyz.dtype)
+    far = (xyz - xyz.mean(1, keepdim=True)).square().sum(-1).argmax(-1)
+    for k in range(npoint):
+        idx[:, k] = far
+        p = planes[:, batch, far]  # [3, B]
+        torch.sub(planes[0], p[0, :, None], out=d).square_()
+        torch.sub(planes[1], p[1, :, None], out=tmp)
+        d.addcmul_(tmp, tmp)
+        torch.sub(planes[2], p[2, :, None], out=tmp)
+        d.addcmul_(tmp, tmp)
+        torch.minimum(nearest, d, out=nearest)
+        far = nearest.argmax(-1)
+    return idx
+
+
+def square_distance(a: Tensor, b: Tensor) -> Tensor:
+    """a: [B, S, 3], b: [B, N, 3] -> [B, S, N] squared distances (one batched matmul; cdist is slower)."""
+    d = torch.baddbmm(b.square().sum(-1)[:, None, :], a, b.transpose(1, 2), alpha=-2.0)
+    return d.add_(a.square().sum(-1)[:, :, None])
+
+
+def ball_query(radius: float, nsample: int, xyz: Tensor, new_xyz: Tensor) -> Tensor:
+    """Group the `nsample` nearest points within `radius` of each centre.
+
+    xyz: [B, N, 3], new_xyz: [B, S, 3] (centres, themselves points of xyz) -> idx: [B, S, nsample].
+    Slots beyond the points inside the ball repeat the nearest point, which max pooling ignores.
+    Nearest-first (rather than "first in index order") keeps the grouping independent of point order.
+    """
+    d2 = square_distance(new_xyz, xyz)
+    k = min(nsample, d2.shape[-1])
+    vals, idx = d2.topk(k, dim=-1, largest=False, sorted=True)
+    idx = torch.where(vals > radius * radius, idx[..., :1], idx)
+    if k < nsample:
+        idx = torch.cat([idx, idx[..., :1].expand(-1, -1, nsample - k)], dim=-1)
+    return idx
+
+
+def index_points(points: Tensor, idx: Tensor) -> Tensor:
+    """Gather per-batch rows. points: [B, N, C], idx: [B, *S] (long) -> [B, *S, C]."""
+    b, n, c = points.shape
+    offset = (torch.arange(b, device=idx.device) * n).view(b, *([1] * (idx.dim() - 1)))
+    flat = (idx + offset).reshape(-1)
+    return points.reshape(b * n, c).index_select(0, flat).view(*idx.shape, c)
+
+
+@dataclass
+class Neighbourhoods:
+    """Per-level sampling and grouping of a batch of clouds (weights-free, cacheable).
+
+    centres[l]: [B, S_l] indices of level l's centres among level l-1's points.
+    groups[l]:  [B, S_l, K] indices of each centre's neighbours among level l-1's points.
+    Stored as int32 to halve the memory of a training cache; `long()` before use.
+    """
+
+    centres: list[Tensor]
+    groups: list[Tensor]
+
+    def select(self, rows: Tensor) -> Neighbourhoods:
+        """Sub-batch by object rows: [R] long."""
+        return Neighbourhoods([c[rows] for c in self.centres], [g[rows] for g in self.groups])
+
+    def long(self) -> Neighbourhoods:
+        return Neighbourhoods([c.long() for c in self.centres], [g.long() for g in self.groups])
+
+    @staticmethod
+    def cat(parts: list[Neighbourhoods]) -> Neighbourhoods:
+        levels = range(len(parts[0].centres))
+        return Neighbourhoods(
+            [torch.cat([p.centres[lv] for p in parts]) for lv in levels],
+            [torch.cat([p.groups[lv] for p in parts]) for lv in levels],
+        )
+
+
+@torch.no_grad()
+def build_neighbourhoods(xyz: Tensor, config: NetConfig, chunk: int = 16) -> Neighbourhoods:
+    """FPS and ball query of every level. xyz: [B, N, 3] float32 -> Neighbourhoods (int32).
+
+    FPS runs on all objects at once (its cost is the number of sequential steps); the ball query
+    in chunks of objects so the [chunk, S, N] distance matrices stay small.
+    """
+    l_xyz = xyz.float()
+    centres, groups = [], []
+    for npoint, radius in zip(config.sa_npoints, config.sa_radii, strict=True):
+        c_idx = farthest_point_sample(l_xyz, npoint)
+        new_xyz = index_points(l_xyz, c_idx)
+        parts = [
+            ball_query(radius, config.sa_nsample, l_xyz[s : s + chunk], new_xyz[s : s + chunk]).int()
+            for s in range(0, xyz.shape[0], chunk)
+        ]
+        groups.append(torch.cat(parts))
+        centres.append(c_idx.int())
+        l_xyz = new_xyz
+    return Neighbourhoods(centres, groups)
+
+
+def bn_last(bn: nn.Module, x: Tensor) -> Tensor:
+    """BatchNorm over the last (channel) dim of a channels-last tensor [..., C]."""
+    return bn(x.reshape(-1, x.shape[-1])).view(x.shape)
+
+
+class SetAbstraction(nn.Module):
+    """One set-abstraction level: group, shared MLP (Linear + BN + ReLU), max pool.
+
+    Args: in_channels C (point features, xyz excluded), widths of the shared MLP.
+    forward(xyz [B, N, 3], feats [B, N, C], centre_idx [B, S], group_idx [B, S, K])
+        -> new_xyz [B, S, 3], new_feats [B, S, widths[-1]]
+    The first layer acts on [p_j - c, f_j] (3 + C inputs). Being linear, it is evaluated once per
+    point and the centre's share W_xyz c subtracted per group: exact, and K/(N/S) times cheaper.
+    """
+
+    def __init__(self, in_channels: int, widths: tuple[int, ...]) -> None:
+        super().__init__()
+        self.first = nn.Linear(3 + in_channels, widths[0])
+        self.rest = nn.ModuleList(nn.Linear(a, b) for a, b in zip(widths[:-1], widths[1:], strict=True))
+        self.bns = nn.ModuleList(nn.BatchNorm1d(w) for w in widths)
+
+    def forward(self, xyz: Tensor, feats: Tensor, centre_idx: Tensor, group_idx: Tensor) -> tuple[Tensor, Tensor]:
+        new_xyz = index_points(xyz, centre_idx)
+        per_point = self.first(torch.cat([xyz, feats], dim=-1))  # [B, N, C0]
+        per_centre = new_xyz @ self.first.weight[:, :3].T  # [B, S, C0]
+        h = index_points(per_point, group_idx) - per_centre[:, :, None]  # [B, S, K, C0]
+        h = torch.relu(bn_last(self.bns[0], h))
+        for lin, bn in zip(self.rest, self.bns[1:], strict=True):
+            h = torch.relu(bn_last(bn, lin(h)))
+        return new_xyz, h.amax(dim=2)
+
+
+class PointNet2Encoder(nn.Module):
+    """PointNet++ encoder: 4 SA levels (xyz as input feature), then Linear + BN + ReLU.
+
+    forward(xyz [B, N, 3], nbhd: Neighbourhoods | None) -> [B, feat_dim]
+    `nbhd` may be precomputed with build_neighbourhoods (training caches it per cloud).
+    """
+
+    def __init__(self, config: NetConfig) -> None:
+        super().__init__()
+        self.config = config
+        levels, in_ch = [], 3
+        for widths in config.sa_mlps:
+            levels.append(SetAbstraction(in_ch, widths))
+            in_ch = widths[-1]
+        self.sa = nn.ModuleList(levels)
+        self.head = nn.Linear(in_ch, config.feat_dim)
+        self.head_bn = nn.BatchNorm1d(config.feat_dim)
+
+    def forward(self, xyz: Tensor, nbhd: Neighbourhoods | None = None) -> Tensor:
+        if nbhd is None:
+            nbhd = build_neighbourhoods(xyz, self.config)
+        nb = nbhd.long()
+        l_xyz, l_feats = xyz, xyz
+        for sa, c_idx, g_idx in zip(self.sa, nb.centres, nb.groups, strict=True):
+            l_xyz, l_feats = sa(l_xyz, l_feats, c_idx, g_idx)
+        pooled = l_feats.amax(dim=1)  # the last level has one centre; pool in case a config has more
+        return torch.relu(self.head_bn(self.head(pooled)))

@@ -1,0 +1,107 @@
+"""Inference over a ModelBundle: numpy in, numpy out. Knows nothing about HTTP or Redis.
+
+Shapes are checked here (ValueError naming the argument) so nothing reaches a network that it
+cannot take; callers map ValueError to their own error responses. Thread-safe: no mutable state
+after construction, every call runs under torch.inference_mode().
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from services.model.nets.bundle import ModelBundle
+from services.model.nets.edges import edges_from_config, write_observed_rows
+from services.model.nets.fast import FastEncoder, bf16_supported
+from services.model.nets.pointnet2 import build_neighbourhoods
+
+
+def _array(name: str, value: np.ndarray, shape: tuple[int | None, ...]) -> Tensor:
+    """float32 tensor of an array after checking its shape (None = any) and finiteness."""
+    arr = np.asarray(value, dtype=np.float32)
+    if arr.ndim != len(shape) or any(s is not None and s != d for s, d in zip(shape, arr.shape, strict=True)):
+        raise ValueError(f"{name}: expected shape {shape}, got {arr.shape}")
+    if not np.isfinite(arr).all():
+        raise ValueError(f"{name}: contains NaN or infinite values")
+    return torch.from_numpy(np.ascontiguousarray(arr))
+
+
+class Predictor:
+    """Prior and posterior graphs of one model version.
+
+    precision: "bfloat16" (default where the CPU has native bf16) or "float32" for the encoder's
+    wide layers; the pair head and SR-Net always run in float32 (they are cheap).
+    """
+
+    def __init__(self, bundle: ModelBundle, threads: int | None = None, precision: str | None = None):
+        if threads is not None:
+            torch.set_num_threads(threads)
+        self.bundle = bundle
+        self.config = bundle.config
+        bundle.br.eval()
+        bundle.sr.eval()
+        if precision is None:
+            precision = "bfloat16" if bf16_supported() else "float32"
+        dtype = {"bfloat16": torch.bfloat16, "float32": torch.float32}[precision]
+        self.precision = precision
+        self.fast_encoder = FastEncoder(bundle.br.encoder, dtype=dtype)
+
+    @property
+    def version(self) -> str:
+        return self.bundle.version
+
+    @torch.inference_mode()
+    def encode(self, points: np.ndarray) -> np.ndarray:
+        """points: float32 [N, n_points, 3] (zero-centred, unit-sized) -> features float32 [N, feat_dim]."""
+        xyz = _array("points", points, (None, self.config.n_points, 3))
+        if xyz.shape[0] == 0:
+            return np.zeros((0, self.config.feat_dim), dtype=np.float32)
+        nbhd = build_neighbourhoods(xyz, self.config)
+        return self.fast_encoder(xyz, nbhd).numpy()
+
+    def _feats(self, feats: np.ndarray) -> Tensor:
+        return _array("feats", feats, (None, self.config.feat_dim))
+
+    @torch.inference_mode()
+    def binary_prior(self, feats: np.ndarray) -> np.ndarray:
+        """feats [N, F] -> R^b float32 [N, N], entry (i, j): does acting on i change j."""
+        f = self._feats(feats)
+        return torch.sigmoid(self.bundle.br.pairs(f)).numpy()
+
+    def _scene(self, feats, centres, scales, rb) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+        f = self._feats(feats)
+        n = f.shape[0]
+        c = _array("centres", centres, (n, 3))
+        s = _array("scales", scales, (n,))
+        r = _array("rb", rb, (n, n))
+        return f, c, s, r
+
+    @torch.inference_mode()
+    def scene_prior(self, feats, centres, scales, rb) -> np.ndarray:
+        """feats [N, F], centres [N, 3], scales [N], rb [N, N] -> R^s float32 [N, N]."""
+        f, c, s, r = self._scene(feats, centres, scales, rb)
+        edges = edges_from_config(r, c, self.config)
+        return torch.sigmoid(self.bundle.sr(f[None], c[None], s[None], edges[None]))[0].numpy()
+
+    @torch.inference_mode()
+    def posterior(self, feats, centres, scales, rb, observed: dict[int, np.ndarray]) -> np.ndarray:
+        """As scene_prior, with observed rows {i: e_i [N] (0/1 or bool)} written into the edges.
+
+        Returns R^(t) float32 [N, N] whose observed rows equal the observations exactly.
+        """
+        f, c, s, r = self._scene(feats, centres, scales, rb)
+        n = f.shape[0]
+        mask = torch.zeros(n, dtype=torch.bool)
+        rows = torch.zeros(n, n)
+        for i, row in observed.items():
+            if not 0 <= int(i) < n:
+                raise ValueError(f"observed: object index {i} out of range for {n} objects")
+            e = _array(f"observed[{i}]", np.asarray(row, dtype=np.float32), (n,))
+            if not bool(((e == 0) | (e == 1)).all()):
+                raise ValueError(f"observed[{i}]: entries must be 0 or 1")
+            mask[int(i)] = True
+            rows[int(i)] = e
+        edges = write_observed_rows(edges_from_config(r, c, self.config), mask, rows)
+        out = torch.sigmoid(self.bundle.sr(f[None], c[None], s[None], edges[None]))[0]
+        return write_observed_rows(out, mask, rows).numpy()

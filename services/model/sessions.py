@@ -1,0 +1,200 @@
+"""Robot sessions: the test-time loop of the paper (notes §4) for a robot's own stack, kept in Redis.
+
+A session stores what inference needs without the clouds (features, R^b, centres, scales) plus the
+current belief and the observed rows, under an idle TTL; so it survives a restart of the service
+and keeps answering with the model version it started with. The rule is ``adaptation.decide``.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+import uuid
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+from redis.asyncio import Redis
+
+from services.common.adaptation import decide, final_graph, write_observations
+from services.common.auth import Principal, may_access
+from services.common.budget import interaction_budget
+from services.common.codec import pack, unpack
+from services.common.errors import ApiError, ErrorDetail
+from services.common.schemas.models import Observation, SessionState
+from services.model.serving import EncodedScene, LoadedModel, ModelServing
+
+_ARRAYS = ("feats", "binary_prior", "centres", "scales", "belief")
+
+
+def session_key(session_id: str) -> str:
+    return f"ifr:model:session:{session_id}"
+
+
+@dataclass
+class SessionRecord:
+    session_id: str
+    owner: str
+    model_version: str
+    trained: bool
+    budget: int | None
+    stop_threshold: float
+    tau: float
+    created_at: float
+    touched: list[int] = field(default_factory=list)
+    changed: list[list[int]] = field(default_factory=list)  # changed[k]: responders of touched[k]
+
+    def observed_rows(self, n: int) -> dict[int, np.ndarray]:
+        rows = {}
+        for i, changed in zip(self.touched, self.changed, strict=True):
+            row = np.zeros(n, dtype=np.float32)
+            row[changed] = 1.0
+            rows[i] = row
+        return rows
+
+
+@dataclass
+class Session:
+    record: SessionRecord
+    scene: EncodedScene
+    belief: np.ndarray
+
+
+def observation_problem(obs: Observation, n: int, where: str) -> ApiError | None:
+    """A 422 naming the field when an observation names an object the scene does not have."""
+    if obs.object_id >= n:
+        message = f"object {obs.object_id} is not in this scene of {n} objects"
+        return ApiError(
+            422,
+            "unknown_object",
+            f"{where}.object_id: {message}",
+            [ErrorDetail(field=f"{where}.object_id", message=message)],
+        )
+    bad = [j for j in obs.changed if j < 0 or j >= n]
+    if bad:
+        message = f"objects {bad} are not in this scene of {n} objects"
+        return ApiError(
+            422,
+            "unknown_object",
+            f"{where}.changed: {message}",
+            [ErrorDetail(field=f"{where}.changed", message=message)],
+        )
+    return None
+
+
+class SessionStore:
+    def __init__(self, redis: Redis, serving: ModelServing, ttl_s: int) -> None:
+        self.redis = redis
+        self.serving = serving
+        self.ttl_s = ttl_s
+
+    async def _save(self, session: Session) -> None:
+        arrays = {
+            "feats": session.scene.feats,
+            "binary_prior": session.scene.binary_prior,
+            "centres": session.scene.centres,
+            "scales": session.scene.scales,
+            "belief": session.belief,
+        }
+        key = session_key(session.record.session_id)
+        async with self.redis.pipeline(transaction=True) as pipe:
+            pipe.hset(key, mapping={"meta": json.dumps(asdict(session.record)), "arrays": pack(arrays)})
+            pipe.expire(key, self.ttl_s)
+            await pipe.execute()
+
+    async def _load(self, session_id: str, principal: Principal) -> Session:
+        key = session_key(session_id)
+        meta, blob = await self.redis.hmget(key, ["meta", "arrays"])
+        if meta is None or blob is None:
+            raise ApiError(404, "unknown_session", f"no session {session_id!r} (it may have expired)")
+        record = SessionRecord(**json.loads(meta))
+        if not may_access(principal, record.owner):
+            raise ApiError(404, "unknown_session", f"no session {session_id!r} (it may have expired)")
+        arrays = unpack(blob if isinstance(blob, bytes) else blob.encode())
+        scene = EncodedScene(arrays["feats"], arrays["binary_prior"], arrays["centres"], arrays["scales"])
+        await self.redis.expire(key, self.ttl_s)
+        return Session(record, scene, arrays["belief"])
+
+    async def create(
+        self,
+        principal: Principal,
+        model: LoadedModel,
+        scene: EncodedScene,
+        prior: np.ndarray,
+        *,
+        budget_count: int | None,
+        budget_fraction: float | None,
+        stop_threshold: float,
+        tau: float,
+    ) -> SessionState:
+        n = scene.num_objects
+        budget = None
+        if budget_count is not None or budget_fraction is not None:
+            budget = interaction_budget(n, count=budget_count, fraction=budget_fraction)
+        record = SessionRecord(
+            session_id=str(uuid.uuid4()),
+            owner=principal.subject,
+            model_version=model.version,
+            trained=model.trained,
+            budget=budget,
+            stop_threshold=stop_threshold,
+            tau=tau,
+            created_at=time.time(),
+        )
+        session = Session(record, scene, np.asarray(prior, dtype=np.float32))
+        await self._save(session)
+        return self.state(session)
+
+    async def get(self, session_id: str, principal: Principal) -> SessionState:
+        return self.state(await self._load(session_id, principal))
+
+    async def delete(self, session_id: str, principal: Principal) -> None:
+        await self._load(session_id, principal)
+        await self.redis.delete(session_key(session_id))
+
+    async def observe(self, session_id: str, principal: Principal, obs: Observation) -> SessionState:
+        """Write the observed row, rerun SR-Posterior-Net with the session's own version, decide."""
+        # one update at a time per session: two robots' posts must not drop each other's row
+        lock = self.redis.lock(session_key(session_id) + ":lock", timeout=30, blocking_timeout=30)
+        async with lock:
+            session = await self._load(session_id, principal)
+            record, n = session.record, session.scene.num_objects
+            problem = observation_problem(obs, n, "observation")
+            if problem is not None:
+                raise problem
+            if obs.object_id in record.touched:
+                raise ApiError(409, "already_observed", f"object {obs.object_id} was already observed")
+            if record.budget is not None and len(record.touched) >= record.budget:
+                raise ApiError(409, "budget_exhausted", f"the budget of {record.budget} interactions is spent")
+            model = await self.serving.model(record.model_version)
+            record.touched.append(obs.object_id)
+            record.changed.append(sorted(set(obs.changed)))
+            observed = record.observed_rows(n)
+            posterior = await self.serving.posterior(model, session.scene, observed)
+            session.belief = write_observations(posterior, observed)
+            await self._save(session)
+            return self.state(session)
+
+    def state(self, session: Session) -> SessionState:
+        record = session.record
+        budget_left = None if record.budget is None else record.budget - len(record.touched)
+        decision = decide(session.belief, record.touched, budget_left=budget_left, stop_threshold=record.stop_threshold)
+        return SessionState(
+            session_id=record.session_id,
+            owner=record.owner,
+            model_version=record.model_version,
+            trained=record.trained,
+            num_objects=session.scene.num_objects,
+            steps=len(record.touched),
+            touched=list(record.touched),
+            belief=session.belief,
+            graph=final_graph(session.belief, record.tau),
+            next_object=decision.next_object,
+            stop=decision.stop,
+            reason=decision.reason,
+            uncertainty=decision.uncertainty,
+            budget=record.budget,
+            budget_left=budget_left,
+            stop_threshold=record.stop_threshold,
+            tau=record.tau,
+            expires_at=time.time() + self.ttl_s,
+        )

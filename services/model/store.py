@@ -1,0 +1,137 @@
+"""The model store: a directory of versioned checkpoints and a pointer to the promoted one.
+
+    <root>/versions/<version>/bundle/     save_bundle's files (safetensors + json, never pickle)
+    <root>/versions/<version>/meta.json   who made it, from what, with which held-out figures
+    <root>/promoted.json                  {"version": ..., "promoted_at": ...}
+
+Every write lands in a temporary sibling first and is renamed into place, so a reader (another
+replica, a crash, a worker process) never sees half a version or half a pointer.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import time
+import uuid
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from services.model.nets.bundle import ModelBundle, load_bundle, save_bundle
+from services.model.nets.config import NetConfig
+
+_VERSION = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,127}$")
+
+
+def net_config_from(preset: str, overrides: dict[str, Any]) -> NetConfig:
+    """``NetConfig.tiny(**overrides)`` or the paper's ``NetConfig`` with ``overrides``; ValueError
+    for an unknown preset or field (a typo must not pass silently)."""
+    if preset == "tiny":
+        return NetConfig.tiny(**overrides)
+    if preset != "paper":
+        raise ValueError(f"preset must be 'tiny' or 'paper', got {preset!r}")
+    return NetConfig.from_dict({**NetConfig().to_dict(), **overrides})
+
+
+class UnknownVersion(KeyError):
+    """No such version in the store."""
+
+
+@dataclass
+class VersionMeta:
+    version: str
+    trained: bool
+    created_at: float
+    parent: str | None = None
+    job_id: str | None = None
+    config: dict[str, Any] = field(default_factory=dict)
+    metrics: dict[str, float] = field(default_factory=dict)
+
+
+def new_version_name(prefix: str) -> str:
+    """Sortable by time, unique without coordination: ``<prefix>-20261212T094700-1a2b3c``."""
+    return f"{prefix}-{time.strftime('%Y%m%dT%H%M%S', time.gmtime())}-{uuid.uuid4().hex[:6]}"
+
+
+def _write_json_atomic(path: Path, data: dict[str, Any]) -> None:
+    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}.tmp")
+    with open(tmp, "w") as f:
+        json.dump(data, f, indent=1)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+class ModelStore:
+    def __init__(self, root: Path) -> None:
+        self.root = Path(root)
+        self.versions_dir = self.root / "versions"
+        self.versions_dir.mkdir(parents=True, exist_ok=True)
+
+    def _dir(self, version: str) -> Path:
+        if not _VERSION.match(version):
+            raise UnknownVersion(version)
+        return self.versions_dir / version
+
+    def add(self, bundle: ModelBundle, meta: VersionMeta) -> VersionMeta:
+        """Write a new version atomically (temporary dir, then one rename). bundle.version is set."""
+        target = self._dir(meta.version)
+        if target.exists():
+            raise FileExistsError(f"version {meta.version} already exists")
+        bundle.version = meta.version
+        bundle.trained = meta.trained
+        tmp = self.versions_dir / f".tmp-{meta.version}-{uuid.uuid4().hex[:8]}"
+        tmp.mkdir()
+        try:
+            save_bundle(bundle, tmp / "bundle")
+            _write_json_atomic(tmp / "meta.json", asdict(meta))
+            os.rename(tmp, target)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+        return meta
+
+    def meta(self, version: str) -> VersionMeta:
+        path = self._dir(version) / "meta.json"
+        try:
+            return VersionMeta(**json.loads(path.read_text()))
+        except FileNotFoundError:
+            raise UnknownVersion(version) from None
+
+    def exists(self, version: str) -> bool:
+        try:
+            return (self._dir(version) / "meta.json").exists()
+        except UnknownVersion:
+            return False
+
+    def load(self, version: str) -> ModelBundle:
+        if not self.exists(version):
+            raise UnknownVersion(version)
+        bundle = load_bundle(self._dir(version) / "bundle")
+        # the directory name is the truth: a bundle copied between stores keeps answering as itself
+        bundle.version = version
+        return bundle
+
+    def list(self) -> list[VersionMeta]:
+        """Every complete version, oldest first (temporary dirs of unfinished writes are skipped)."""
+        metas = []
+        for path in self.versions_dir.iterdir():
+            if path.name.startswith(".") or not (path / "meta.json").exists():
+                continue
+            metas.append(self.meta(path.name))
+        return sorted(metas, key=lambda m: (m.created_at, m.version))
+
+    def promoted(self) -> str | None:
+        try:
+            version = json.loads((self.root / "promoted.json").read_text())["version"]
+        except (FileNotFoundError, ValueError, KeyError):
+            return None
+        return version if self.exists(version) else None
+
+    def promote(self, version: str) -> None:
+        if not self.exists(version):
+            raise UnknownVersion(version)
+        _write_json_atomic(self.root / "promoted.json", {"version": version, "promoted_at": time.time()})

@@ -1,0 +1,135 @@
+"""The Gymnasium env: both flavours pass check_env, play the same episode observation by observation,
+truncate on budget exhaustion, and pay the paper's reward when given a belief."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from services.env.benchmark.store import BenchmarkStore
+
+from services.common.clients.env import EnvClient
+from services.common.errors import ApiError
+from services.env.benchmark import dynamics
+from services.env.gym_env import BeliefInput, InteractiveRelationEnv, exploration_reward
+
+MAX_OBJECTS = 96
+
+
+def _local(store: BenchmarkStore, scene_ids: list[str], **kwargs) -> InteractiveRelationEnv:  # noqa: ANN003
+    return InteractiveRelationEnv.in_process(store, scene_ids=scene_ids, max_objects=MAX_OBJECTS, **kwargs)
+
+
+def _play(env: InteractiveRelationEnv, seed: int, actions: list[int]) -> list[tuple]:
+    """Reset with ``seed`` and take ``actions`` (object indices into the scene, modulo N) until done."""
+    obs, info = env.reset(seed=seed)
+    n = info["scene"].num_objects
+    trace = [(info["scene_id"], obs)]
+    for a in actions:
+        obs, reward, terminated, truncated, _ = env.step(a % n)
+        trace.append((reward, terminated, truncated, obs))
+        if terminated or truncated:
+            break
+    return trace
+
+
+def _assert_same_trace(left: list[tuple], right: list[tuple]) -> None:
+    assert len(left) == len(right)
+    for a, b in zip(left, right, strict=True):
+        *head_a, obs_a = a
+        *head_b, obs_b = b
+        assert head_a == head_b
+        assert obs_a.keys() == obs_b.keys()
+        for key in obs_a:
+            np.testing.assert_array_equal(obs_a[key], obs_b[key], err_msg=key)
+
+
+def test_in_process_flavour_passes_check_env(store: BenchmarkStore, small_scene_ids: list[str]) -> None:
+    env = _local(store, small_scene_ids, budget=3)
+    check_env(env, skip_render_check=True)
+
+
+def test_remote_flavour_passes_check_env_and_matches_in_process(
+    start_service,
+    tokens: dict,
+    store: BenchmarkStore,
+    small_scene_ids: list[str],  # noqa: ANN001
+) -> None:
+    service = start_service("env")
+    with EnvClient(service.url, tokens["participant"]) as client:
+        remote = InteractiveRelationEnv.remote(
+            client, scene_ids=small_scene_ids, max_objects=MAX_OBJECTS, budget_fraction=0.5
+        )
+        check_env(remote, skip_render_check=True)
+        local = _local(store, small_scene_ids, budget_fraction=0.5)
+        actions = [3, 0, 3, 5, 1, 2, 7, 4, 6, 8, 9, 10, 11, 12, 13, 14, 15]
+        for seed in (0, 1):
+            _assert_same_trace(_play(remote, seed, actions), _play(local, seed, actions))
+        remote.close()
+
+
+def test_budget_exhaustion_truncates_and_repeats_are_free(store: BenchmarkStore, scene_id: str) -> None:
+    env = _local(store, [scene_id], budget=2)
+    obs, _ = env.reset(seed=0)
+    assert obs["budget_left"][0] == 2 and obs["action_mask"][MAX_OBJECTS] == 1
+    *_, truncated, info = env.step(0)
+    assert not truncated and obs is not None
+    obs, _, _, truncated, info = env.step(0)
+    assert info["repeated"] and not truncated and obs["budget_left"][0] == 1
+    assert obs["action_mask"][0] == 0  # touched objects are masked for masked policies
+    obs, _, terminated, truncated, _ = env.step(1)
+    assert truncated and not terminated and obs["budget_left"][0] == 0
+    with pytest.raises(ApiError) as refused:  # the same answer as the service's 409
+        env.step(2)
+    assert (refused.value.status, refused.value.code) == (409, "budget_exhausted")
+
+
+def test_observation_carries_the_revealed_row(store: BenchmarkStore, scene_id: str) -> None:
+    scene = store.load(scene_id)
+    trigger = next(i for i in range(scene.num_objects) if dynamics.observe(scene, i))
+    env = _local(store, [scene_id], budget=3)
+    env.reset(seed=0)
+    obs, reward, *_ = env.step(trigger)
+    expected = np.zeros(MAX_OBJECTS, dtype=np.int8)
+    expected[sorted(dynamics.observe(scene, trigger))] = 1
+    np.testing.assert_array_equal(obs["last_row"], expected)
+    np.testing.assert_array_equal(obs["observed"][trigger], expected)
+    assert reward == 0.0  # no belief provider, no reward
+
+
+def test_reward_uses_the_belief_before_the_row_is_revealed(store: BenchmarkStore, scene_id: str) -> None:
+    scene = store.load(scene_id)
+    trigger = next(i for i in range(scene.num_objects) if dynamics.observe(scene, i))
+    seen: list[BeliefInput] = []
+
+    def belief(query: BeliefInput) -> np.ndarray:
+        seen.append(query)
+        return np.full((query.scene.num_objects,) * 2, 0.25)
+
+    env = _local(store, [scene_id], budget=3, belief_provider=belief)
+    env.reset(seed=0)
+    _, reward, *_ = env.step(trigger)
+    assert not seen[0].interacted.any() and not seen[0].observed.any()  # asked before the reveal
+    assert reward == pytest.approx(2 * 0.75 + 1 - 1)
+    _, repeat_reward, *_ = env.step(trigger)
+    _, stop_reward, terminated, _, _ = env.step(MAX_OBJECTS)
+    assert repeat_reward == 0.0 and stop_reward == 0.0 and terminated
+    assert len(seen) == 1
+
+
+def test_exploration_reward_by_hand() -> None:
+    assert exploration_reward(np.array([0.1, 0.9]), np.array([False, False])) == pytest.approx(2 * 0.9 - 1)
+    assert exploration_reward(np.array([0.1, 0.9]), np.array([True, False])) == pytest.approx(2 * 0.9 + 1 - 1)
+
+
+def test_reset_is_deterministic_and_padding_actions_are_no_ops(
+    store: BenchmarkStore, small_scene_ids: list[str]
+) -> None:
+    env = _local(store, small_scene_ids, budget=2)
+    picks = [env.reset(seed=s)[1]["scene_id"] for s in (5, 6, 5)]
+    assert picks[0] == picks[2]
+    obs, info = env.reset(seed=0)
+    n = info["scene"].num_objects
+    after, reward, terminated, truncated, step_info = env.step(n)  # an index beyond the scene's objects
+    assert step_info["invalid_action"] and reward == 0.0 and not (terminated or truncated)
+    np.testing.assert_array_equal(after["budget_left"], obs["budget_left"])

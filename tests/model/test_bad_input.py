@@ -1,0 +1,130 @@
+"""Bad input is a 422 (or 413) naming the field, and never reaches a network."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from _api_data import bearer, make_scene
+from fastapi.testclient import TestClient
+
+from services.common.codec import BINARY_MEDIA_TYPE, array_to_wire, pack
+
+
+@pytest.fixture
+def guarded(client: TestClient, monkeypatch: pytest.MonkeyPatch) -> TestClient:
+    """The client, with the served networks made to fail the test if anything reaches them."""
+    predictor = client.app.state.serving.current.predictor
+
+    def forbidden(*_: object, **__: object) -> None:
+        raise AssertionError("bad input reached the network")
+
+    for name in ("encode", "binary_prior", "scene_prior", "posterior"):
+        monkeypatch.setattr(predictor, name, forbidden)
+    return client
+
+
+def post_binary(client: TestClient, path: str, body: dict, token: str):
+    headers = {**bearer(token), "content-type": BINARY_MEDIA_TYPE}
+    return client.post(path, content=pack(body), headers=headers)
+
+
+def fields_of(answer) -> list[str]:
+    return [d["field"] for d in answer.json()["error"]["details"]]
+
+
+@pytest.mark.parametrize(
+    ("change", "field"),
+    [
+        ({"points": np.zeros((3, 100, 3), np.float32)}, "scene.points"),  # wrong point count
+        ({"points": np.zeros((3, 128), np.float32)}, "scene.points"),  # wrong shape
+        ({"points": np.zeros((3, 128, 2), np.float32)}, "scene.points"),
+        ({"points": np.zeros((3, 128, 3), np.int32)}, "scene.points"),  # not floating point
+        ({"centres": np.zeros((2, 3), np.float32)}, "scene.centres"),
+        ({"scales": -np.ones(3, np.float32)}, "scene.scales"),
+        ({"scales": np.ones((3, 1), np.float32)}, "scene.scales"),
+    ],
+)
+def test_shapes_the_network_cannot_take(guarded, tokens, change, field) -> None:
+    scene = {**make_scene(3), **change}
+    for path in ("/v1/priors", "/v1/posteriors", "/v1/sessions"):
+        answer = post_binary(guarded, path, {"scene": scene}, tokens["participant"])
+        assert answer.status_code == 422, answer.text
+        assert fields_of(answer) == [field]
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_non_finite_coordinates_binary(guarded, tokens, bad) -> None:
+    scene = make_scene(3)
+    scene["points"][1, 7, 2] = bad
+    answer = post_binary(guarded, "/v1/priors", {"scene": scene}, tokens["participant"])
+    assert answer.status_code == 422 and fields_of(answer) == ["scene.points"]
+
+
+@pytest.mark.parametrize("literal", ["NaN", "Infinity"])
+def test_non_finite_coordinates_json(guarded, tokens, literal) -> None:
+    scene = {k: array_to_wire(v) for k, v in make_scene(2).items()}
+    scene["centres"]["data"][4] = "__BAD__"
+    text = json.dumps({"scene": scene}).replace('"__BAD__"', literal)
+    headers = {**bearer(tokens["participant"]), "content-type": "application/json"}
+    answer = guarded.post("/v1/priors", content=text, headers=headers)
+    assert answer.status_code == 422 and fields_of(answer) == ["scene.centres"]
+
+
+def test_more_objects_than_the_maximum(guarded, tokens) -> None:
+    answer = post_binary(guarded, "/v1/priors", {"scene": make_scene(81)}, tokens["participant"])
+    assert answer.status_code == 422 and fields_of(answer) == ["scene.points"]
+    assert "maximum of 80" in answer.json()["error"]["message"]
+
+
+def test_body_over_the_size_limit_is_413(guarded, tokens) -> None:
+    big = np.zeros((80, 128, 3 * 80), np.float32)  # ~9.8 MB > the 8 MiB limit of the test settings
+    answer = post_binary(guarded, "/v1/priors", {"scene": {"points": big}}, tokens["participant"])
+    assert answer.status_code == 413 and answer.json()["error"]["code"] == "payload_too_large"
+
+
+def test_scene_given_twice_or_not_at_all(guarded, tokens) -> None:
+    both = post_binary(guarded, "/v1/priors", {"scene": make_scene(2), "scene_id": "k-1"}, tokens["participant"])
+    neither = guarded.post("/v1/priors", json={}, headers=bearer(tokens["participant"]))
+    assert both.status_code == 422 and neither.status_code == 422
+
+
+def test_malformed_binary_body(guarded, tokens) -> None:
+    headers = {**bearer(tokens["participant"]), "content-type": BINARY_MEDIA_TYPE}
+    answer = guarded.post("/v1/priors", content=b"\x00" * 20, headers=headers)
+    assert answer.status_code == 422 and fields_of(answer) == ["body"]
+
+
+@pytest.mark.parametrize(
+    ("observed", "field"),
+    [
+        ([{"object_id": 4, "changed": []}], "observed.0.object_id"),
+        ([{"object_id": 0, "changed": [1, 9]}], "observed.0.changed"),
+        ([{"object_id": 1, "changed": []}, {"object_id": 1, "changed": [2]}], "observed.1.object_id"),
+        ([{"object_id": -1, "changed": []}], "observed.0.object_id"),
+    ],
+)
+def test_posterior_observations_naming_unknown_objects(client, tokens, observed, field) -> None:
+    body = {"scene": make_scene(4), "observed": observed}
+    answer = post_binary(client, "/v1/posteriors", body, tokens["participant"])
+    assert answer.status_code == 422 and fields_of(answer) == [field]
+
+
+@pytest.mark.parametrize(
+    ("observation", "field"),
+    [
+        ({"object_id": 7, "changed": []}, "observation.object_id"),
+        ({"object_id": 0, "changed": [4]}, "observation.changed"),
+    ],
+)
+def test_session_observations_naming_unknown_objects(client, tokens, monkeypatch, observation, field) -> None:
+    token = tokens["participant"]
+    created = post_binary(client, "/v1/sessions", {"scene": make_scene(4)}, token).json()
+    predictor = client.app.state.serving.current.predictor
+    monkeypatch.setattr(predictor, "posterior", lambda *a, **k: pytest.fail("reached the network"))
+    answer = client.post(f"/v1/sessions/{created['session_id']}/observations", json=observation, headers=bearer(token))
+    assert answer.status_code == 422 and fields_of(answer) == [field]
+    # the refused observation left the session as it was
+    state = client.get(f"/v1/sessions/{created['session_id']}", headers=bearer(token)).json()
+    assert state["steps"] == 0

@@ -1,0 +1,94 @@
+import numpy as np
+import pytest
+import torch
+from _model_data import cloud, randomise_bn
+
+from services.model.nets.bundle import ModelBundle, load_bundle, save_bundle
+from services.model.nets.config import NetConfig
+from services.model.nets.fast import FastEncoder
+from services.model.nets.pointnet2 import PointNet2Encoder, build_neighbourhoods
+from services.model.nets.predictor import Predictor
+
+TINY = NetConfig.tiny()
+# Tolerances: float32 fast path vs module differs by summation order only; bfloat16 keeps ~3
+# significant digits per layer, so we ask 2% of the feature scale.
+FP32_ATOL, BF16_REL = 1e-5, 2e-2
+
+
+def _clouds(b: int, n: int, seed: int = 0) -> torch.Tensor:
+    rng = np.random.default_rng(seed)
+    return torch.from_numpy(np.stack([cloud(k % 3, n, rng) for k in range(b)]))
+
+
+@pytest.mark.parametrize("config", [TINY, NetConfig()], ids=["tiny", "paper"])
+def test_fast_path_equals_reference_path(config):
+    enc = PointNet2Encoder(config).eval()
+    randomise_bn(enc)
+    xyz = _clouds(3 if config is TINY else 2, config.n_points)
+    nbhd = build_neighbourhoods(xyz, config)
+    with torch.no_grad():
+        ref = enc(xyz, nbhd)
+    fast32 = FastEncoder(enc, dtype=torch.float32, rows=64)(xyz, nbhd)
+    fast16 = FastEncoder(enc, dtype=torch.bfloat16)(xyz, nbhd)
+    assert fast32.dtype == torch.float32 and fast16.dtype == torch.float32
+    assert torch.allclose(fast32, ref, atol=FP32_ATOL)
+    assert (fast16 - ref).abs().max() <= BF16_REL * ref.abs().max()
+
+
+def _scene(n: int, seed: int = 0):
+    rng = np.random.default_rng(seed)
+    points = np.stack([cloud(k % 3, TINY.n_points, rng) for k in range(n)])
+    return points, rng.uniform(0, 3, (n, 3)).astype(np.float32), rng.uniform(0.2, 1, n).astype(np.float32)
+
+
+def test_predictor_contract_and_observed_rows():
+    pred = Predictor(ModelBundle.random_init(TINY, seed=1), precision="float32")
+    points, centres, scales = _scene(7)
+    feats = pred.encode(points)
+    assert feats.shape == (7, TINY.feat_dim) and feats.dtype == np.float32
+    rb = pred.binary_prior(feats)
+    assert rb.shape == (7, 7) and ((rb >= 0) & (rb <= 1)).all()
+    rs = pred.scene_prior(feats, centres, scales, rb)
+    assert rs.shape == (7, 7) and rs.dtype == np.float32
+    row = np.zeros(7, dtype=bool)
+    row[4] = True
+    post = pred.posterior(feats, centres, scales, rb, {2: row})
+    assert np.array_equal(post[2], row.astype(np.float32))
+    assert np.allclose(pred.posterior(feats, centres, scales, rb, {}), rs, atol=1e-6)
+
+
+def test_predictor_rejects_bad_input():
+    pred = Predictor(ModelBundle.random_init(TINY), precision="float32")
+    points, centres, scales = _scene(3)
+    with pytest.raises(ValueError, match="points"):
+        pred.encode(points[:, :10])
+    bad = points.copy()
+    bad[0, 0, 0] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        pred.encode(bad)
+    feats = pred.encode(points)
+    rb = pred.binary_prior(feats)
+    with pytest.raises(ValueError, match="out of range"):
+        pred.posterior(feats, centres, scales, rb, {5: np.zeros(3)})
+    with pytest.raises(ValueError, match="centres"):
+        pred.scene_prior(feats, centres[:2], scales, rb)
+
+
+def test_bundle_roundtrip_is_exact_and_safe(tmp_path):
+    bundle = ModelBundle.random_init(TINY, seed=3)
+    randomise_bn(bundle.br)
+    bundle.version, bundle.trained = "v0007", True
+    save_bundle(bundle, tmp_path / "v0007")
+    save_bundle(bundle, tmp_path / "v0007")  # overwriting an existing version is atomic too
+    assert sorted(p.name for p in (tmp_path / "v0007").iterdir()) == ["config.json", "meta.json", "weights.safetensors"]
+    assert [p.name for p in tmp_path.iterdir()] == ["v0007"]  # no temp dirs left behind
+    loaded = load_bundle(tmp_path / "v0007")
+    assert loaded.config == TINY and loaded.version == "v0007" and loaded.trained
+    points, centres, scales = _scene(4)
+    a, b = Predictor(bundle, precision="float32"), Predictor(loaded, precision="float32")
+    fa, fb = a.encode(points), b.encode(points)
+    assert np.array_equal(fa, fb)
+    rb = a.binary_prior(fa)
+    assert np.array_equal(a.scene_prior(fa, centres, scales, rb), b.scene_prior(fb, centres, scales, rb))
+    assert ModelBundle.random_init(TINY).version == "random-init"
+    assert not ModelBundle.random_init(TINY).trained

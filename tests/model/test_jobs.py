@@ -1,0 +1,282 @@
+"""Training jobs through Redis: a real replay stream, a real worker process, the record's life."""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from collections.abc import Iterator
+
+import numpy as np
+import pytest
+from _api_data import bearer, learnable_scene, make_scene, wait_ready
+from _fake_env import FakeEnv
+from fastapi.testclient import TestClient
+
+from services.common.redis_client import open_redis
+from services.common.replay import ReplayRecord, append_replay
+from services.model.config import ModelSettings
+from services.model.jobs.records import JobRecords
+from services.model.jobs.runner import ORPHAN_MESSAGE
+from services.model.main import create_app
+
+TERMINAL = {"SUCCEEDED", "FAILED", "STOPPED"}
+TINY = {"preset": "tiny"}
+
+
+@pytest.fixture
+def scenes() -> dict[str, tuple[dict[str, np.ndarray], np.ndarray]]:
+    return {f"train-{k}": learnable_scene(12, 128, seed=k) for k in range(4)}
+
+
+@pytest.fixture
+def fake_env(scenes) -> Iterator[FakeEnv]:
+    with FakeEnv({sid: arrays for sid, (arrays, _) in scenes.items()}) as env:
+        yield env
+
+
+@pytest.fixture
+def jobs_client(model_settings: ModelSettings, fake_env: FakeEnv) -> Iterator[TestClient]:
+    settings = model_settings.model_copy(update={"env_url": fake_env.url, "require_env": True})
+    with TestClient(create_app(settings)) as client:
+        wait_ready(client)
+        yield client
+
+
+def write_replay(redis_url: str, stream: str, scenes) -> int:
+    """One episode per scene acting on every object, each record the scene's true row."""
+
+    async def run() -> int:
+        redis = open_redis(redis_url)
+        count = 0
+        for scene_id, (arrays, truth) in scenes.items():
+            n = arrays["points"].shape[0]
+            for step, i in enumerate(range(n)):
+                record = ReplayRecord(
+                    scene_id=scene_id,
+                    episode_id=f"ep-{scene_id}",
+                    step=step,
+                    object_id=i,
+                    num_objects=n,
+                    changed=[int(j) for j in np.flatnonzero(truth[i])],
+                )
+                await append_replay(redis, stream, record)
+                count += 1
+        await redis.aclose()
+        return count
+
+    return asyncio.run(run())
+
+
+def wait_status(client: TestClient, token: str, job_id: str, states: set[str], timeout: float = 90.0) -> dict:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        job = client.get(f"/v1/jobs/{job_id}", headers=bearer(token)).json()
+        if job["status"] in states:
+            return job
+        time.sleep(0.1)
+    raise AssertionError(f"job {job_id} never reached {states}: {job}")
+
+
+def test_tiny_job_end_to_end_lowers_the_loss(jobs_client, tokens, redis_url, scenes) -> None:
+    ev, admin = tokens["evaluator"], tokens["admin"]
+    assert write_replay(redis_url, "kitchen-loop1", scenes) == 48
+    spec = {
+        "job_id": "tiny-e2e",
+        "kind": "both",
+        "replay_stream": "kitchen-loop1",
+        "epochs": 6,
+        "seed": 0,
+        "net_config": TINY,
+        "lr": 3e-3,
+    }
+    submitted = jobs_client.post("/v1/jobs", json=spec, headers=bearer(ev))
+    assert submitted.status_code == 202, submitted.text
+    assert submitted.json()["status"] in {"PENDING", "RUNNING"}
+
+    # inference stays responsive while the worker process trains
+    running = wait_status(jobs_client, ev, "tiny-e2e", {"RUNNING"} | TERMINAL)
+    started = time.perf_counter()
+    prior = jobs_client.post("/v1/priors", json={"scene_id": "train-0"}, headers=bearer(tokens["participant"]))
+    assert prior.status_code == 200 and time.perf_counter() - started < 2.0
+    assert running["status"] != "FAILED", running
+
+    job = wait_status(jobs_client, ev, "tiny-e2e", TERMINAL)
+    assert job["status"] == "SUCCEEDED", jobs_client.get("/v1/jobs/tiny-e2e/logs", headers=bearer(ev)).json()
+    br = [h["loss"] for h in job["history"] if h["stage"] == "br"]
+    sr = [h["loss"] for h in job["history"] if h["stage"] == "sr"]
+    assert len(br) == 6 and len(sr) == 6
+    assert br[-1] < 0.8 * br[0], br
+    assert sr[-1] < sr[0], sr
+    assert job["progress"]["stage"] == "sr" and job["progress"]["epoch"] == 6
+    logs = jobs_client.get("/v1/jobs/tiny-e2e/logs", headers=bearer(ev)).json()["logs"]
+    assert "read 48 records, 4 episodes over 4 scenes" in logs and "br epoch 6/6" in logs
+
+    version = job["result_version"]
+    listed = jobs_client.get("/v1/models", headers=bearer(ev)).json()
+    assert version in [m["version"] for m in listed["items"]]
+    assert jobs_client.post(f"/v1/models/{version}/promote", headers=bearer(ev)).status_code == 403
+    promoted = jobs_client.post(f"/v1/models/{version}/promote", headers=bearer(admin))
+    assert promoted.status_code == 200 and promoted.json()["trained"] is True
+    again = jobs_client.post("/v1/priors", json={"scene_id": "train-1"}, headers=bearer(tokens["participant"]))
+    assert again.json()["model_version"] == version and again.json()["trained"] is True
+
+
+def test_setup_failure_ends_failed_with_a_message(jobs_client, tokens) -> None:
+    ev = tokens["evaluator"]
+    spec = {"job_id": "empty", "kind": "br", "replay_stream": "nothing-here", "epochs": 1, "net_config": TINY}
+    assert jobs_client.post("/v1/jobs", json=spec, headers=bearer(ev)).status_code == 202
+    job = wait_status(jobs_client, ev, "empty", TERMINAL)
+    assert job["status"] == "FAILED" and "'nothing-here' is empty" in job["message"]
+    assert job["finished_at"] is not None and job["result_version"] is None
+
+
+def test_client_chosen_id_is_idempotent(jobs_client, tokens, redis_url, scenes) -> None:
+    ev = tokens["evaluator"]
+    spec = {"job_id": "same", "kind": "br", "replay_stream": "s1", "epochs": 1, "net_config": TINY}
+    first = jobs_client.post("/v1/jobs", json=spec, headers=bearer(ev)).json()
+    second = jobs_client.post("/v1/jobs", json=spec, headers=bearer(ev))
+    assert second.status_code == 202 and second.json()["created_at"] == first["created_at"]
+    clash = jobs_client.post("/v1/jobs", json={**spec, "epochs": 2}, headers=bearer(ev))
+    assert clash.status_code == 409 and clash.json()["error"]["code"] == "job_id_taken"
+    listed = jobs_client.get("/v1/jobs", headers=bearer(ev)).json()
+    assert [j["job_id"] for j in listed["items"]] == ["same"]
+    assert jobs_client.post("/v1/jobs", json=spec, headers=bearer(tokens["participant"])).status_code == 403
+
+
+def test_stop_works_from_every_state(jobs_client, tokens, redis_url, scenes) -> None:
+    ev = tokens["evaluator"]
+    write_replay(redis_url, "long", scenes)
+    long_spec = {"kind": "br", "replay_stream": "long", "epochs": 1000, "net_config": TINY}
+    jobs_client.post("/v1/jobs", json={**long_spec, "job_id": "a"}, headers=bearer(ev))
+    wait_status(jobs_client, ev, "a", {"RUNNING"})
+    jobs_client.post("/v1/jobs", json={**long_spec, "job_id": "b"}, headers=bearer(ev))
+    # b waits behind a (one worker at a time): stopping it ends it at once
+    stopped = jobs_client.post("/v1/jobs/b/stop", headers=bearer(ev)).json()
+    assert stopped["status"] == "STOPPED" and stopped["started_at"] is None
+    # a is training: it stops after its current batch, without writing a version
+    wait_status(jobs_client, ev, "a", {"RUNNING"})
+    assert jobs_client.post("/v1/jobs/a/stop", headers=bearer(ev)).json()["stop_requested"] is True
+    a = wait_status(jobs_client, ev, "a", TERMINAL, timeout=30)
+    assert a["status"] == "STOPPED" and a["result_version"] is None
+    # a finished job stays as it ended
+    assert jobs_client.post("/v1/jobs/a/stop", headers=bearer(ev)).json()["status"] == "STOPPED"
+    assert jobs_client.post("/v1/jobs/nope/stop", headers=bearer(ev)).status_code == 404
+
+
+def test_running_job_orphaned_by_a_crash_is_failed_at_startup(model_settings, redis_url, tokens) -> None:
+    from services.common.schemas.models import JobRequest
+
+    async def orphan() -> None:
+        redis = open_redis(redis_url)
+        records = JobRecords(redis)
+        request = JobRequest(job_id="orphan", kind="br", replay_stream="x", net_config=TINY)
+        await records.create("orphan", "judge", request, None)
+        await records.transition("orphan", ["PENDING"], "RUNNING", started_at=repr(time.time()))
+        await redis.aclose()
+
+    asyncio.run(orphan())
+    with TestClient(create_app(model_settings)) as client:
+        job = wait_status(client, tokens["evaluator"], "orphan", TERMINAL, timeout=10)
+    assert job["status"] == "FAILED" and job["message"] == ORPHAN_MESSAGE
+
+
+def test_service_restart_mid_job_never_leaves_it_running(start_service, tokens, redis_url, scenes, fake_env):
+    write_replay(redis_url, "restart", scenes)
+    model = start_service(
+        "model",
+        extra_env={
+            "IFR_ENV_URL": fake_env.url,
+            "IFR_MODEL_INIT_PRESET": "tiny",
+            "IFR_MODEL_JOB_THREADS": "1",
+        },
+    )
+    from services.common.clients.model import ModelClient
+    from services.common.schemas.models import JobRequest
+
+    client = ModelClient(model.url, tokens["evaluator"])
+    client.submit_job(JobRequest(job_id="mid", kind="br", replay_stream="restart", epochs=1000, net_config=TINY))
+    deadline = time.monotonic() + 60
+    while client.job("mid").status != "RUNNING" and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert client.job("mid").status == "RUNNING"
+    model.restart()
+    job = client.job("mid")
+    assert job.status == "FAILED" and "submit it again" in (job.message or "")
+    # and the restarted service still serves
+    scene = make_scene(3)
+    participant = ModelClient(model.url, tokens["participant"])
+    assert participant.prior(scene=scene).num_objects == 3
+
+
+def test_a_crashed_service_leaves_no_job_running(start_service, tokens, redis_url, scenes, fake_env) -> None:
+    """SIGKILL: no shutdown code runs. The worker dies with its service (PDEATHSIG) and the next
+    service fails the job once the dead runner's heartbeat has expired."""
+    import os
+    import signal
+
+    from services.common.clients.model import ModelClient
+    from services.common.schemas.models import JobRequest
+
+    write_replay(redis_url, "crash", scenes)
+    extra = {
+        "IFR_ENV_URL": fake_env.url,
+        "IFR_MODEL_INIT_PRESET": "tiny",
+        "IFR_MODEL_JOB_THREADS": "1",
+        "IFR_MODEL_JOB_HEARTBEAT_TTL_S": "1.5",
+    }
+    model = start_service("model", extra_env=extra)
+    client = ModelClient(model.url, tokens["evaluator"])
+    client.submit_job(JobRequest(job_id="crash", kind="br", replay_stream="crash", epochs=1000, net_config=TINY))
+    deadline = time.monotonic() + 60
+    while client.job("crash").status != "RUNNING" and time.monotonic() < deadline:
+        time.sleep(0.1)
+    os.kill(model.pid, signal.SIGKILL)
+    model.stop()
+    model.start()
+    deadline = time.monotonic() + 15
+    while client.job("crash").status == "RUNNING" and time.monotonic() < deadline:
+        time.sleep(0.2)
+    job = client.job("crash")
+    assert job.status == "FAILED" and job.message == ORPHAN_MESSAGE
+
+
+def test_job_on_replay_the_real_env_service_wrote(start_service, tokens, model_settings) -> None:
+    """The whole loop with the real env service: its episodes append the replay stream, the job's
+    worker reads it and fetches the scenes' 2048-point clouds back from it."""
+    from services.common.clients.env import EnvClient
+
+    env = start_service("env")
+    explorer = EnvClient(env.url, tokens["evaluator"])
+    scene_ids = [s.scene_id for s in explorer.list_scenes(split="train", limit=2).items]
+    for scene_id in scene_ids:
+        episode = explorer.create_episode(scene_id, budget=8, replay_stream="real-loop")
+        for object_id in range(8):
+            explorer.interact(episode.episode_id, object_id)
+    settings = model_settings.model_copy(
+        update={"env_url": env.url, "require_env": True, "init_overrides": {"n_points": 2048}}
+    )
+    ev = tokens["evaluator"]
+    with TestClient(create_app(settings)) as client:
+        wait_ready(client)
+        spec = {
+            "job_id": "real",
+            "kind": "both",
+            "replay_stream": "real-loop",
+            "epochs": 2,
+            "net_config": {"preset": "tiny", "n_points": 2048},
+        }
+        assert client.post("/v1/jobs", json=spec, headers=bearer(ev)).status_code == 202
+        job = wait_status(client, ev, "real", TERMINAL)
+        assert job["status"] == "SUCCEEDED", client.get("/v1/jobs/real/logs", headers=bearer(ev)).json()
+        assert (
+            "read 16 records, 2 episodes over 2 scenes"
+            in client.get("/v1/jobs/real/logs", headers=bearer(ev)).json()["logs"]
+        )
+        # a robot session on an env scene, by id, with the trained version
+        session = client.post(
+            "/v1/sessions",
+            json={"scene_id": scene_ids[0], "model_version": job["result_version"]},
+            headers=bearer(tokens["participant"]),
+        )
+        assert session.status_code == 201, session.text
+        assert session.json()["model_version"] == job["result_version"] and session.json()["trained"] is True

@@ -1,0 +1,89 @@
+import numpy as np
+import torch
+from _model_data import cloud, randomise_bn
+
+from services.model.nets.config import NetConfig
+from services.model.nets.pointnet2 import (
+    PointNet2Encoder,
+    ball_query,
+    build_neighbourhoods,
+    farthest_point_sample,
+    index_points,
+)
+from services.model.nets.reference import ReferenceEncoder
+
+TINY = NetConfig.tiny()
+
+
+def _clouds(b: int, n: int, seed: int = 0) -> torch.Tensor:
+    rng = np.random.default_rng(seed)
+    return torch.from_numpy(np.stack([cloud(k % 3, n, rng) for k in range(b)]))
+
+
+def test_fps_spreads_distinct_points_starting_far_from_centroid():
+    xyz = _clouds(3, 200)
+    idx = farthest_point_sample(xyz, 16)
+    assert idx.shape == (3, 16) and idx.dtype == torch.long
+    for b in range(3):
+        assert len(set(idx[b].tolist())) == 16
+        far = (xyz[b] - xyz[b].mean(0)).square().sum(-1).argmax()
+        assert idx[b, 0] == far
+
+
+def test_ball_query_keeps_neighbours_within_radius_nearest_first():
+    xyz = _clouds(2, 100)
+    centres = index_points(xyz, farthest_point_sample(xyz, 10))
+    idx = ball_query(0.3, 8, xyz, centres)
+    assert idx.shape == (2, 10, 8)
+    grouped = index_points(xyz, idx)  # [2, 10, 8, 3]
+    dist = (grouped - centres[:, :, None]).norm(dim=-1)
+    assert (dist <= 0.3 + 1e-6).all()
+    assert (dist[..., 0] < 1e-3).all()  # the centre is its own nearest neighbour
+    # fewer points than nsample: padded by repeating the nearest
+    small = ball_query(10.0, 8, xyz[:, :5], xyz[:, :2])
+    assert small.shape == (2, 2, 8) and (small[..., 5:] == small[..., :1]).all()
+
+
+def test_encoder_shapes_tiny_and_train_mode_backward():
+    enc = PointNet2Encoder(TINY)
+    xyz = _clouds(4, TINY.n_points)
+    out = enc(xyz)
+    assert out.shape == (4, TINY.feat_dim) and (out >= 0).all()
+    out.sum().backward()
+    assert all(p.grad is not None for p in enc.parameters())
+
+
+def test_encoder_invariant_to_point_order_in_eval():
+    enc = PointNet2Encoder(TINY).eval()
+    randomise_bn(enc)
+    xyz = _clouds(3, TINY.n_points, seed=1)
+    perm = torch.randperm(TINY.n_points, generator=torch.Generator().manual_seed(0))
+    with torch.no_grad():
+        a, b = enc(xyz), enc(xyz[:, perm])
+    assert torch.allclose(a, b, atol=1e-5)
+
+
+def test_precomputed_neighbourhoods_equal_on_the_fly_and_reference_port():
+    enc = PointNet2Encoder(TINY).eval()
+    randomise_bn(enc)
+    xyz = _clouds(5, TINY.n_points, seed=2)
+    nbhd = build_neighbourhoods(xyz, TINY, chunk=2)
+    ref = ReferenceEncoder.from_encoder(enc).eval()
+    with torch.no_grad():
+        a = enc(xyz)
+        b = enc(xyz[1:3], nbhd.select(torch.tensor([1, 2])))
+        c = ref(xyz)
+    assert torch.allclose(a[1:3], b, atol=1e-6)
+    assert torch.allclose(a, c, atol=1e-5)
+
+
+def test_default_config_shapes():
+    cfg = NetConfig()
+    enc = PointNet2Encoder(cfg).eval()
+    xyz = _clouds(2, cfg.n_points)
+    nbhd = build_neighbourhoods(xyz, cfg)
+    assert [c.shape[1] for c in nbhd.centres] == [512, 128, 32, 1]
+    assert all(g.shape[2] == 64 for g in nbhd.groups)
+    assert [sa.first.in_features for sa in enc.sa] == [6, 131, 259, 515]
+    with torch.no_grad():
+        assert enc(xyz, nbhd).shape == (2, 64)

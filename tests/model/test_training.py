@@ -1,0 +1,73 @@
+import numpy as np
+import pytest
+import torch
+from _model_data import trajectory
+
+from services.model.datasets import heldout_split, sr_batch, to_tensors
+from services.model.nets.bundle import ModelBundle
+from services.model.nets.config import NetConfig
+from services.model.training import EpochReport, train_br, train_sr
+
+TINY = NetConfig.tiny()
+
+
+@pytest.fixture(scope="module")
+def trajectories():
+    return [trajectory(f"scene-{k}", n_objects=6 + k % 5, n_points=TINY.n_points, seed=k) for k in range(7)]
+
+
+def test_heldout_split_is_deterministic(trajectories):
+    train, held = heldout_split(trajectories)
+    assert len(held) == 1 and sorted(train + held) == list(range(7))
+    assert heldout_split(list(trajectories)) == (train, held)
+
+
+def test_sr_batch_prefix_targets(trajectories):
+    scene = to_tensors(trajectories[0], TINY)
+    written, supervised, rows_full = sr_batch(scene)
+    m = len(trajectories[0].steps)
+    assert written.shape == supervised.shape == (m, scene.n)
+    assert not written[0].any() and supervised[0].sum() == m  # graph 0: SR-Prior, every row supervised
+    assert written[m - 1].sum() == m - 1 and supervised[m - 1].sum() == 1
+    assert torch.equal(rows_full[scene.rows], scene.obs)
+
+
+def test_train_br_lowers_loss_and_is_deterministic(trajectories):
+    seen: list[EpochReport] = []
+    bundle = ModelBundle.random_init(TINY, seed=0)
+    reports = train_br(bundle, trajectories, epochs=12, seed=1, batch_size=16, lr=3e-3, on_epoch=seen.append)
+    assert [r.epoch for r in reports] == list(range(1, 13)) and seen == reports
+    assert all(r.stage == "br" and r.epochs == 12 for r in reports)
+    assert reports[-1].loss < 0.7 * reports[0].loss
+    assert bundle.trained and not bundle.br.training
+    again = train_br(ModelBundle.random_init(TINY, seed=0), trajectories, epochs=2, seed=1, batch_size=16, lr=3e-3)
+    assert [r.loss for r in again] == [r.loss for r in reports[:2]]
+
+
+def test_train_sr_lowers_loss(trajectories):
+    bundle = ModelBundle.random_init(TINY, seed=0)
+    train_br(bundle, trajectories, epochs=10, seed=1, batch_size=16, lr=3e-3)
+    reports = train_sr(bundle, trajectories, epochs=20, seed=0, lr=3e-3)
+    assert len(reports) == 20 and reports[0].stage == "sr"
+    assert reports[-1].loss < 0.7 * reports[0].loss
+    assert 0.0 <= reports[-1].heldout_precision <= 1.0 and 0.0 <= reports[-1].heldout_recall <= 1.0
+
+
+def test_should_stop_ends_training_early(trajectories):
+    bundle = ModelBundle.random_init(TINY, seed=0)
+    assert train_br(bundle, trajectories, epochs=5, seed=0, should_stop=lambda: True) == []
+    assert not bundle.trained
+    calls = iter(range(1000))
+    stop_after_one_epoch = lambda: next(calls) >= len(trajectories) - 1  # noqa: E731
+    assert len(train_sr(bundle, trajectories, epochs=5, seed=0, should_stop=stop_after_one_epoch)) == 1
+
+
+def test_paper_config_trains_one_step():
+    cfg = NetConfig()
+    traj = trajectory("big", n_objects=3, n_points=cfg.n_points, seed=0)
+    bundle = ModelBundle.random_init(cfg)
+    before = {k: v.clone() for k, v in bundle.br.state_dict().items()}
+    reports = train_br(bundle, [traj], epochs=1, seed=0)
+    assert len(reports) == 1 and np.isfinite(reports[0].loss)
+    after = bundle.br.state_dict()
+    assert any(not torch.equal(before[k], after[k]) for k in before)
