@@ -20,7 +20,7 @@ import statistics
 import sys
 import tempfile
 import time
-from collections.abc import Awaitable, Callable
+from collections.abc import Callable, Coroutine
 from pathlib import Path
 from typing import Any
 
@@ -156,14 +156,10 @@ async def _server_side(env: dict[str, str], token: str, scene_id: str, n: int, r
     from services.env.config import EnvSettings
     from services.env.main import create_app
 
-    app = create_app(
-        EnvSettings(
-            redis_url=env["IFR_REDIS_URL"],
-            auth_secret=env["IFR_AUTH_SECRET"],  # type: ignore[arg-type]
-            data_dir=env["IFR_DATA_DIR"],
-            log_level="WARNING",
-        )
+    settings = EnvSettings.model_validate(
+        {k: env[f"IFR_{k.upper()}"] for k in ("redis_url", "auth_secret", "data_dir")} | {"log_level": "WARNING"}
     )
+    app = create_app(settings)
     async with app.router.lifespan_context(app):
         store = app.state.episodes
         result = {"env_p50_ms": 0.0, "ceiling_p50_ms": 0.0}
@@ -202,7 +198,7 @@ def _pick_scene(data_dir: Path) -> tuple[str, int]:
     return best.scene_id, best.num_objects
 
 
-def _run(args: argparse.Namespace, root: Path, run: Callable[..., Awaitable[Any]]) -> None:
+def _run(args: argparse.Namespace, root: Path, run: Callable[..., Coroutine[Any, Any, None]]) -> None:
     redis = RedisServer(root / "redis", free_port(), secrets.token_urlsafe(16))
     redis.start()
     secret = secrets.token_urlsafe(32)
@@ -266,21 +262,28 @@ async def _measure(
 def _report(
     scene_id: str, n: int, scene: dict, env_load: dict, ceiling_load: dict, server: dict, args: argparse.Namespace
 ) -> None:
+    env_ms, ceiling_ms = server["env_p50_ms"], server["ceiling_p50_ms"]
     rows = {
         "scene": f"{scene_id} ({n} objects), {scene['bytes'] / 1e6:.2f} MB binary",
-        "scene binary GET, warm p50 (ms)  [target < 20]": f"{scene['warm_p50_ms']:.2f}  (cold, first load: "
-        f"{scene['cold_ms']:.1f})",
-        "interaction server-side p50 (ms) [target < 2]": f"{server['env_p50_ms']:.3f}   ceiling: "
-        f"{server['ceiling_p50_ms']:.3f}   ratio env/ceiling: {server['env_p50_ms'] / server['ceiling_p50_ms']:.2f}",
-        f"throughput, 1 worker, {args.connections} conns (req/s) [target >= 1500]": f"env {env_load['rps']:.0f}   ceiling {ceiling_load['rps']:.0f}   ratio env/ceiling: "
-        f"{env_load['rps'] / ceiling_load['rps']:.2f}",
+        "scene binary GET, warm p50 (ms)  [target < 20]": (
+            f"{scene['warm_p50_ms']:.2f}  (cold, first load: {scene['cold_ms']:.1f})"
+        ),
+        "interaction server-side p50 (ms) [target < 2]": (
+            f"env {env_ms:.3f}   ceiling {ceiling_ms:.3f}   ratio env/ceiling {env_ms / ceiling_ms:.2f}"
+        ),
+        f"throughput, 1 worker, {args.connections} conns (req/s) [target >= 1500]": (
+            f"env {env_load['rps']:.0f}   ceiling {ceiling_load['rps']:.0f}   "
+            f"ratio env/ceiling {env_load['rps'] / ceiling_load['rps']:.2f}"
+        ),
         "client-observed p50 under load (ms)": f"env {env_load['p50_ms']:.2f}   ceiling {ceiling_load['p50_ms']:.2f}",
-        "requests / failures": f"env {env_load['n']:.0f}/{env_load['failures']:.0f}   "
-        f"ceiling {ceiling_load['n']:.0f}/{ceiling_load['failures']:.0f}",
+        "requests / non-200": (
+            f"env {env_load['n']:.0f}/{env_load['failures']:.0f}   "
+            f"ceiling {ceiling_load['n']:.0f}/{ceiling_load['failures']:.0f}"
+        ),
     }
-    print(json.dumps({"cpu_count": os.cpu_count(), "loadavg": os.getloadavg()}))
+    print(json.dumps({"cpu_count": os.cpu_count(), "loadavg_1_5_15": os.getloadavg()}))
     for key, value in rows.items():
-        print(f"{key:<62} {value}")
+        print(f"{key:<72} {value}")
 
 
 def main() -> None:

@@ -10,6 +10,8 @@ objects/s; (d) accuracy of the fast path against the float32 reference. Figures,
 from __future__ import annotations
 
 import argparse
+import copy
+import os
 import statistics
 import sys
 import time
@@ -26,7 +28,7 @@ from services.model.nets.config import NetConfig  # noqa: E402
 from services.model.nets.edges import edges_from_config  # noqa: E402
 from services.model.nets.fast import FastEncoder  # noqa: E402
 from services.model.nets.pointnet2 import build_neighbourhoods  # noqa: E402
-from services.model.nets.predictor import Predictor  # noqa: E402
+from services.model.nets.predictor import NeighbourhoodCache, Predictor  # noqa: E402
 from services.model.nets.reference import ReferenceEncoder  # noqa: E402
 from services.model.training import weighted_bce  # noqa: E402
 
@@ -144,23 +146,28 @@ def main() -> None:
     points, centres, scales = scene(args.objects, config.n_points)
     bundle = load_bundle(args.bundle) if args.bundle else calibrated_bundle(config, points)
     n = args.objects
-    print(f"# {n} objects x {config.n_points} points, paper widths, {torch.get_num_threads()} threads, "
-          f"torch {torch.__version__}, bundle {bundle.version}")
+    print(
+        f"# {n} objects x {config.n_points} points, paper widths, {torch.get_num_threads()} threads, "
+        f"torch {torch.__version__}, bundle {bundle.version}, load average {os.getloadavg()[0]:.2f}"
+    )
 
     # (a) scene prior, end to end from point clouds
     ref = ReferenceEncoder.from_encoder(bundle.br.encoder).eval()
     ref_out: list = []
-    t_ref = timed(lambda: ref_out.append(reference_scene_prior(bundle, ref, points, centres, scales)),
-                  args.ref_repeats, warmup=0)
-    pred = Predictor(bundle, threads=args.threads)
+    t_ref = timed(
+        lambda: ref_out.append(reference_scene_prior(bundle, ref, points, centres, scales)), args.ref_repeats, warmup=0
+    )
+    pred = Predictor(bundle, threads=args.threads, neighbourhoods=None)  # cold: sampling every call
+    warm = Predictor(bundle, threads=args.threads, neighbourhoods=NeighbourhoodCache())
     fast_out: list = []
 
-    def fast_prior() -> None:
-        feats = pred.encode(points)
-        rb = pred.binary_prior(feats)
-        fast_out.append((feats, rb, pred.scene_prior(feats, centres, scales, rb)))
+    def fast_prior(p: Predictor) -> None:
+        feats = p.encode(points)
+        rb = p.binary_prior(feats)
+        fast_out.append((feats, rb, p.scene_prior(feats, centres, scales, rb)))
 
-    t_fast = timed(fast_prior, args.repeats)
+    t_fast = timed(lambda: fast_prior(pred), args.repeats)
+    t_warm = timed(lambda: fast_prior(warm), args.repeats)
     xyz = torch.from_numpy(points)
     t_nbhd = timed(lambda: build_neighbourhoods(xyz, config), args.repeats)
     nbhd = build_neighbourhoods(xyz, config)
@@ -174,8 +181,10 @@ def main() -> None:
     print(f"    neighbourhoods (FPS + ball query)  {p50(t_nbhd):.3f}")
     print(f"    encoder MLPs                       {p50(t_enc):.3f}  ({gflop / p50(t_enc):.0f} GFLOP/s eq.)")
     print(f"    pair head + SR net                 {p50(t_heads):.4f}")
-    print(f"  fast, neighbourhoods cached          {p50(t_enc) + p50(t_heads):.3f}"
-          f"   speed-up x{p50(t_ref) / (p50(t_enc) + p50(t_heads)):.1f}")
+    print(
+        f"  fast, neighbourhoods cached {p50(t_warm):8.3f}   speed-up x{p50(t_ref) / p50(t_warm):.1f}"
+        "   (a cloud seen before, e.g. under another model version)"
+    )
 
     # (b) posterior update with cached features and binary prior
     rng = np.random.default_rng(1)
@@ -185,7 +194,7 @@ def main() -> None:
     print(f"  p50 {p50(t_post) * 1e3:.2f} ms   p90 {np.percentile(t_post, 90) * 1e3:.2f} ms")
 
     # (c) BR training throughput
-    ref_ops, fast_ops = bench_training(bundle, points, args.train_batch, args.train_steps)
+    ref_ops, fast_ops = bench_training(copy.deepcopy(bundle), points, args.train_batch, args.train_steps)
     print(f"\n(c) BR-Net training (fwd + bwd + Adam, batch of {args.train_batch} objects, all pairs), objects/s")
     print(f"  reference eager fp32   {ref_ops:7.2f}")
     print(f"  ours (cached groups)   {fast_ops:7.2f}   speed-up x{fast_ops / ref_ops:.1f}")
@@ -194,12 +203,15 @@ def main() -> None:
     r_feats, r_rb, r_rs = ref_out[-1]
     f32 = FastEncoder(bundle.br.encoder, dtype=torch.float32)(xyz, nbhd).numpy()
     print("\n(d) accuracy vs float32 reference (max abs diff)")
-    print(f"  features  fast {pred.precision}: {np.abs(feats - r_feats).max():.2e}"
-          f"  (feature scale max {np.abs(r_feats).max():.2f}, mean {np.abs(r_feats).mean():.3f});"
-          f"  fast float32: {np.abs(f32 - r_feats).max():.2e}")
+    scale = np.abs(r_feats).max()
+    print(
+        f"  features  fast {pred.precision}: max {np.abs(feats - r_feats).max():.2e}"
+        f" ({np.abs(feats - r_feats).max() / scale:.1%} of the largest feature {scale:.2f}),"
+        f" mean {np.abs(feats - r_feats).mean():.2e} (mean |feature| {np.abs(r_feats).mean():.3f})"
+    )
+    print(f"  features  fast float32: max {np.abs(f32 - r_feats).max():.2e}")
     print(f"  R^b probabilities: {np.abs(rb - r_rb).max():.2e}    R^s probabilities: {np.abs(rs - r_rs).max():.2e}")
-    print(f"  graph flips at tau={config.tau}: R^s {int(((rs > config.tau) != (r_rs > config.tau)).sum())}"
-          f" of {n * n}")
+    print(f"  graph flips at tau={config.tau}: R^s {int(((rs > config.tau) != (r_rs > config.tau)).sum())} of {n * n}")
 
 
 if __name__ == "__main__":

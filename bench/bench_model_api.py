@@ -8,7 +8,8 @@ a random-init version of the chosen preset), then measures with the binary encod
   (b) the same scene again (the encoder-feature cache answers);
   (c) a robot-session posterior update (POST an observation): round trip, and server side from the
       service's own latency histogram;
-and the same work on a Predictor in this process (after the service is idle), printed as ratios.
+and the same work on a Predictor in this process, alternating with the HTTP requests so the load of
+a shared machine hits both alike; printed as ratios.
 Figures, not assertions.
 """
 
@@ -29,6 +30,10 @@ import httpx
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+# Before torch loads OpenMP (the service inherits it): with the default policy the idle side's
+# threads spin and take the cores the measuring side needs, which made whichever ran second look
+# several times slower. OMP_WAIT_POLICY=ACTIVE python bench/... shows that.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 from services.common.auth import issue_token  # noqa: E402
 from services.common.clients.model import ModelClient  # noqa: E402
@@ -101,46 +106,56 @@ def start_stack(root: Path, args: argparse.Namespace) -> tuple[RedisServer, int,
     return redis, pid, url, secret
 
 
-def bench_http(client: ModelClient, scenes: list[dict[str, np.ndarray]], repeats: int) -> dict[str, list[float]]:
-    client.prior(scene=scenes[-1])  # warm-up: first-call allocations, oneDNN kernels
-    cold = timed(lambda k: client.prior(scene=scenes[k]), repeats)
-    cached = timed(lambda k: client.prior(scene=scenes[0]), repeats)
-    state = client.create_session(scene=scenes[0])
-    n = scenes[0]["points"].shape[0]
+def local_prior(predictor: Predictor, s: dict[str, np.ndarray]) -> None:
+    feats = predictor.encode(s["points"])
+    predictor.scene_prior(feats, s["centres"], s["scales"], predictor.binary_prior(feats))
+
+
+def bench_priors(client: ModelClient, predictor: Predictor, n: int, n_points: int, repeats: int):
+    """New scenes, alternately over HTTP and in process (the machine's load hits both alike); then
+    one seen scene over HTTP. Every scene is new to whoever measures it: no cache helps."""
+    client.prior(scene=scene(n, n_points, seed=10_000))  # warm-up: first-call allocations
+    local_prior(predictor, scene(n, n_points, seed=10_001))
+    http, local = [], []
+    for k in range(repeats):
+        http += timed(lambda _: client.prior(scene=scene(n, n_points, seed=2 * k)), 1)  # noqa: B023
+        local += timed(lambda _: local_prior(predictor, scene(n, n_points, seed=2 * k + 1)), 1)  # noqa: B023
+    seen = scene(n, n_points, seed=0)
+    cached = timed(lambda _: client.prior(scene=seen), repeats)
+    return {"cold": http, "cached": cached}, {"cold": local}
+
+
+def bench_posteriors(client: ModelClient, predictor: Predictor, n: int, n_points: int, repeats: int):
+    """Session observations over HTTP (server side from the service's histogram) and the same
+    posterior on the Predictor with cached features."""
+    s = scene(n, n_points, seed=0)
+    state = client.create_session(scene=s)
     rng = np.random.default_rng(0)
-    order = [int(i) for i in rng.permutation(n)]
+    order = [int(i) for i in rng.permutation(n)][: min(n, 5 * repeats)]
 
     def observe(k: int) -> None:
-        changed = [int(j) for j in np.flatnonzero(rng.uniform(size=n) > 0.95)]
-        client.observe(state.session_id, order[k], changed)
+        client.observe(state.session_id, order[k], [int(j) for j in np.flatnonzero(rng.uniform(size=n) > 0.95)])
 
-    return {"cold": cold, "cached": cached, "observe": timed(observe, min(n, 5 * repeats))}
-
-
-def bench_local(predictor: Predictor, scenes: list[dict[str, np.ndarray]], repeats: int) -> dict[str, list[float]]:
-    def prior(k: int) -> None:
-        s = scenes[k]
-        feats = predictor.encode(s["points"])
-        predictor.scene_prior(feats, s["centres"], s["scales"], predictor.binary_prior(feats))
-
-    prior(len(scenes) - 1)
-    s = scenes[0]
+    http = timed(observe, len(order))
     feats = predictor.encode(s["points"])
     rb = predictor.binary_prior(feats)
-    n = feats.shape[0]
     observed: dict[int, np.ndarray] = {}
 
     def posterior(k: int) -> None:
-        observed[k % n] = np.asarray(np.random.default_rng(k).uniform(size=n) > 0.95, dtype=np.float32)
+        observed[order[k]] = np.asarray(rng.uniform(size=n) > 0.95, dtype=np.float32)
         predictor.posterior(feats, s["centres"], s["scales"], rb, observed)
 
-    return {"cold": timed(prior, repeats), "posterior": timed(posterior, 5 * repeats)}
+    return http, timed(posterior, len(order))
 
 
 def report(http: dict[str, list[float]], local: dict[str, list[float]], server: dict[str, float], args) -> None:
     ms = 1000.0
     print(
-        f"\nmodel service, {args.objects} objects, preset {args.preset}, {args.threads} torch threads, "
+        f"\nOMP_WAIT_POLICY={os.environ['OMP_WAIT_POLICY']}, "
+        f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cpus"
+    )
+    print(
+        f"model service, {args.objects} objects, preset {args.preset}, {args.threads} torch threads, "
         f"binary encoding, p50 over {args.repeats} (posterior: {len(http['observe'])}) requests"
     )
     print(f"{'':44s}{'HTTP':>12s}{'in-process':>14s}{'ratio':>8s}")
@@ -168,10 +183,13 @@ def main() -> None:
         redis, pid, url, secret = start_stack(root, args)
         try:
             client = ModelClient(url, issue_token(secret, "bench", ["participant"]), timeout=300)
-            version = client.models().serving
-            n_points = client.models().items[0].config["n_points"]
-            scenes = [scene(args.objects, n_points, seed=k) for k in range(args.repeats + 1)]
-            http = bench_http(client, scenes, args.repeats)
+            page = client.models()
+            n_points = int(page.items[0].config["n_points"])
+            predictor = Predictor(ModelStore(root / "models").load(str(page.serving)), threads=args.threads)
+            http, local = bench_priors(client, predictor, args.objects, n_points, args.repeats)
+            http["observe"], local["posterior"] = bench_posteriors(
+                client, predictor, args.objects, n_points, args.repeats
+            )
             metrics = httpx.get(f"{url}/metrics").text
             server = {
                 "observe": server_mean(metrics, "/v1/sessions/{session_id}/observations"),
@@ -179,9 +197,7 @@ def main() -> None:
             }
         finally:
             stop(pid)
-        predictor = Predictor(ModelStore(root / "models").load(str(version)), threads=args.threads)
-        local = bench_local(predictor, scenes, args.repeats)
-        redis.stop()
+            redis.stop()
     report(http, local, server, args)
 
 

@@ -13,6 +13,7 @@ that never change after creation (scene, owner, budget), so it cannot go stale a
 
 from __future__ import annotations
 
+import re
 import time
 import uuid
 from collections import OrderedDict
@@ -26,6 +27,8 @@ from services.common.errors import ApiError
 from services.common.replay import ReplayRecord, stream_key
 
 _PREFIX = "ifr:env:episode:"
+# ids are str(uuid4()); anything else is unknown, and must never reach a key name (``<id>:obs``!)
+_ID = re.compile(r"^[0-9a-f]{8}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{12}$")
 
 # KEYS: meta, obs[, replay stream]. ARGV: object id, changed JSON, ttl[, record head, record tail].
 # The record's step is only known here, so the caller sends the JSON split around it.
@@ -33,14 +36,12 @@ _INTERACT = """
 local meta = redis.call('HMGET', KEYS[1], 'status', 'budget', 'spent')
 if not meta[1] then return {'missing'} end
 if meta[1] ~= 'open' then return {'closed'} end
+redis.call('EXPIRE', KEYS[1], ARGV[3])
+redis.call('EXPIRE', KEYS[2], ARGV[3])
 local budget = tonumber(meta[2])
 local spent = tonumber(meta[3])
-redis.call('EXPIRE', KEYS[1], ARGV[3])
 local prev = redis.call('HGET', KEYS[2], ARGV[1])
-if prev then
-  redis.call('EXPIRE', KEYS[2], ARGV[3])
-  return {'repeat', budget - spent, prev}
-end
+if prev then return {'repeat', budget - spent, prev} end
 if spent >= budget then return {'exhausted', 0} end
 redis.call('HSET', KEYS[2], ARGV[1], spent .. ':' .. ARGV[2])
 redis.call('EXPIRE', KEYS[2], ARGV[3])
@@ -141,6 +142,8 @@ class EpisodeStore:
         cached = self._facts.get(episode_id)
         if cached is not None:
             return cached
+        if not _ID.match(episode_id):
+            return None
         raw = await self.redis.hgetall(_PREFIX + episode_id)
         return self._remember(_facts_from(episode_id, raw)) if raw else None
 
@@ -175,6 +178,8 @@ class EpisodeStore:
 
     async def state(self, episode_id: str) -> EpisodeState | None:
         """Everything about an episode (and a refreshed TTL), or None if it is gone."""
+        if not _ID.match(episode_id):
+            return None
         key = _PREFIX + episode_id
         async with self.redis.pipeline(transaction=True) as pipe:
             pipe.hgetall(key)
@@ -189,6 +194,8 @@ class EpisodeStore:
         return EpisodeState(_facts_from(episode_id, raw), raw[b"status"].decode(), int(raw[b"spent"]), observations)
 
     async def close(self, episode_id: str) -> bool:
+        if not _ID.match(episode_id):
+            return False
         key = _PREFIX + episode_id
         return bool(await self._close(keys=[key, key + ":obs"], args=[self.idle_ttl_s]))
 

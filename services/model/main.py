@@ -17,8 +17,10 @@ from typing import Any
 
 import anyio
 from fastapi import FastAPI
+from pydantic import BaseModel
 
 from services.common.app import ReadyCheck, create_service_app
+from services.common.schemas.models import Observation, PosteriorRequest, PriorRequest, SessionCreate
 from services.model.api import jobs, models, priors, sessions
 from services.model.config import ModelSettings
 from services.model.jobs.records import JobRecords
@@ -78,6 +80,27 @@ async def _follow_promotions(serving: ModelServing, period_s: float = 2.0) -> No
             log.exception("checking the promoted version failed")
 
 
+def register_body_schemas(app: FastAPI, models: list[type[BaseModel]]) -> None:
+    """Put the models that routes read with ``parse_body`` (and what they nest) into the OpenAPI
+    components: ``body_doc`` refers to them there, but FastAPI only registers declared parameters."""
+    build = app.openapi
+
+    def openapi() -> dict[str, Any]:
+        if app.openapi_schema is not None:
+            return app.openapi_schema
+        spec = build()
+        components = spec.setdefault("components", {}).setdefault("schemas", {})
+        for model in models:
+            schema = model.model_json_schema(ref_template="#/components/schemas/{model}")
+            for name, definition in schema.pop("$defs", {}).items():
+                components.setdefault(name, definition)
+            components.setdefault(model.__name__, schema)
+        app.openapi_schema = spec
+        return spec
+
+    app.openapi = openapi  # type: ignore[method-assign]
+
+
 def create_app(settings: ModelSettings | None = None) -> FastAPI:
     settings = settings or ModelSettings()  # type: ignore[call-arg]
 
@@ -111,6 +134,7 @@ def create_app(settings: ModelSettings | None = None) -> FastAPI:
                 with contextlib.suppress(asyncio.CancelledError, Exception):
                     await task
             await runner.shutdown()
+            serving.close()
             await app.state.env_scenes.aclose()
 
     async def model_check(app: FastAPI) -> str | None:
@@ -126,7 +150,7 @@ def create_app(settings: ModelSettings | None = None) -> FastAPI:
     checks: dict[str, ReadyCheck] = {"model": model_check}
     if settings.require_env:
         checks["env"] = env_check
-    return create_service_app(
+    app = create_service_app(
         service="model",
         version=VERSION,
         settings=settings,
@@ -138,3 +162,5 @@ def create_app(settings: ModelSettings | None = None) -> FastAPI:
         lifespan=lifespan,
         ready_info=ready_info,
     )
+    register_body_schemas(app, [PriorRequest, PosteriorRequest, SessionCreate, Observation])
+    return app

@@ -3,15 +3,17 @@ cache. Numpy in, numpy out; no HTTP types beyond ``ApiError``.
 
 Hot swap: a request takes a reference to a ``LoadedModel`` once and uses it to the end, so a
 promotion (which only rebinds ``current`` after the new version is fully loaded) never fails or
-mixes versions in a request in flight. Network calls run in worker threads, off the event loop.
+mixes versions in a request in flight. Network calls run in fixed worker threads, off the event loop.
 """
 
 from __future__ import annotations
 
+import asyncio
 import hashlib
 import threading
 from collections import OrderedDict
 from collections.abc import Awaitable, Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import anyio
@@ -143,7 +145,10 @@ class ModelServing:
         self.current: LoadedModel | None = None
         self._loaded: OrderedDict[str, LoadedModel] = OrderedDict()
         self._load_lock = threading.Lock()
-        self._encode_limiter = anyio.CapacityLimiter(concurrency)
+        # Fixed native threads for torch: the encoder's heavy passes on their own (so a posterior never
+        # queues behind one), graphs on another; each warmed up where it will run.
+        self._encoders = ThreadPoolExecutor(concurrency, thread_name_prefix="ifr-encode")
+        self._graphs = ThreadPoolExecutor(1, thread_name_prefix="ifr-graph")
 
     def load_blocking(self, version: str) -> LoadedModel:
         """The version from memory or from the store (UnknownVersion if the store lacks it)."""
@@ -152,7 +157,8 @@ class ModelServing:
             if model is None:
                 bundle = self.store.load(version)
                 predictor = Predictor(bundle, threads=self.threads)
-                warm_up(predictor)
+                for pool in (self._encoders, self._graphs):
+                    pool.submit(warm_up, predictor).result()
                 model = LoadedModel(version, bool(bundle.trained), bundle.config, predictor)
                 self._loaded[version] = model
             self._loaded.move_to_end(version)
@@ -203,13 +209,13 @@ class ModelServing:
             feats = model.predictor.encode(scene.points)
             return EncodedScene(feats, model.predictor.binary_prior(feats), scene.centres, scene.scales)
 
-        encoded = await anyio.to_thread.run_sync(run, limiter=self._encode_limiter)
+        encoded = await asyncio.get_running_loop().run_in_executor(self._encoders, run)
         self.cache.put(key, encoded)
         return encoded, False
 
     async def scene_prior(self, model: LoadedModel, scene: EncodedScene) -> np.ndarray:
-        return await anyio.to_thread.run_sync(
-            model.predictor.scene_prior, scene.feats, scene.centres, scene.scales, scene.binary_prior
+        return await asyncio.get_running_loop().run_in_executor(
+            self._graphs, model.predictor.scene_prior, scene.feats, scene.centres, scene.scales, scene.binary_prior
         )
 
     async def posterior(self, model: LoadedModel, scene: EncodedScene, observed: dict[int, np.ndarray]) -> np.ndarray:
@@ -218,4 +224,8 @@ class ModelServing:
                 return model.predictor.scene_prior(scene.feats, scene.centres, scene.scales, scene.binary_prior)
             return model.predictor.posterior(scene.feats, scene.centres, scene.scales, scene.binary_prior, observed)
 
-        return await anyio.to_thread.run_sync(run)
+        return await asyncio.get_running_loop().run_in_executor(self._graphs, run)
+
+    def close(self) -> None:
+        self._encoders.shutdown(wait=False, cancel_futures=True)
+        self._graphs.shutdown(wait=False, cancel_futures=True)

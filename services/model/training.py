@@ -6,7 +6,7 @@ Pure functions over in-memory data: the job runner feeds them from Redis, report
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -68,6 +68,8 @@ def _split(trajectories: list[Trajectory], bundle: ModelBundle) -> tuple[list[Sc
         raise ValueError("no trajectories to train on")
     scenes = [to_tensors(t, bundle.config) for t in trajectories]
     train_ids, held_ids = heldout_split(trajectories)
+    if not any(scenes[k].rows.numel() and scenes[k].n >= 2 for k in train_ids):
+        raise ValueError("no observed rows of scenes with two or more objects to train on")
     held = [scenes[k] for k in held_ids] or [scenes[k] for k in train_ids]
     return [scenes[k] for k in train_ids], held
 
@@ -92,6 +94,35 @@ def _br_heldout(bundle: ModelBundle, scenes: list[SceneTensors]) -> tuple[float,
     return _precision_recall(*counts.tolist())
 
 
+def _fit(
+    stage: str,
+    net: torch.nn.Module,
+    opt: torch.optim.Optimizer,
+    epochs: int,
+    batches: Callable[[], Iterable[Callable[[], Tensor]]],
+    heldout: Callable[[], tuple[float, float]],
+    on_epoch: Callable[[EpochReport], None] | None,
+    should_stop: Callable[[], bool] | None,
+) -> list[EpochReport]:
+    """The epoch loop shared by both stages: batches() yields one loss closure per step."""
+    reports: list[EpochReport] = []
+    for epoch in range(1, epochs + 1):
+        net.train()
+        losses: list[float] = []
+        for loss_fn in batches():
+            if should_stop is not None and should_stop():
+                net.eval()
+                return reports
+            loss = loss_fn()
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            losses.append(loss.item())
+        net.eval()
+        reports.append(_report(stage, epoch, epochs, losses, heldout(), on_epoch))
+    return reports
+
+
 def train_br(
     bundle: ModelBundle,
     trajectories: list[Trajectory],
@@ -107,33 +138,23 @@ def train_br(
     """Train BR-Prior-Net on all observed rows (r^b_ij -> e_ij) in place; -> one report per epoch.
 
     Batches hold up to batch_size observed pairs of one scene, whose objects are encoded once.
-    Stops early (after the current batch) when should_stop() is true.
+    Stops early (before the next batch) when should_stop() is true; that epoch is not reported.
     """
     train, held = _split(trajectories, bundle)
     net, cfg = bundle.br, bundle.config
     rng = np.random.default_rng(seed)
-    reports: list[EpochReport] = []
+
+    def batches() -> Iterator[Callable[[], Tensor]]:
+        for scene, trig, resp, target in br_batches(train, batch_size, rng):
+            if trig.shape[0] >= 2 and torch.unique(torch.cat([trig, resp])).numel() >= 2:  # BatchNorm needs 2
+                yield lambda s=scene, i=trig, j=resp, t=target: weighted_bce(
+                    _br_logits(net, s, i, j), t, cfg.pos_weight
+                )
+
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)
         opt = torch.optim.Adam(net.parameters(), lr=lr, weight_decay=weight_decay)
-        for epoch in range(1, epochs + 1):
-            net.train()
-            losses: list[float] = []
-            for scene, trig, resp, target in br_batches(train, batch_size, rng):
-                if should_stop is not None and should_stop():
-                    break
-                if trig.shape[0] < 2 or torch.unique(torch.cat([trig, resp])).numel() < 2:
-                    continue  # BatchNorm in train mode needs two samples
-                loss = weighted_bce(_br_logits(net, scene, trig, resp), target, cfg.pos_weight)
-                opt.zero_grad(set_to_none=True)
-                loss.backward()
-                opt.step()
-                losses.append(loss.item())
-            else:
-                reports.append(_report("br", epoch, epochs, losses, _br_heldout(bundle, held), on_epoch))
-                continue
-            break  # should_stop fired
-    net.eval()
+        reports = _fit("br", net, opt, epochs, batches, lambda: _br_heldout(bundle, held), on_epoch, should_stop)
     bundle.trained = bundle.trained or bool(reports)
     return reports
 
@@ -213,26 +234,15 @@ def train_sr(
     train, held = _sr_scenes(bundle, train_t), _sr_scenes(bundle, held_t)
     net, cfg = bundle.sr, bundle.config
     rng = np.random.default_rng(seed)
-    reports: list[EpochReport] = []
+
+    def batches() -> Iterator[Callable[[], Tensor]]:
+        for k in rng.permutation(len(train)):
+            sc = train[int(k)]
+            yield lambda sc=sc: weighted_bce(_sr_logits(bundle, sc), sc.target, cfg.pos_weight, sc.supervised)
+
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)
         opt = torch.optim.Adam(net.parameters(), lr=lr, weight_decay=weight_decay)
-        for epoch in range(1, epochs + 1):
-            net.train()
-            losses: list[float] = []
-            for k in rng.permutation(len(train)):
-                if should_stop is not None and should_stop():
-                    break
-                sc = train[int(k)]
-                loss = weighted_bce(_sr_logits(bundle, sc), sc.target, cfg.pos_weight, sc.supervised)
-                opt.zero_grad(set_to_none=True)
-                loss.backward()
-                opt.step()
-                losses.append(loss.item())
-            else:
-                reports.append(_report("sr", epoch, epochs, losses, _sr_heldout(bundle, held), on_epoch))
-                continue
-            break
-    net.eval()
+        reports = _fit("sr", net, opt, epochs, batches, lambda: _sr_heldout(bundle, held), on_epoch, should_stop)
     bundle.trained = bundle.trained or bool(reports)
     return reports

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 from fastapi.testclient import TestClient
-from services.env.benchmark.store import BenchmarkStore
 
+from services.env.benchmark.store import BenchmarkStore
 from services.env.config import EnvSettings
 from services.env.main import create_app
 

@@ -5,19 +5,20 @@ from __future__ import annotations
 
 import asyncio
 
+import httpx
 import pytest
 import redis as redis_sync
 from fastapi.testclient import TestClient
-from services.env.benchmark.store import BenchmarkStore
 
 from services.common.budget import interaction_budget
 from services.common.redis_client import open_redis
 from services.common.replay import read_replay
 from services.common.schemas.episodes import Episode, EpisodeHistory, InteractionResult
 from services.env.benchmark import dynamics
+from services.env.benchmark.store import BenchmarkStore
 
 
-def _code(response) -> str:  # noqa: ANN001 - an httpx response
+def _code(response: httpx.Response) -> str:
     return response.json()["error"]["code"]
 
 
@@ -27,7 +28,7 @@ def _create(api: TestClient, headers: dict, scene_id: str, **budget: object) -> 
     return Episode.model_validate(response.json())
 
 
-def _act(api: TestClient, headers: dict, episode_id: str, object_id: int):  # noqa: ANN202
+def _act(api: TestClient, headers: dict, episode_id: str, object_id: int) -> httpx.Response:
     return api.post(f"/v1/episodes/{episode_id}/interactions", json={"object_id": object_id}, headers=headers)
 
 
@@ -111,6 +112,9 @@ def test_unknown_object_and_unknown_episode(api: TestClient, auth: dict, store: 
     assert missing.status_code == 404
     assert _code(missing) == "episode_not_found"
     assert api.get("/v1/episodes/nope", headers=auth["participant"]).status_code == 404
+    # an id naming another key of the episode must not reach Redis as a key name
+    assert api.get(f"/v1/episodes/{episode.episode_id}:obs", headers=auth["participant"]).status_code == 404
+    assert _act(api, auth["participant"], f"{episode.episode_id}:obs", 0).status_code == 404
     assert api.delete("/v1/episodes/nope", headers=auth["participant"]).status_code == 404
     assert _act(api, {}, episode.episode_id, 0).status_code == 401
 

@@ -49,7 +49,7 @@ def test_fifty_concurrent_interactions_grant_exactly_the_budget(
     start_service,
     auth: dict,
     scene_id: str,
-    redis_url: str,  # noqa: ANN001 - the lead's factory fixture
+    redis_url: str,
 ) -> None:
     replicas = [start_service("env"), start_service("env")]
     urls = [r.url for r in replicas]

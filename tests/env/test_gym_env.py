@@ -6,17 +6,17 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
-from services.env.benchmark.store import BenchmarkStore
 
 from services.common.clients.env import EnvClient
 from services.common.errors import ApiError
 from services.env.benchmark import dynamics
+from services.env.benchmark.store import BenchmarkStore
 from services.env.gym_env import BeliefInput, InteractiveRelationEnv, exploration_reward
 
 MAX_OBJECTS = 96
 
 
-def _local(store: BenchmarkStore, scene_ids: list[str], **kwargs) -> InteractiveRelationEnv:  # noqa: ANN003
+def _local(store: BenchmarkStore, scene_ids: list[str], **kwargs) -> InteractiveRelationEnv:
     return InteractiveRelationEnv.in_process(store, scene_ids=scene_ids, max_objects=MAX_OBJECTS, **kwargs)
 
 
@@ -53,7 +53,7 @@ def test_remote_flavour_passes_check_env_and_matches_in_process(
     start_service,
     tokens: dict,
     store: BenchmarkStore,
-    small_scene_ids: list[str],  # noqa: ANN001
+    small_scene_ids: list[str],
 ) -> None:
     service = start_service("env")
     with EnvClient(service.url, tokens["participant"]) as client:

@@ -25,7 +25,7 @@ async def _continue(
         await client.aclose()
 
 
-def test_an_episode_survives_a_restart_of_the_service(start_service, tokens: dict, scene_id: str) -> None:  # noqa: ANN001
+def test_an_episode_survives_a_restart_of_the_service(start_service, tokens: dict, scene_id: str) -> None:
     service = start_service("env")
     with EnvClient(service.url, tokens["participant"]) as client:
         episode = client.create_episode(scene_id, budget=3)
@@ -45,3 +45,19 @@ def test_an_episode_survives_a_restart_of_the_service(start_service, tokens: dic
     assert (second.step, second.budget_left, second.repeated) == (1, 1, False)
     assert [i.object_id for i in history.interactions] == [0, 1]
     assert history.owner == "alice" and history.status == "open"
+
+
+def test_an_episode_survives_a_restart_of_redis(api, auth: dict, scene_id: str, redis_server) -> None:
+    headers = auth["participant"]
+    episode_id = api.post("/v1/episodes", json={"scene_id": scene_id, "budget": 3}, headers=headers).json()[
+        "episode_id"
+    ]
+    act = f"/v1/episodes/{episode_id}/interactions"
+    assert api.post(act, json={"object_id": 0}, headers=headers).status_code == 200
+
+    redis_server.stop()  # SIGTERM: redis-server finishes its AOF; its script cache is gone after the start
+    redis_server.start()
+
+    resumed = api.post(act, json={"object_id": 1}, headers=headers)
+    assert resumed.status_code == 200, resumed.text
+    assert (resumed.json()["step"], resumed.json()["budget_left"]) == (1, 1)

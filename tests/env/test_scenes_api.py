@@ -5,18 +5,20 @@ from __future__ import annotations
 
 import json
 
+import httpx
 import numpy as np
 from fastapi.testclient import TestClient
-from services.env.benchmark.store import BenchmarkStore
 
+from services.common.auth import issue_token
 from services.common.codec import BINARY_MEDIA_TYPE, unpack
 from services.common.schemas.scenes import GroundTruth, SceneView
+from services.env.benchmark.store import BenchmarkStore
 
 VIEW_KEYS = {"scene_id", "room_type", "split", "num_objects", "object_ids", "points", "centres", "scales"}
 GROUND_TRUTH_WORDS = ("category", "variant", "initial_state", "relation", "responder", "trigger", "isToggled")
 
 
-def _error_code(response) -> str:  # noqa: ANN001 - an httpx response
+def _error_code(response: httpx.Response) -> str:
     return response.json()["error"]["code"]
 
 
@@ -25,6 +27,13 @@ def test_listing_needs_a_token(api: TestClient) -> None:
     assert response.status_code == 401
     assert _error_code(response) == "missing_token"
     assert response.headers["x-request-id"]
+
+
+def test_a_token_signed_with_another_secret_is_401(api: TestClient) -> None:
+    forged = issue_token("not-the-service-secret-at-all", "mallory", ["admin"])
+    response = api.get("/v1/scenes", headers={"authorization": f"Bearer {forged}"})
+    assert response.status_code == 401
+    assert _error_code(response) == "invalid_token"
 
 
 def test_listing_filters_by_split_and_room_type(api: TestClient, auth: dict, store: BenchmarkStore) -> None:
@@ -129,3 +138,9 @@ def test_openapi_documents_the_binary_encoding(api: TestClient) -> None:
     assert {"application/json", BINARY_MEDIA_TYPE} <= set(content)
     points = schema["components"]["schemas"]["SceneView"]["properties"]["points"]
     assert "FP32 [N, 2048, 3]" in points["description"]
+
+
+def test_ready_reports_redis_and_the_benchmark_store(api: TestClient) -> None:
+    ready = api.get("/readyz")
+    assert ready.status_code == 200
+    assert ready.json()["checks"] == {"redis": "ok", "benchmark": "ok"}

@@ -92,3 +92,22 @@ def test_bundle_roundtrip_is_exact_and_safe(tmp_path):
     assert np.array_equal(a.scene_prior(fa, centres, scales, rb), b.scene_prior(fb, centres, scales, rb))
     assert ModelBundle.random_init(TINY).version == "random-init"
     assert not ModelBundle.random_init(TINY).trained
+
+
+def test_neighbourhood_cache_is_shared_and_exact():
+    from services.model.nets.predictor import NeighbourhoodCache
+
+    cache = NeighbourhoodCache(max_objects=5)
+    bundle = ModelBundle.random_init(TINY)
+    cached = Predictor(bundle, precision="float32", neighbourhoods=cache)
+    plain = Predictor(bundle, precision="float32", neighbourhoods=None)
+    points, _, _ = _scene(4)
+    first = cached.encode(points)
+    assert (cache.hits, cache.misses) == (0, 4)
+    other_version = Predictor(ModelBundle.random_init(TINY, seed=9), precision="float32", neighbourhoods=cache)
+    other_version.encode(points[::-1].copy())  # same clouds, another order, another model
+    assert (cache.hits, cache.misses) == (4, 4)
+    assert np.array_equal(cached.encode(points), first)
+    assert np.allclose(plain.encode(points), first, atol=1e-6)
+    cached.encode(_scene(3, seed=5)[0])
+    assert len(cache._lru) == 5  # least recently used evicted

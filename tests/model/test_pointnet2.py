@@ -30,16 +30,20 @@ def test_fps_spreads_distinct_points_starting_far_from_centroid():
         assert idx[b, 0] == far
 
 
-def test_ball_query_keeps_neighbours_within_radius_nearest_first():
+def test_ball_query_takes_points_within_radius_independent_of_order():
     xyz = _clouds(2, 100)
     centres = index_points(xyz, farthest_point_sample(xyz, 10))
     idx = ball_query(0.3, 8, xyz, centres)
-    assert idx.shape == (2, 10, 8)
-    grouped = index_points(xyz, idx)  # [2, 10, 8, 3]
-    dist = (grouped - centres[:, :, None]).norm(dim=-1)
+    assert idx.shape == (2, 10, 8) and idx.dtype == torch.long
+    dist = (index_points(xyz, idx) - centres[:, :, None]).norm(dim=-1)
     assert (dist <= 0.3 + 1e-6).all()
-    assert (dist[..., 0] < 1e-3).all()  # the centre is its own nearest neighbour
-    # fewer points than nsample: padded by repeating the nearest
+    inside = ((xyz[:, None] - centres[:, :, None]).norm(dim=-1) <= 0.3).sum(-1)  # [2, 10]
+    distinct = torch.tensor([[len(set(row.tolist())) for row in b] for b in idx])
+    assert torch.equal(distinct, inside.clamp(max=8))  # all of a small ball, 8 distinct of a big one
+    perm = torch.randperm(100, generator=torch.Generator().manual_seed(1))
+    again = perm[ball_query(0.3, 8, xyz[:, perm], centres)]
+    assert torch.equal(again.sort(-1).values, idx.sort(-1).values)
+    # a ball with fewer points than nsample repeats its first point
     small = ball_query(10.0, 8, xyz[:, :5], xyz[:, :2])
     assert small.shape == (2, 2, 8) and (small[..., 5:] == small[..., :1]).all()
 

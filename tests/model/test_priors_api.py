@@ -125,3 +125,25 @@ def test_refusing_random_init_says_how_to_train(model_settings, tokens) -> None:
             "/v1/priors", json={"scene": as_json(make_scene(2))}, headers=bearer(tokens["participant"])
         )
         assert answer.status_code == 503 and answer.json()["error"]["code"] == "model_not_loaded"
+
+
+def test_openapi_documents_both_encodings(client) -> None:
+    spec = client.get("/openapi.json").json()
+    prior = spec["paths"]["/v1/priors"]["post"]
+    assert set(prior["requestBody"]["content"]) == {"application/json", BINARY_MEDIA_TYPE}
+    assert BINARY_MEDIA_TYPE in prior["responses"]["200"]["content"]
+    assert "PriorRequest" in spec["components"]["schemas"] and "SessionState" in spec["components"]["schemas"]
+    refs: list[str] = []
+
+    def walk(node: object) -> None:
+        if isinstance(node, dict):
+            if isinstance(node.get("$ref"), str):
+                refs.append(node["$ref"].rsplit("/", 1)[-1])
+            for value in node.values():
+                walk(value)
+        elif isinstance(node, list):
+            for value in node:
+                walk(value)
+
+    walk(spec)
+    assert refs and set(refs) <= set(spec["components"]["schemas"])

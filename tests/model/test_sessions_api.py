@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 import time
 from pathlib import Path
 
@@ -10,7 +11,7 @@ from _api_data import bearer, learnable_scene, make_scene
 from fastapi.testclient import TestClient
 
 from services.common.adaptation import decide
-from services.common.clients.model import ModelClient
+from services.common.clients.model import AsyncModelClient, ModelClient
 from services.common.codec import BINARY_MEDIA_TYPE, pack, unpack
 from services.model.nets.bundle import ModelBundle
 from services.model.nets.config import NetConfig
@@ -129,3 +130,13 @@ def test_sessions_survive_a_restart_and_keep_their_version(start_service, servic
     after = robot.observe(state.session_id, resumed.next_object or 0, [])
     assert after.model_version == first_version and after.steps == 2 and after.budget_left == 2
     assert robot.prior(scene=scene).model_version == "v-next"
+
+    async def resume_async() -> None:  # the asyncio client speaks the same models
+        client = AsyncModelClient(model.url, tokens["participant"])
+        again = await client.session(state.session_id)
+        assert again.steps == 2 and again.model_version == first_version
+        posterior = await client.posterior(scene=scene, observed={0: [1]})
+        assert posterior.model_version == "v-next" and posterior.posterior.shape == (6, 6)
+        await client.aclose()
+
+    asyncio.run(resume_async())

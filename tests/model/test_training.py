@@ -11,6 +11,15 @@ from services.model.training import EpochReport, train_br, train_sr
 TINY = NetConfig.tiny()
 
 
+@pytest.fixture(autouse=True, scope="module")
+def one_thread():
+    """Tiny models are all per-op overhead: one intra-op thread avoids barrier waits on a busy machine."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
 @pytest.fixture(scope="module")
 def trajectories():
     return [trajectory(f"scene-{k}", n_objects=6 + k % 5, n_points=TINY.n_points, seed=k) for k in range(7)]
@@ -71,3 +80,11 @@ def test_paper_config_trains_one_step():
     assert len(reports) == 1 and np.isfinite(reports[0].loss)
     after = bundle.br.state_dict()
     assert any(not torch.equal(before[k], after[k]) for k in before)
+
+
+def test_training_without_observations_is_an_error(trajectories):
+    empty = [trajectory(f"e{k}", 4, TINY.n_points, k) for k in range(2)]
+    for t in empty:
+        t.steps = []
+    with pytest.raises(ValueError, match="no observed rows"):
+        train_br(ModelBundle.random_init(TINY), empty, epochs=1, seed=0)

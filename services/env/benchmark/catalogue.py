@@ -23,3 +23,18 @@ def shipped_counts() -> dict[str, int]:
 def write_shipped(counts: dict[str, int]) -> None:
     _PATH.write_text(json.dumps(dict(sorted(counts.items())), indent=0) + "\n")
     shipped_counts.cache_clear()
+
+
+def compute_counts(seed: int = 0) -> dict[str, int]:
+    """Object counts of every scene of the benchmark from its layout (about 30 ms a scene)."""
+    from services.env.benchmark.compose import compose
+    from services.env.benchmark.scene import scene_id_for
+    from services.env.benchmark.store import benchmark_definition
+
+    return {
+        scene_id_for(rt, sp, i, seed): len(compose(rt, sp, i, seed)[0].items) for rt, sp, i in benchmark_definition()
+    }
+
+
+if __name__ == "__main__":  # python -m services.env.benchmark.catalogue: refresh after changing layouts
+    write_shipped(compute_counts())

@@ -11,39 +11,72 @@ import numpy as np
 
 from services.env.benchmark import controls
 from services.env.benchmark.categories import by_name
-from services.env.benchmark.grammar import responder_categories, trigger_categories
+from services.env.benchmark.grammar import GRAMMAR, responder_categories, trigger_categories
 from services.env.benchmark.layout import Item, Layout, keep_out
 from services.env.benchmark.placement import Room
 from services.env.benchmark.pointcloud import stable_seed
-from services.env.benchmark.rooms import OOD_BOOST, OOD_CATEGORIES, OOD_ONLY_POOL, OOD_SCALE, ROOMS, Pool
+from services.env.benchmark.rooms import (
+    OOD_BOOST,
+    OOD_CATEGORIES,
+    OOD_ONLY_POOL,
+    OOD_RELATED_BOOST,
+    OOD_SCALE,
+    ROOMS,
+    Pool,
+)
 
 # wall items that hang by a piece of furniture: category -> furniture it goes with
-ANCHORS = {"RangeHood": ("Stove",), "WallCabinet": ("CounterTop",), "Mirror": ("Vanity", "Dresser"),
-           "Television": ("TVStand", "Dresser"), "ShowerHead": ("Bathtub",), "ToiletPaperHanger": ("Toilet",),
-           "HandTowelHolder": ("Vanity",), "TowelHolder": ("Bathtub",), "ShowerCurtain": ("Bathtub",),
-           "Painting": ("Sofa", "Bed")}
+ANCHORS = {
+    "RangeHood": ("Stove",),
+    "WallCabinet": ("CounterTop",),
+    "Mirror": ("Vanity", "Dresser"),
+    "Television": ("TVStand", "Dresser"),
+    "ShowerHead": ("Bathtub",),
+    "ToiletPaperHanger": ("Toilet",),
+    "HandTowelHolder": ("Vanity",),
+    "TowelHolder": ("Bathtub",),
+    "ShowerCurtain": ("Bathtub",),
+    "Painting": ("Sofa", "Bed"),
+}
 ABOVE = ("RangeHood", "Mirror", "Television", "WallCabinet", "Painting", "ShowerHead", "ShowerCurtain")
-CLUSTERS = {**dict.fromkeys(("Bread", "Potato", "Egg", "Tomato", "Apple", "Knife", "ButterKnife", "CuttingBoard"),
-                            "food"),
-            **dict.fromkeys(("Pen", "Pencil", "Book", "Newspaper", "Notebook"), "paper"),
-            **dict.fromkeys(("Mug", "CoffeeMachine"), "coffee"), "ToiletPaper": "toilet",
-            **dict.fromkeys(("Towel", "HandTowel", "SprayBottle", "Cloth"), "wash")}
-CLUSTER_P = 0.65
+FOLLOWERS = ("Microwave", "Toaster")  # appliances placed by the food already on the counter
+_FOOD = ("Microwave", "Toaster", "Bread", "Potato", "Egg", "Tomato", "Apple", "Knife", "ButterKnife", "CuttingBoard")
+CLUSTERS = {
+    **dict.fromkeys(_FOOD, "food"),
+    **dict.fromkeys(("Pen", "Pencil", "Book", "Newspaper", "Notebook"), "paper"),
+    **dict.fromkeys(("Mug", "CoffeeMachine"), "coffee"),
+    "ToiletPaper": "ToiletPaperHanger",
+    "Towel": "TowelHolder",
+    "HandTowel": "HandTowelHolder",
+    **dict.fromkeys(("SprayBottle", "Cloth"), "wash"),
+}
+CLUSTER_P = 0.8
 RELATED = trigger_categories() | responder_categories()
+MANY = {c for row in GRAMMAR if row.kind == "many_to_many" for c in (row.trigger, row.responder)} - {
+    "Floor",
+    "Fridge",
+}
+COVERS = ("Rug", "BathMat", "DogBed")
 WINDOW_COVERS = ("Blinds", "Curtains")
 SINK_SUPPORTS = {"kitchen": ("CounterTop", "KitchenIsland"), "bathroom": ("Vanity",)}
 
 
-def draw_counts(pool: tuple[Pool, ...], rng: np.random.Generator, allowed: frozenset[str] | None,
-                boost: tuple[float, int] = (0.0, 0)) -> list[str]:
+def draw_counts(
+    pool: tuple[Pool, ...],
+    rng: np.random.Generator,
+    allowed: frozenset[str] | None,
+    boost: tuple[float, int] = (0.0, 0),
+    related_boost: tuple[float, int] = (0.0, 0),
+) -> list[str]:
     names: list[str] = []
     for entry in pool:
         if allowed is not None and entry.category not in allowed:
             continue
         # boost only background: a room has one toilet, bed or stove, and relations stay as sparse
         plain = entry.category not in RELATED and not (entry.hi == 1 and entry.p >= 0.9)
-        if rng.random() < entry.p + (boost[0] if plain else 0.0):
-            names += [entry.category] * int(rng.integers(entry.lo, entry.hi + 1 + (boost[1] if plain else 0)))
+        more = boost if plain else related_boost if entry.category in MANY else (0.0, 0)
+        if rng.random() < entry.p + more[0]:
+            names += [entry.category] * int(rng.integers(entry.lo, entry.hi + 1 + more[1]))
     return names
 
 
@@ -52,14 +85,22 @@ def compose(room_type: str, split: str, index: int, seed: int) -> tuple[Layout, 
     rng = np.random.default_rng(stable_seed("scene", room_type, split, index, seed))
     spec = ROOMS[room_type]  # type: ignore[index]
     ood = split == "ood"
-    names = draw_counts(spec.pool, rng, OOD_CATEGORIES, OOD_BOOST) if ood else draw_counts(spec.pool, rng, None)
+    names = (
+        draw_counts(spec.pool, rng, OOD_CATEGORIES, OOD_BOOST, OOD_RELATED_BOOST)
+        if ood
+        else draw_counts(spec.pool, rng, None)
+    )
     if ood:
         names += draw_counts(OOD_ONLY_POOL, rng, None)
     lay = Layout(rng, Room(1.0, 1.0, 1.0), ood)
     door = _shell(lay, room_type, ood)
     cats = by_name()
-    floor = sorted((n for n in names if cats[n].mount == "floor"), key=lambda n: -_area(n))
+    # big furniture first; floor covers last so they never crowd out furniture
+    floor = sorted((n for n in names if cats[n].mount == "floor"), key=lambda n: (n in COVERS, -_area(n)))
     for name in floor:
+        if name in COVERS:  # rugs and mats lie under furniture: they take no floor space
+            lay.place_cover(name)
+            continue
         centre = True if ood and rng.random() < 0.3 else None  # OOD style: furniture off the walls
         i = lay.place_floor(name, centre_mode=centre)
         if i is not None and name == "Stove":
@@ -72,7 +113,8 @@ def compose(room_type: str, split: str, index: int, seed: int) -> tuple[Layout, 
     for _ in range(names.count("Sink")):
         controls.add_sink(lay, SINK_SUPPORTS.get(room_type, ("CounterTop", "Vanity")))
     anchors: dict[str, np.ndarray] = {}
-    for name in (n for n in names if cats[n].mount == "surface"):
+    surface = [n for n in names if cats[n].mount == "surface"]
+    for name in sorted(surface, key=lambda n: n in FOLLOWERS):  # anchors first, then what joins them
         _place_clustered(lay, name, anchors)
     controls.add_switches(lay, door, spec)
     controls.add_remotes_and_mice(lay, spec.mouse_p)
@@ -84,8 +126,8 @@ def _place_clustered(lay: Layout, name: str, anchors: dict[str, np.ndarray]) -> 
     """Things used together lie together (food by the knives, pens by the books), often not always."""
     group = CLUSTERS.get(name)
     near = anchors.get(group) if group and lay.rng.random() < CLUSTER_P else None
-    if group == "toilet" and near is None:
-        near = next((it.centre for it in lay.items if it.category == "Toilet"), None)
+    if group in by_name() and near is None and lay.rng.random() < CLUSTER_P:  # by its holder on the wall
+        near = next((it.centre for it in lay.items if it.category == group), None)
     i = lay.place_on(name, by_name()[name].on, near=near)
     if i is not None and group and group not in anchors:
         anchors[group] = lay.items[i].centre
@@ -137,5 +179,6 @@ def _cover_windows(lay: Layout, covers: list[str]) -> None:
     windows = [it for it in lay.items if it.category == "Window"]
     for window, name in zip(windows, covers, strict=False):
         n0 = float(window.geom.extents[1]) + 0.01
-        lay.place_wall(name, wall=window.wall, t=lay.wall_t(window), z=float(window.centre[2]) + 0.05, n0=n0,
-                       check=False)
+        lay.place_wall(
+            name, wall=window.wall, t=lay.wall_t(window), z=float(window.centre[2]) + 0.05, n0=n0, check=False
+        )

@@ -15,7 +15,17 @@ from services.env.benchmark.pointcloud import stable_seed
 from services.env.benchmark.rooms import RoomSpec
 
 KNOB_STOVE_SHARE = 0.4  # the other stove models are glass hobs with no separate knobs or burners
-REMOTE_SUPPORTS = ("CoffeeTable", "SideTable", "Nightstand", "TVStand", "Sofa", "ArmChair", "Bed", "Desk", "Dresser")
+REMOTE_SUPPORTS = (
+    "CoffeeTable",
+    "SideTable",
+    "Nightstand",
+    "TVStand",
+    "Sofa",
+    "ArmChair",
+    "Bed",
+    "Desk",
+    "Dresser",
+)
 
 
 def stove_model(variant: str) -> tuple[int, tuple[int, ...]]:
@@ -99,15 +109,20 @@ def add_switches(lay: Layout, door: Item, spec: RoomSpec) -> None:
     in_panel = lamps + [i for i in others if i not in by_target]
     panel, overflow = in_panel[: spec.panel_max], in_panel[spec.panel_max :]
     order = lay.rng.permutation(len(panel))  # which rocker drives which light is not visible
-    side = 1 if lay.rng.random() < 0.5 else -1
+    first = 1 if lay.rng.random() < 0.5 else -1
     door_w = float(door.geom.extents[0])
-    start = lay.wall_t(door) + side * (door_w / 2 + float(lay.rng.uniform(0.12, 0.3)))
+    gap = float(lay.rng.uniform(0.12, 0.3))
     z = float(lay.rng.uniform(1.05, 1.25))
     variant = lay.pick_variant("LightSwitch")
     for slot, k in enumerate(order):
-        sw = lay.place_wall("LightSwitch", wall=door.wall, t=start + side * slot * 0.1, z=z, variant=variant)
-        if sw is not None:
-            lay.bindings.append((sw, panel[int(k)]))
+        for side in (first, -first):  # beside the door frame, on the other side if this one is taken
+            t = lay.wall_t(door) + side * (door_w / 2 + gap + slot * 0.1)
+            sw = lay.place_wall("LightSwitch", wall=door.wall, t=t, z=z, variant=variant, fallback=False, spread=0.3)
+            if sw is not None:
+                lay.bindings.append((sw, panel[int(k)]))
+                break
+        else:
+            overflow.append(panel[int(k)])
     for target in overflow + by_target:
         wall, t = nearest_wall(lay, lay.items[target])
         offset = float(lay.rng.uniform(0.4, 1.2)) * (1 if lay.rng.random() < 0.5 else -1)
@@ -142,6 +157,8 @@ def add_wall_controls(lay: Layout, door: Item) -> None:
                 lay.bindings.append((thermo, i))
         elif it.category == "ShowerHead":
             t = lay.wall_t(it) + float(lay.rng.uniform(-0.3, 0.3))
-            handle = lay.place_wall("ShowerHandle", wall=it.wall, t=t, z=float(it.centre[2]) - float(lay.rng.uniform(0.7, 0.9)))
+            handle = lay.place_wall(
+                "ShowerHandle", wall=it.wall, t=t, z=float(it.centre[2]) - float(lay.rng.uniform(0.7, 0.9))
+            )
             if handle is not None:
                 lay.bindings.append((handle, i))

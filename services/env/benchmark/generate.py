@@ -27,8 +27,10 @@ def turn_points(points: np.ndarray, quarter_turns: int) -> np.ndarray:
 
 def initial_state(category: str, rng: np.random.Generator) -> dict[str, bool]:
     """States a flip acts on start at random; states a set-effect acts on start where it changes them."""
-    return {name: bool(rng.random() < 0.5) if needed is None else bool(needed)
-            for name, needed in by_name()[category].states}
+    return {
+        name: bool(rng.random() < 0.5) if needed is None else bool(needed)
+        for name, needed in by_name()[category].states
+    }
 
 
 PointsFn = Callable[[str], np.ndarray]
@@ -51,8 +53,12 @@ def generate_scene(room_type: str, split: str, index: int, seed: int, points: Po
     relations = tuple(Relation(t, r, name) for t, r, name in instantiate(cats, bindings))
     ordered = [items[int(old)] for old in order]
     return Scene(
-        scene_id=scene_id_for(room_type, split, index, seed), room_type=room_type, split=split, index=index,
-        seed=seed, objects=tuple(objects),
+        scene_id=scene_id_for(room_type, split, index, seed),
+        room_type=room_type,
+        split=split,
+        index=index,
+        seed=seed,
+        objects=tuple(objects),
         points=np.stack([turn_points(points(it.variant), it.turns) for it in ordered]).astype(np.float32),
         centres=np.stack([it.centre for it in ordered]).astype(np.float32),
         scales=np.array([it.geom.scale * it.jitter for it in ordered], dtype=np.float32),

@@ -19,15 +19,44 @@ TRIES = 40
 
 # centre heights (m) of wall items; None = a category placed by a dedicated rule
 WALL_Z: dict[str, tuple[float, float]] = {
-    "LightSwitch": (1.05, 1.25), "Outlet": (0.25, 0.35), "Thermostat": (1.4, 1.6), "Painting": (1.4, 1.7),
-    "Poster": (1.4, 1.7), "Mirror": (1.45, 1.65), "Calendar": (1.4, 1.6), "Clock": (1.7, 2.0),
-    "WallCabinet": (1.8, 1.9), "WallShelf": (1.3, 1.7), "WallLamp": (1.7, 1.9), "AirConditioner": (2.05, 2.15),
-    "ToiletPaperHanger": (0.65, 0.8), "HandTowelHolder": (0.95, 1.2), "TowelHolder": (1.0, 1.3),
-    "ShowerHead": (1.85, 2.0), "ShowerHandle": (1.0, 1.2), "Television": (1.1, 1.4), "ShowerCurtain": (1.2, 1.3),
+    "LightSwitch": (1.05, 1.25),
+    "Outlet": (0.25, 0.35),
+    "Thermostat": (1.4, 1.6),
+    "Painting": (1.4, 1.7),
+    "Poster": (1.4, 1.7),
+    "Mirror": (1.45, 1.65),
+    "Calendar": (1.4, 1.6),
+    "Clock": (1.7, 2.0),
+    "WallCabinet": (1.8, 1.9),
+    "WallShelf": (1.3, 1.7),
+    "WallLamp": (1.7, 1.9),
+    "AirConditioner": (2.05, 2.15),
+    "ToiletPaperHanger": (0.65, 0.8),
+    "HandTowelHolder": (0.95, 1.1),
+    "TowelHolder": (0.75, 1.0),
+    "ShowerHead": (1.85, 2.0),
+    "ShowerHandle": (1.0, 1.2),
+    "Television": (1.1, 1.4),
+    "ShowerCurtain": (1.2, 1.3),
     "RangeHood": (1.75, 1.85),
 }
-CENTRE_FLOOR = {"DiningTable", "CoffeeTable", "KitchenIsland", "Rug", "Ottoman", "BathMat", "Chair", "Stool",
-                "BasketBall", "DogBed", "Dumbbell", "BaseballBat", "TennisRacket", "ArtStand", "BathScale"}
+CENTRE_FLOOR = {
+    "DiningTable",
+    "CoffeeTable",
+    "KitchenIsland",
+    "Rug",
+    "Ottoman",
+    "BathMat",
+    "Chair",
+    "Stool",
+    "BasketBall",
+    "DogBed",
+    "Dumbbell",
+    "BaseballBat",
+    "TennisRacket",
+    "ArtStand",
+    "BathScale",
+}
 
 
 @dataclass
@@ -100,8 +129,8 @@ class Layout:
     def place_floor(self, category: str, centre_mode: bool | None = None) -> int | None:
         item = self.make(category, "floor")
         in_centre = category in CENTRE_FLOOR if centre_mode is None else centre_mode
-        for _ in range(TRIES):
-            if in_centre:
+        for attempt in range(2 * TRIES):
+            if in_centre or attempt >= TRIES:  # a crowded wall: stand it in the room instead
                 item.turns = int(self.rng.integers(0, 4))
                 e = item.ext
                 x = self.rng.uniform(e[0] / 2 + 0.3, max(e[0] / 2 + 0.31, self.room.width - e[0] / 2 - 0.3))
@@ -124,12 +153,33 @@ class Layout:
         self._drop(category)
         return None
 
+    def place_cover(self, category: str) -> int:
+        """A rug or mat flat on the floor, anywhere in the room; furniture may stand on it."""
+        item = self.make(category, "cover")
+        item.turns = int(self.rng.integers(0, 4))
+        e = item.ext
+        x = self.rng.uniform(min(e[0] / 2, self.room.width / 2), max(self.room.width - e[0] / 2, self.room.width / 2))
+        y = self.rng.uniform(min(e[1] / 2, self.room.depth / 2), max(self.room.depth - e[1] / 2, self.room.depth / 2))
+        item.centre = np.array([x, y, e[2] / 2])
+        return self.add(item)
+
     # -- walls ------------------------------------------------------------------------------
-    def place_wall(self, category: str, wall: int | None = None, t: float | None = None,
-                   z: float | None = None, variant: str | None = None, n0: float = 0.0,
-                   check: bool = True, min_bottom: float | None = None) -> int | None:
+    def place_wall(
+        self,
+        category: str,
+        wall: int | None = None,
+        t: float | None = None,
+        z: float | None = None,
+        variant: str | None = None,
+        n0: float = 0.0,
+        check: bool = True,
+        min_bottom: float | None = None,
+        fallback: bool = True,
+        spread: float = 1.5,
+    ) -> int | None:
         """A wall item with its back on the wall (or n0 in front of it). Fixed t/z are tried first;
-        check=False for items that cover another wall item on purpose (blinds over a window)."""
+        check=False for items that cover another wall item on purpose (blinds over a window);
+        fallback=False keeps the item within `spread` of t or drops it (a switch panel by the door)."""
         item = self.make(category, "wall", variant)
         zr = WALL_Z.get(category, (1.2, 1.6))
         for attempt in range(TRIES):
@@ -138,13 +188,16 @@ class Layout:
             length = self.room.wall_length(k)
             if length < w + 0.2:
                 continue
-            tt = t if (t is not None and attempt < TRIES // 2) else float(self.rng.uniform(w / 2 + 0.05, length - w / 2 - 0.05))
-            if t is not None and attempt > 0 and attempt < TRIES // 2:
-                tt = t + float(self.rng.normal(0, 0.1 * attempt))
+            if t is not None and (attempt < TRIES // 2 or not fallback):
+                jitter = self.rng.normal(0, 0.04 * attempt) if attempt else 0.0
+                tt = t + float(np.clip(jitter, -spread, spread))
+            else:
+                tt = float(self.rng.uniform(w / 2 + 0.05, length - w / 2 - 0.05))
             zc = z if z is not None else float(self.rng.uniform(*zr))
             if min_bottom is not None:
                 zc = max(zc, min_bottom + h / 2)
             zc = min(zc, self.room.height - h / 2 - 0.03)
+            tt = float(np.clip(tt, w / 2 + 0.01, length - w / 2 - 0.01))  # never past the corner
             free = self.room.wall_free(k, tt - w / 2, tt + w / 2, zc - h / 2, zc + h / 2, over_furniture=True)
             if check and not free:
                 continue
@@ -178,16 +231,23 @@ class Layout:
     def supports(self, names: tuple[str, ...]) -> list[int]:
         return [i for i, it in enumerate(self.items) if it.category in names and len(it.geom.levels)]
 
-    def place_on(self, category: str, support_names: tuple[str, ...], mount: str = "surface",
-                 variant: str | None = None, near: np.ndarray | None = None) -> int | None:
+    def place_on(
+        self,
+        category: str,
+        support_names: tuple[str, ...],
+        mount: str = "surface",
+        variant: str | None = None,
+        near: np.ndarray | None = None,
+    ) -> int | None:
         """On a preferred support (the one nearest `near` first), else on any support."""
         item = self.make(category, mount, variant)
         preferred = self.supports(support_names)
-        if near is not None and preferred:
-            preferred.sort(key=lambda s: float(np.hypot(*(self.items[s].centre[:2] - near[:2]))))
-            for _ in range(TRIES // 2):
-                if self._try_surface(item, preferred[0], near):
-                    return self.add(item)
+        if near is not None:  # the support(s) closest to the anchor, whatever they are
+            closest = sorted(self.supports(tuple(by_name())), key=lambda s: self.items[s].footprint().distance(near))
+            for s in closest[:2]:
+                for _ in range(TRIES // 4):
+                    if self._try_surface(item, s, near):
+                        return self.add(item)
         for candidates in (preferred, self.supports(tuple(by_name()))):
             for _ in range(TRIES if candidates else 0):
                 s = int(candidates[int(self.rng.integers(0, len(candidates)))])
@@ -199,7 +259,10 @@ class Layout:
     def _try_surface(self, item: Item, s: int, near: np.ndarray | None) -> bool:
         sup = self.items[s]
         levels = np.sort(sup.geom.levels) * sup.jitter
-        li = int(self.rng.integers(0, len(levels)))
+        if near is not None:  # the shelf level nearest the anchor
+            li = int(np.argmin(np.abs(sup.bottom + levels - near[2])))
+        else:
+            li = int(self.rng.integers(0, len(levels)))
         z0 = sup.bottom + float(levels[li])
         headroom = float(levels[li + 1] - levels[li]) - 0.03 if li + 1 < len(levels) else self.room.height - z0 - 0.3
         item.turns = int(self.rng.integers(0, 4))
@@ -213,7 +276,9 @@ class Layout:
         if area.x1 - area.x0 < e[0] or area.y1 - area.y0 < e[1]:
             return False
         if near is not None:
-            x, y = near[:2] + self.rng.normal(0, 0.2, 2)
+            angle, r = self.rng.uniform(0, 2 * np.pi), self.rng.uniform(0.05, 0.35)  # beside, not on it
+            x = float(np.clip(near[0] + r * np.cos(angle), area.x0 + e[0] / 2, area.x1 - e[0] / 2))
+            y = float(np.clip(near[1] + r * np.sin(angle), area.y0 + e[1] / 2, area.y1 - e[1] / 2))
         else:
             x = self.rng.uniform(area.x0 + e[0] / 2, area.x1 - e[0] / 2)
             y = self.rng.uniform(area.y0 + e[1] / 2, area.y1 - e[1] / 2)

@@ -22,8 +22,18 @@ class Rect:
     y1: float
 
     def overlaps(self, other: Rect, gap: float = 0.0) -> bool:
-        return (self.x0 < other.x1 + gap and other.x0 < self.x1 + gap
-                and self.y0 < other.y1 + gap and other.y0 < self.y1 + gap)
+        return (
+            self.x0 < other.x1 + gap
+            and other.x0 < self.x1 + gap
+            and self.y0 < other.y1 + gap
+            and other.y0 < self.y1 + gap
+        )
+
+    def distance(self, point: np.ndarray) -> float:
+        """Distance in the plane from a point to this rectangle (0 inside)."""
+        dx = max(self.x0 - point[0], 0.0, point[0] - self.x1)
+        dy = max(self.y0 - point[1], 0.0, point[1] - self.y1)
+        return float(np.hypot(dx, dy))
 
     def inside(self, other: Rect) -> bool:
         return self.x0 >= other.x0 and self.y0 >= other.y0 and self.x1 <= other.x1 and self.y1 <= other.y1

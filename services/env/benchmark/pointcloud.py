@@ -96,8 +96,13 @@ def variant_shape(variant: str) -> VariantShape:
     extents = hi - lo
     category = by_name()[variant.split("/")[0]]
     heights = own_levels if own_levels is not None else [f * extents[2] + lo[2] for f in category.levels]
-    return VariantShape(variant, extents.astype(np.float32), ((lo + hi) / 2).astype(np.float32),
-                        float(np.linalg.norm(extents)), np.array([z - lo[2] for z in heights], dtype=np.float32))
+    return VariantShape(
+        variant,
+        extents.astype(np.float32),
+        ((lo + hi) / 2).astype(np.float32),
+        float(np.linalg.norm(extents)),
+        np.array([z - lo[2] for z in heights], dtype=np.float32),
+    )
 
 
 def sample_variant(variant: str, refine: bool = True) -> np.ndarray:

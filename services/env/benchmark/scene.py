@@ -30,7 +30,7 @@ class SceneObject:
     category: str  # AI2-THOR-style name, e.g. "LightSwitch"
     variant: str  # geometry variant id, e.g. "LightSwitch/07"
     initial_state: dict[str, bool]  # only the states this category has
-    mount: str = "floor"  # "floor" | "surface" | "wall" | "ceiling" | "part" | "shell"
+    mount: str = "floor"  # "floor" | "cover" (rugs) | "surface" | "wall" | "ceiling" | "part" | "shell"
     support: int = -1  # id of the object it rests on or is part of; -1 for floor/wall/ceiling/shell
 
 

@@ -18,16 +18,41 @@ from services.env.benchmark.scene import ROOM_TYPES, Scene
 
 # per scene means from the paper (reference notes, section 5): objects, interactive, relations
 PAPER: dict[str, dict[str, float]] = {
-    "kitchen": {"scenes": 300, "objects_per_scene": 69.6, "interactive_per_scene": 13.5,
-                "relations_per_scene": 22.6, "categories": 63},
-    "bathroom": {"scenes": 300, "objects_per_scene": 36.2, "interactive_per_scene": 11.8,
-                 "relations_per_scene": 12.1, "categories": 40},
-    "bedroom": {"scenes": 300, "objects_per_scene": 40.9, "interactive_per_scene": 7.5,
-                "relations_per_scene": 8.4, "categories": 59},
-    "living_room": {"scenes": 300, "objects_per_scene": 42.4, "interactive_per_scene": 5.3,
-                    "relations_per_scene": 6.1, "categories": 50},
-    "ood": {"scenes": 60, "objects_per_scene": 51.7, "interactive_per_scene": 8.1,
-            "relations_per_scene": 9.7, "categories": 49},
+    "kitchen": {
+        "scenes": 300,
+        "objects_per_scene": 69.6,
+        "interactive_per_scene": 13.5,
+        "relations_per_scene": 22.6,
+        "categories": 63,
+    },
+    "bathroom": {
+        "scenes": 300,
+        "objects_per_scene": 36.2,
+        "interactive_per_scene": 11.8,
+        "relations_per_scene": 12.1,
+        "categories": 40,
+    },
+    "bedroom": {
+        "scenes": 300,
+        "objects_per_scene": 40.9,
+        "interactive_per_scene": 7.5,
+        "relations_per_scene": 8.4,
+        "categories": 59,
+    },
+    "living_room": {
+        "scenes": 300,
+        "objects_per_scene": 42.4,
+        "interactive_per_scene": 5.3,
+        "relations_per_scene": 6.1,
+        "categories": 50,
+    },
+    "ood": {
+        "scenes": 60,
+        "objects_per_scene": 51.7,
+        "interactive_per_scene": 8.1,
+        "relations_per_scene": 9.7,
+        "categories": 49,
+    },
 }
 PAPER_SHARE_WITHIN_0_5M = 0.53
 GROUPS = (*ROOM_TYPES, "ood")
@@ -45,8 +70,23 @@ class SceneFigures:
 
     @classmethod
     def of(cls, scene: Scene) -> SceneFigures:
-        return cls(group_of(scene.split, scene.room_type), tuple(o.category for o in scene.objects),
-                   tuple((r.trigger, r.responder, r.type) for r in scene.relations), scene.centres)
+        return cls(
+            group_of(scene.split, scene.room_type),
+            tuple(o.category for o in scene.objects),
+            tuple((r.trigger, r.responder, r.type) for r in scene.relations),
+            scene.centres,
+        )
+
+
+def layout_figures(room_type: str, split: str, index: int, seed: int = 0) -> SceneFigures:
+    """The same figures from the layout alone (no point clouds): what the statistics depend on."""
+    from services.env.benchmark.compose import compose
+    from services.env.benchmark.relations import instantiate
+
+    lay, _ = compose(room_type, split, index, seed)
+    cats = [it.category for it in lay.items]
+    rels = instantiate(cats, lay.bindings)
+    return SceneFigures(group_of(split, room_type), tuple(cats), tuple(rels), np.array([it.centre for it in lay.items]))
 
 
 def group_of(split: str, room_type: str) -> str:
@@ -108,8 +148,17 @@ def format_table(stats: dict[str, object]) -> str:
         cells = [f"{ours[f]:>7.1f} / {PAPER[group][f]:<6.1f}" for f in FIGURES]
         lines.append(f"{group:<12} {ours['scenes']:>7} " + " ".join(f"{c:>16}" for c in cells))
     lines.append("")
-    for key in ("relation_types", "one_to_one_types", "many_to_many_types", "self_types", "binary_types",
-                "relation_types_seen", "categories_total", "categories_seen", "geometry_variants"):
+    for key in (
+        "relation_types",
+        "one_to_one_types",
+        "many_to_many_types",
+        "self_types",
+        "binary_types",
+        "relation_types_seen",
+        "categories_total",
+        "categories_seen",
+        "geometry_variants",
+    ):
         lines.append(f"{key:<28} {stats[key]}")
     share = float(stats["share_relations_within_0_5m"])  # type: ignore[arg-type]
     lines.append(f"{'share_relations_within_0_5m':<28} {share:.3f}  (paper {PAPER_SHARE_WITHIN_0_5M})")

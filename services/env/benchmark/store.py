@@ -15,14 +15,17 @@ import tempfile
 from collections.abc import Iterator
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 from safetensors.numpy import load_file, save
 
 from services.env.benchmark.catalogue import shipped_counts
+from services.env.benchmark.categories import all_variant_ids
 from services.env.benchmark.generate import generate_scene
 from services.env.benchmark.pointcloud import sample_variant
 from services.env.benchmark.scene import ROOM_TYPES, Relation, Scene, SceneObject, scene_id_for
+from services.env.benchmark.stats import SceneFigures, group_of
 
 SPLIT_SIZES = {"train": 210, "test": 90}
 OOD_PER_ROOM = 15  # 60 out-of-distribution scenes spread over the four room types
@@ -66,14 +69,26 @@ def atomic_write(path: Path, data: bytes) -> None:
 
 def scene_to_bytes(scene: Scene) -> bytes:
     meta = {
-        "scene_id": scene.scene_id, "room_type": scene.room_type, "split": scene.split, "index": scene.index,
-        "seed": scene.seed, "room_size": list(scene.room_size), "style": scene.style,
+        "scene_id": scene.scene_id,
+        "room_type": scene.room_type,
+        "split": scene.split,
+        "index": scene.index,
+        "seed": scene.seed,
+        "room_size": list(scene.room_size),
+        "style": scene.style,
         "objects": [asdict(o) for o in scene.objects],
         "relations": [[r.trigger, r.responder, r.type] for r in scene.relations],
     }
-    arrays = {"points": scene.points, "centres": scene.centres, "scales": scene.scales, "extents": scene.extents}
-    return save({k: np.ascontiguousarray(v) for k, v in arrays.items()},
-                metadata={_META: json.dumps(meta, sort_keys=True, separators=(",", ":"))})
+    arrays = {
+        "points": scene.points,
+        "centres": scene.centres,
+        "scales": scene.scales,
+        "extents": scene.extents,
+    }
+    return save(
+        {k: np.ascontiguousarray(v) for k, v in arrays.items()},
+        metadata={_META: json.dumps(meta, sort_keys=True, separators=(",", ":"))},
+    )
 
 
 def scene_from_file(path: Path) -> Scene:
@@ -83,11 +98,19 @@ def scene_from_file(path: Path) -> Scene:
         meta = json.loads(f.metadata()[_META])
         arrays = {k: f.get_tensor(k) for k in f.keys()}  # noqa: SIM118 (safe_open has no __iter__)
     return Scene(
-        scene_id=meta["scene_id"], room_type=meta["room_type"], split=meta["split"], index=meta["index"],
-        seed=meta["seed"], objects=tuple(SceneObject(**o) for o in meta["objects"]),
-        points=arrays["points"], centres=arrays["centres"], scales=arrays["scales"],
-        relations=tuple(Relation(t, r, ty) for t, r, ty in meta["relations"]), extents=arrays["extents"],
-        room_size=tuple(meta["room_size"]), style=meta["style"],
+        scene_id=meta["scene_id"],
+        room_type=meta["room_type"],
+        split=meta["split"],
+        index=meta["index"],
+        seed=meta["seed"],
+        objects=tuple(SceneObject(**o) for o in meta["objects"]),
+        points=arrays["points"],
+        centres=arrays["centres"],
+        scales=arrays["scales"],
+        relations=tuple(Relation(t, r, ty) for t, r, ty in meta["relations"]),
+        extents=arrays["extents"],
+        room_size=tuple(meta["room_size"]),
+        style=meta["style"],
     )
 
 
@@ -162,27 +185,49 @@ class BenchmarkStore:
         atomic_write(self.scene_path(scene.scene_id), scene_to_bytes(scene))
         return scene
 
-    def generate(self, room_type: str | None = None, split: str | None = None, progress: bool = False) -> int:
-        """Build every missing scene of the selection; returns how many were built."""
-        todo = [(rt, sp, i) for rt, sp, i in benchmark_definition()
-                if (room_type is None or rt == room_type) and (split is None or sp == split)
-                and not self.scene_path(scene_id_for(rt, sp, i, self.seed)).exists()]
-        from tqdm import tqdm
-
-        built: dict[str, int] = {}
-        for rt, sp, i in tqdm(todo, desc="scenes", unit="scene", disable=not progress):
-            scene = self.build(rt, sp, i)
-            built[scene.scene_id] = scene.num_objects
+    def generate(
+        self, room_type: str | None = None, split: str | None = None, progress: bool = False, workers: int = 1
+    ) -> int:
+        """Build every missing scene of the selection; returns how many were built. With workers > 1
+        the variants' clouds are sampled first, then scenes are built, both in worker processes."""
+        todo = [
+            (rt, sp, i)
+            for rt, sp, i in benchmark_definition()
+            if (room_type is None or rt == room_type)
+            and (split is None or sp == split)
+            and not self.scene_path(scene_id_for(rt, sp, i, self.seed)).exists()
+        ]
+        if workers > 1 and len(todo) > 50:
+            missing = [v for v in all_variant_ids() if not self._variant_path(v).exists()]
+            _run_parallel(self, "variant", missing, workers, progress, "variants")
+        built = dict(_run_parallel(self, "scene", todo, workers, progress, "scenes"))
         if built:
             self._record(built)
         return len(built)
+
+    def figures(self, scene_id: str) -> SceneFigures:
+        """What the statistics need, read from the cache without the point clouds."""
+        path = self.scene_path(scene_id)
+        if not path.exists():
+            self.load(scene_id)
+        from safetensors import safe_open
+
+        with safe_open(str(path), framework="numpy") as f:
+            meta = json.loads(f.metadata()[_META])
+            centres = f.get_tensor("centres")
+        return SceneFigures(
+            group_of(meta["split"], meta["room_type"]),
+            tuple(o["category"] for o in meta["objects"]),
+            tuple((t, r, ty) for t, r, ty in meta["relations"]),
+            centres,
+        )
 
     # -- variants ---------------------------------------------------------------------------
     def variant_points(self, variant: str) -> np.ndarray:
         """A variant's unit cloud, sampled once and cached on disk (shared by every seed)."""
         if variant in self._points:
             return self._points[variant]
-        path = self.data_dir / "variants" / f"{variant}.safetensors"
+        path = self._variant_path(variant)
         if path.exists():
             pts = load_file(str(path))["points"]
         else:
@@ -190,3 +235,54 @@ class BenchmarkStore:
             atomic_write(path, save({"points": pts}))
         self._points[variant] = pts
         return pts
+
+    def _variant_path(self, variant: str) -> Path:
+        return self.data_dir / "variants" / f"{variant}.safetensors"
+
+
+_WORKER: BenchmarkStore | None = None
+
+
+def _init_worker(data_dir: str, seed: int) -> None:
+    global _WORKER
+    _WORKER = BenchmarkStore(data_dir, seed)
+
+
+def _work(job: tuple[str, object]) -> tuple[str, int]:
+    kind, arg = job
+    assert _WORKER is not None
+    if kind == "variant":
+        _WORKER.variant_points(str(arg))
+        return str(arg), 0
+    rt, sp, i = cast(tuple[str, str, int], arg)
+    scene = _WORKER.build(rt, sp, i)
+    return scene.scene_id, scene.num_objects
+
+
+def _run_parallel(
+    store: BenchmarkStore, kind: str, jobs: list, workers: int, progress: bool, desc: str
+) -> list[tuple[str, int]]:
+    """Run jobs in this process (workers == 1) or in a pool; results in completion order."""
+    from tqdm import tqdm
+
+    bar = tqdm(total=len(jobs), desc=desc, unit=desc[:-1], disable=not progress or not jobs)
+    out: list[tuple[str, int]] = []
+    if workers <= 1:
+        global _WORKER
+        _WORKER = store
+        for job in jobs:
+            out.append(_work((kind, job)))
+            bar.update()
+    else:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        ctx = mp.get_context("fork")
+        with ProcessPoolExecutor(
+            workers, mp_context=ctx, initializer=_init_worker, initargs=(str(store.data_dir), store.seed)
+        ) as pool:
+            for result in pool.map(_work, [(kind, j) for j in jobs], chunksize=4):
+                out.append(result)
+                bar.update()
+    bar.close()
+    return out

@@ -14,6 +14,7 @@ import contextlib
 import ctypes
 import json
 import logging
+import os
 import signal
 import sys
 import time
@@ -35,6 +36,12 @@ def _die_with_parent() -> None:
     # runs in the child between fork and exec: the worker must not outlive the service that reads it
     with contextlib.suppress(Exception):
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
+
+
+def worker_environment() -> dict[str, str]:
+    """The service's environment, with OpenMP threads that sleep when idle unless told otherwise:
+    spinning workers would take the cores the service's own inference needs."""
+    return {**os.environ, "OMP_WAIT_POLICY": os.environ.get("OMP_WAIT_POLICY", "PASSIVE")}
 
 
 class JobRunner:
@@ -138,6 +145,21 @@ class JobRunner:
             threads=s.job_threads,
         )
 
+    async def _spawn(self) -> asyncio.subprocess.Process:
+        return await asyncio.create_subprocess_exec(
+            sys.executable,
+            "-m",
+            "services.model.jobs.worker",
+            stdin=asyncio.subprocess.PIPE,
+            stdout=asyncio.subprocess.PIPE,
+            stderr=asyncio.subprocess.PIPE,
+            preexec_fn=_die_with_parent,
+            # its own process group: a signal to the service's group (Ctrl-C, `make down`) reaches
+            # the service, whose shutdown then fails the job with the reason
+            start_new_session=True,
+            env=worker_environment(),
+        )
+
     async def _run(self, job_id: str) -> None:
         data = await self.records.raw(job_id)
         if data is None or not await self.records.transition(
@@ -146,22 +168,12 @@ class JobRunner:
             return  # stopped (or taken) between the scan and now
         await self.records.append_log(job_id, "[runner] starting worker process")
         try:
-            proc = await asyncio.create_subprocess_exec(
-                sys.executable,
-                "-m",
-                "services.model.jobs.worker",
-                stdin=asyncio.subprocess.PIPE,
-                stdout=asyncio.subprocess.PIPE,
-                stderr=asyncio.subprocess.PIPE,
-                preexec_fn=_die_with_parent,
-                # its own process group: a signal to the service's group (Ctrl-C, `make down`) reaches
-                # the service, whose shutdown then fails the job with the reason
-                start_new_session=True,
-            )
+            proc = await self._spawn()
         except OSError as exc:
             await self.records.finish(job_id, "FAILED", f"could not start the worker process: {exc}")
             return
         self._proc, self._job_id = proc, job_id
+        verdict: dict[str, Any] | None = None
         try:
             assert proc.stdin is not None
             proc.stdin.write((json.dumps(asdict(self._task_for(job_id, data))) + "\n").encode())
@@ -170,12 +182,13 @@ class JobRunner:
             watcher = asyncio.create_task(self._watch_stop(job_id, proc))
             try:
                 verdict, _ = await asyncio.gather(self._events(job_id, proc), self._stderr(job_id, proc))
-                code = await proc.wait()
             finally:
                 watcher.cancel()
+        except (BrokenPipeError, ConnectionResetError):
+            pass  # the worker died at once; its exit code and stderr say why
         finally:
             self._proc, self._job_id = None, None
-        await self._conclude(job_id, verdict, code)
+        await self._conclude(job_id, verdict, await proc.wait())
 
     async def _watch_stop(self, job_id: str, proc: asyncio.subprocess.Process) -> None:
         # a stop asked of another replica only reaches this one through the record

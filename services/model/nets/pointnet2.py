@@ -49,20 +49,47 @@ def square_distance(a: Tensor, b: Tensor) -> Tensor:
     return d.add_(a.square().sum(-1)[:, :, None])
 
 
-def ball_query(radius: float, nsample: int, xyz: Tensor, new_xyz: Tensor) -> Tensor:
-    """Group the `nsample` nearest points within `radius` of each centre.
+def within_radius(radius: float, centres: Tensor, xyz: Tensor) -> Tensor:
+    """centres: [B, S, 3], xyz: [B, N, 3] -> [B, S, N] bool, ||c - p|| <= radius.
 
-    xyz: [B, N, 3], new_xyz: [B, S, 3] (centres, themselves points of xyz) -> idx: [B, S, nsample].
-    Slots beyond the points inside the ball repeat the nearest point, which max pooling ignores.
-    Nearest-first (rather than "first in index order") keeps the grouping independent of point order.
+    As a·p - |p|^2 / 2 >= (|c|^2 - r^2) / 2: one batched matmul and one compare, no distance matrix.
     """
-    d2 = square_distance(new_xyz, xyz)
-    k = min(nsample, d2.shape[-1])
-    vals, idx = d2.topk(k, dim=-1, largest=False, sorted=True)
-    idx = torch.where(vals > radius * radius, idx[..., :1], idx)
-    if k < nsample:
-        idx = torch.cat([idx, idx[..., :1].expand(-1, -1, nsample - k)], dim=-1)
-    return idx
+    ones = torch.ones_like(centres[..., :1])
+    lhs = torch.bmm(torch.cat([centres, ones], -1), torch.cat([xyz, -0.5 * xyz.square().sum(-1, keepdim=True)], -1).mT)
+    return lhs >= (0.5 * (centres.square().sum(-1) - radius * radius))[..., None]
+
+
+def priority_order(xyz: Tensor) -> Tensor:
+    """xyz: [B, N, 3] -> [B, N] a pseudo-random permutation that depends only on the coordinates.
+
+    A 64-bit hash of each point's float bits: the same cloud in any point order gets the same
+    ranking of its points, so "the first K in this order" is an order-free random subset.
+    """
+    bits = xyz.contiguous().view(torch.int32).long()
+    key = (bits[..., 0] * 73856093) ^ (bits[..., 1] * 19349663) ^ (bits[..., 2] * 83492791)
+    key = (key ^ (key >> 29)) * -7046029254386353131  # 64-bit mix (wraps), spreads nearby keys
+    return (key ^ (key >> 32)).argsort(dim=1)
+
+
+def ball_query(radius: float, nsample: int, xyz: Tensor, new_xyz: Tensor) -> Tensor:
+    """PointNet++ ball query: the first `nsample` points within `radius` of each centre.
+
+    xyz: [B, N, 3], new_xyz: [B, S, 3] -> idx: [B, S, nsample] (long) into N.
+    "First" is in priority_order, not in index order (the original op), so the grouping does not
+    depend on the order of the points; with shuffled clouds both are a random subset of the ball.
+    Slots beyond the points inside the ball repeat the first one (max pooling ignores repeats); an
+    empty ball (a centre that is not a point of xyz) gets the top-priority point.
+    Cost: a mask, a cumulative count and a binary search per slot, no sort of distances.
+    """
+    b, n, _ = xyz.shape
+    order = priority_order(xyz)
+    mask = within_radius(radius, new_xyz, index_points(xyz, order))  # [B, S, N], columns in priority order
+    count = mask.cumsum(-1, dtype=torch.int16 if n < 32767 else torch.int32)
+    slots = torch.arange(1, nsample + 1, dtype=count.dtype).expand(b, new_xyz.shape[1], nsample).contiguous()
+    pos = torch.searchsorted(count, slots)  # position of the k-th point inside the ball; n if none
+    pos = torch.where(pos < n, pos, pos[..., :1])
+    pos = torch.where(pos < n, pos, torch.zeros_like(pos))
+    return order.gather(1, pos.view(b, -1)).view_as(pos)
 
 
 def index_points(points: Tensor, idx: Tensor) -> Tensor:
@@ -102,7 +129,7 @@ class Neighbourhoods:
 
 
 @torch.no_grad()
-def build_neighbourhoods(xyz: Tensor, config: NetConfig, chunk: int = 16) -> Neighbourhoods:
+def build_neighbourhoods(xyz: Tensor, config: NetConfig, chunk: int = 4) -> Neighbourhoods:
     """FPS and ball query of every level. xyz: [B, N, 3] float32 -> Neighbourhoods (int32).
 
     FPS runs on all objects at once (its cost is the number of sequential steps); the ball query

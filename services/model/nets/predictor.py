@@ -7,14 +7,19 @@ after construction, every call runs under torch.inference_mode().
 
 from __future__ import annotations
 
+import hashlib
+import threading
+from collections import OrderedDict
+
 import numpy as np
 import torch
 from torch import Tensor
 
 from services.model.nets.bundle import ModelBundle
+from services.model.nets.config import NetConfig
 from services.model.nets.edges import edges_from_config, write_observed_rows
 from services.model.nets.fast import FastEncoder, bf16_supported
-from services.model.nets.pointnet2 import build_neighbourhoods
+from services.model.nets.pointnet2 import Neighbourhoods, build_neighbourhoods
 
 
 def _array(name: str, value: np.ndarray, shape: tuple[int | None, ...]) -> Tensor:
@@ -27,14 +32,66 @@ def _array(name: str, value: np.ndarray, shape: tuple[int | None, ...]) -> Tenso
     return torch.from_numpy(np.ascontiguousarray(arr))
 
 
+class NeighbourhoodCache:
+    """LRU of per-object neighbourhoods (FPS + ball query), keyed by a hash of the cloud's bytes.
+
+    They depend only on the cloud and the sampling config, never on weights: one cache serves every
+    model version (after a promotion only the MLPs rerun), and every scene that reuses a shape.
+    About 130 kB per object at the paper's config. Thread-safe.
+    """
+
+    def __init__(self, max_objects: int = 1024) -> None:
+        self.max_objects = max_objects
+        self._lru: OrderedDict[tuple, list[tuple[Tensor, Tensor]]] = OrderedDict()
+        self._lock = threading.Lock()
+        self.hits = self.misses = 0
+
+    def get(self, xyz: Tensor, config: NetConfig) -> Neighbourhoods:
+        """xyz: [N, P, 3] float32 -> Neighbourhoods of the N objects (computing only the missing)."""
+        geom = (config.n_points, config.sa_npoints, config.sa_radii, config.sa_nsample)
+        keys = [(geom, hashlib.blake2b(obj.numpy().tobytes(), digest_size=16).digest()) for obj in xyz]
+        with self._lock:
+            found = [self._lru.get(k) for k in keys]
+        missing = [i for i, f in enumerate(found) if f is None]
+        if missing:
+            nb = build_neighbourhoods(xyz[missing], config)
+            for row, i in enumerate(missing):
+                found[i] = [(c[row], g[row]) for c, g in zip(nb.centres, nb.groups, strict=True)]
+        with self._lock:
+            self.hits += len(keys) - len(missing)
+            self.misses += len(missing)
+            for k, f in zip(keys, found, strict=True):
+                self._lru[k] = f  # type: ignore[assignment]
+                self._lru.move_to_end(k)
+            while len(self._lru) > self.max_objects:
+                self._lru.popitem(last=False)
+        levels = range(len(config.sa_npoints))
+        return Neighbourhoods(
+            [torch.stack([f[lv][0] for f in found]) for lv in levels],  # type: ignore[index]
+            [torch.stack([f[lv][1] for f in found]) for lv in levels],  # type: ignore[index]
+        )
+
+
+SHARED_NEIGHBOURHOODS = NeighbourhoodCache()
+"""The process-wide cache Predictors use unless given another (or None to disable)."""
+
+
 class Predictor:
     """Prior and posterior graphs of one model version.
 
     precision: "bfloat16" (default where the CPU has native bf16) or "float32" for the encoder's
     wide layers; the pair head and SR-Net always run in float32 (they are cheap).
+    neighbourhoods: the cache of per-cloud sampling and grouping (None: recompute every call).
     """
 
-    def __init__(self, bundle: ModelBundle, threads: int | None = None, precision: str | None = None):
+    def __init__(
+        self,
+        bundle: ModelBundle,
+        threads: int | None = None,
+        precision: str | None = None,
+        neighbourhoods: NeighbourhoodCache | None = SHARED_NEIGHBOURHOODS,
+    ):
+        self.neighbourhoods = neighbourhoods
         if threads is not None:
             torch.set_num_threads(threads)
         self.bundle = bundle
@@ -57,7 +114,10 @@ class Predictor:
         xyz = _array("points", points, (None, self.config.n_points, 3))
         if xyz.shape[0] == 0:
             return np.zeros((0, self.config.feat_dim), dtype=np.float32)
-        nbhd = build_neighbourhoods(xyz, self.config)
+        if self.neighbourhoods is None:
+            nbhd = build_neighbourhoods(xyz, self.config)
+        else:
+            nbhd = self.neighbourhoods.get(xyz, self.config)
         return self.fast_encoder(xyz, nbhd).numpy()
 
     def _feats(self, feats: np.ndarray) -> Tensor:

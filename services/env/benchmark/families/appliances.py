@@ -50,7 +50,12 @@ def burner(rng: Rng, w: float, d: float, h: float) -> Parts:
     parts += [torus(r * f, h * 0.25, (0, 0, h * 0.6)) for f in np.linspace(0.55, 0.85, int(rng.integers(1, 3)))]
     for k in range(int(rng.integers(3, 6))):  # pan supports
         a = 2 * np.pi * k / 5
-        parts.append(box((np.cos(a) * r * 0.8, np.sin(a) * r * 0.8, h * 0.8), (0.01 + r * 0.4 * abs(np.cos(a)), 0.01 + r * 0.4 * abs(np.sin(a)), h * 0.3)))
+        parts.append(
+            box(
+                (np.cos(a) * r * 0.8, np.sin(a) * r * 0.8, h * 0.8),
+                (0.01 + r * 0.4 * abs(np.cos(a)), 0.01 + r * 0.4 * abs(np.sin(a)), h * 0.3),
+            )
+        )
     return parts
 
 
@@ -76,7 +81,12 @@ def sink(rng: Rng, w: float, d: float, h: float) -> Parts:
 def faucet(rng: Rng, w: float, d: float, h: float) -> Parts:
     """A bent spout (a chain of rods) with one or two handles."""
     reach = d * rng.uniform(0.6, 0.9)
-    pts = [(0, -d / 2, 0), (0, -d / 2, h * 0.85), (0, -d / 2 + reach * 0.5, h), (0, -d / 2 + reach, h * rng.uniform(0.6, 0.85))]
+    pts = [
+        (0, -d / 2, 0),
+        (0, -d / 2, h * 0.85),
+        (0, -d / 2 + reach * 0.5, h),
+        (0, -d / 2 + reach, h * rng.uniform(0.6, 0.85)),
+    ]
     parts = polyline(pts, rng.uniform(0.01, 0.018)) + [cylinder(0.025, 0.03, (0, -d / 2, 0.015))]
     handles = int(rng.integers(1, 3))
     xs = [0.0] if handles == 1 else [-w / 2 + 0.02, w / 2 - 0.02]
@@ -148,25 +158,36 @@ def blender(rng: Rng, w: float, d: float, h: float) -> Parts:
 def washer(rng: Rng, w: float, d: float, h: float) -> Parts:
     parts = [box_on(0, 0, 0, (w, d, h))]
     parts.append(torus(w * rng.uniform(0.25, 0.33), 0.03, (0, d / 2, h * 0.45), axis="y"))
-    parts += [cylinder(0.02, 0.02, (float(x), d / 2, h * 0.9), axis="y") for x in grid(int(rng.integers(1, 4)), w * 0.6)]
+    parts += [
+        cylinder(0.02, 0.02, (float(x), d / 2, h * 0.9), axis="y") for x in grid(int(rng.integers(1, 4)), w * 0.6)
+    ]
     return parts
 
 
 def range_hood(rng: Rng, w: float, d: float, h: float) -> Parts:
     chimney = w * rng.uniform(0.25, 0.4)
-    return [frustum(w / 2, chimney / 2, h * 0.4, 0.0, (0, 0)), box_on(0, -d / 2 + chimney / 2, h * 0.4, (chimney, chimney, h * 0.6)),
-            box_on(0, 0, 0, (w, d, 0.04))]
+    return [
+        frustum(w / 2, chimney / 2, h * 0.4, 0.0, (0, 0)),
+        box_on(0, -d / 2 + chimney / 2, h * 0.4, (chimney, chimney, h * 0.6)),
+        box_on(0, 0, 0, (w, d, 0.04)),
+    ]
 
 
 def air_conditioner(rng: Rng, w: float, d: float, h: float) -> Parts:
     parts = [box_on(0, 0, 0.03, (w, d, h - 0.03))]
-    parts += [box_on(0, d / 2 - 0.02, float(z), (w * 0.9, 0.02, 0.006)) for z in np.linspace(0.01, 0.06, int(rng.integers(2, 5)))]
+    parts += [
+        box_on(0, d / 2 - 0.02, float(z), (w * 0.9, 0.02, 0.006))
+        for z in np.linspace(0.01, 0.06, int(rng.integers(2, 5)))
+    ]
     return parts
 
 
 def tv(rng: Rng, w: float, d: float, h: float) -> Parts:
     bezel = rng.uniform(0.005, 0.03)
-    parts = [box_on(0, 0, 0, (w, d * 0.3, h)), box_on(0, d * 0.2, bezel, (w - 2 * bezel, 0.005, h - 2 * bezel))]
+    parts = [
+        box_on(0, 0, 0, (w, d * 0.3, h)),
+        box_on(0, d * 0.2, bezel, (w - 2 * bezel, 0.005, h - 2 * bezel)),
+    ]
     parts.append(box_on(0, -d * 0.3, h * 0.2, (w * 0.4, d * 0.4, h * 0.5)))  # wall box
     return parts
 
@@ -181,15 +202,27 @@ def laptop(rng: Rng, w: float, d: float, h: float) -> Parts:
     panel.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2 - angle, [1, 0, 0]))
     panel.apply_translation([0, -d / 2, 0.015])
     keys = box_on(0, d * 0.1, 0.015, (w * 0.8, d * 0.4, 0.003))
-    return [box_on(0, 0, 0, (w, d, 0.015)), panel, keys, rod((-w / 2, -d / 2, 0.012), (w / 2, -d / 2, 0.012), 0.006)]
+    return [
+        box_on(0, 0, 0, (w, d, 0.015)),
+        panel,
+        keys,
+        rod((-w / 2, -d / 2, 0.012), (w / 2, -d / 2, 0.012), 0.006),
+    ]
 
 
 def vacuum(rng: Rng, w: float, d: float, h: float) -> Parts:
     if rng.random() < 0.5:  # upright
-        return [box_on(0, 0, 0, (w, d * 0.6, 0.12)), box_on(0, -d * 0.1, 0.12, (w * 0.5, d * 0.4, h * 0.5)),
-                rod((0, -d * 0.1, h * 0.5), (0, -d * 0.2, h), 0.015), rod((-0.1, -d * 0.2, h - 0.02), (0.1, -d * 0.2, h - 0.02), 0.015)]
-    return [cylinder(min(w, d) * 0.35, 0.25, (0, -d * 0.2, 0.125)), rod((0, 0, 0.02), (0, d * 0.3, h), 0.015),
-            box_on(0, d * 0.35, 0, (w * 0.6, 0.05, 0.04))]
+        return [
+            box_on(0, 0, 0, (w, d * 0.6, 0.12)),
+            box_on(0, -d * 0.1, 0.12, (w * 0.5, d * 0.4, h * 0.5)),
+            rod((0, -d * 0.1, h * 0.5), (0, -d * 0.2, h), 0.015),
+            rod((-0.1, -d * 0.2, h - 0.02), (0.1, -d * 0.2, h - 0.02), 0.015),
+        ]
+    return [
+        cylinder(min(w, d) * 0.35, 0.25, (0, -d * 0.2, 0.125)),
+        rod((0, 0, 0.02), (0, d * 0.3, h), 0.015),
+        box_on(0, d * 0.35, 0, (w * 0.6, 0.05, 0.04)),
+    ]
 
 
 def safe(rng: Rng, w: float, d: float, h: float) -> Parts:
@@ -205,7 +238,9 @@ def lamp(rng: Rng, w: float, d: float, h: float) -> Parts:
     parts = [cylinder(r * rng.uniform(0.5, 0.9), 0.03, (0, 0, 0.015))]
     bend = rng.random() < 0.4
     top = (r * 0.3 if bend else 0.0, 0, h - shade_h)
-    parts += polyline([(0, 0, 0.03), (0, 0, (h - shade_h) * 0.7), top], 0.012) if bend else [rod((0, 0, 0.03), top, 0.012)]
+    parts += (
+        polyline([(0, 0, 0.03), (0, 0, (h - shade_h) * 0.7), top], 0.012) if bend else [rod((0, 0, 0.03), top, 0.012)]
+    )
     parts.append(frustum(r, r * rng.uniform(0.4, 0.9), shade_h, h - shade_h, (top[0] * 0.5, 0)))
     return parts
 
@@ -275,7 +310,10 @@ def wall_plate(rng: Rng, w: float, d: float, h: float) -> Parts:
 
 def thermostat(rng: Rng, w: float, d: float, h: float) -> Parts:
     if rng.random() < 0.5:
-        return [cylinder(min(w, h) / 2, d, (0, 0, h / 2), axis="y"), torus(min(w, h) * 0.35, 0.005, (0, d / 2, h / 2), axis="y")]
+        return [
+            cylinder(min(w, h) / 2, d, (0, 0, h / 2), axis="y"),
+            torus(min(w, h) * 0.35, 0.005, (0, d / 2, h / 2), axis="y"),
+        ]
     return [box_on(0, 0, 0, (w, d, h)), box((0, d / 2, h * 0.6), (w * 0.6, 0.004, h * 0.3))]
 
 
@@ -287,7 +325,10 @@ def shower_head(rng: Rng, w: float, d: float, h: float) -> Parts:
 
 def lever(rng: Rng, w: float, d: float, h: float) -> Parts:
     r = min(w, h) / 2
-    parts = [cylinder(r, 0.01, (0, -d / 2 + 0.005, h / 2), axis="y"), cylinder(r * 0.3, d * 0.6, (0, -d * 0.1, h / 2), axis="y")]
+    parts = [
+        cylinder(r, 0.01, (0, -d / 2 + 0.005, h / 2), axis="y"),
+        cylinder(r * 0.3, d * 0.6, (0, -d * 0.1, h / 2), axis="y"),
+    ]
     parts.append(rod((0, d * 0.2, h / 2), (w / 2 * rng.uniform(0.6, 1.0), d / 2, h / 2), 0.008))
     return parts
 
@@ -296,7 +337,10 @@ def holder(rng: Rng, w: float, d: float, h: float) -> Parts:
     """Wall brackets and a bar: toilet-paper, hand-towel and bath-towel holders alike."""
     span = w
     parts = [box_on(sx * (span / 2 - 0.02), -d / 2 + 0.005, h * 0.2, (0.04, 0.01, h * 0.6)) for sx in (-1, 1)]
-    parts += [rod((sx * (span / 2 - 0.02), -d / 2, h / 2), (sx * (span / 2 - 0.02), d / 2 - 0.01, h / 2), 0.008) for sx in (-1, 1)]
+    parts += [
+        rod((sx * (span / 2 - 0.02), -d / 2, h / 2), (sx * (span / 2 - 0.02), d / 2 - 0.01, h / 2), 0.008)
+        for sx in (-1, 1)
+    ]
     if rng.random() < 0.5:
         parts.append(rod((-span / 2 + 0.02, d / 2 - 0.01, h / 2), (span / 2 - 0.02, d / 2 - 0.01, h / 2), 0.01))
     else:

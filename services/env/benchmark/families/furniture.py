@@ -19,7 +19,10 @@ def cabinet(rng: Rng, w: float, d: float, h: float) -> Parts:
     """Carcass + top + a grid of drawer or door fronts with handles (counts vary)."""
     plinth = rng.uniform(0.0, 0.1) if h > 0.4 else 0.0
     top = rng.uniform(0.02, 0.05)
-    parts = [box_on(0, -0.02, plinth, (w * 0.98, d - 0.04, h - plinth - top)), box_on(0, 0, h - top, (w, d, top))]
+    parts = [
+        box_on(0, -0.02, plinth, (w * 0.98, d - 0.04, h - plinth - top)),
+        box_on(0, 0, h - top, (w, d, top)),
+    ]
     if plinth > 0:
         parts.append(box_on(0, -0.05, 0.0, (w * 0.9, d - 0.1, plinth)))
     cols, rows = int(rng.integers(1, 4)), int(rng.integers(1, 5))
@@ -39,8 +42,10 @@ def table(rng: Rng, w: float, d: float, h: float) -> Parts:
     top = rng.uniform(0.025, 0.06)
     parts: Parts = [box_on(0, 0, h - top, (w, d, top))]
     if rng.random() < 0.25:  # pedestal table
-        parts += [cylinder(rng.uniform(0.04, 0.08), h - top, (0, 0, (h - top) / 2)),
-                  box_on(0, 0, 0, (w * 0.5, d * 0.5, 0.03))]
+        parts += [
+            cylinder(rng.uniform(0.04, 0.08), h - top, (0, 0, (h - top) / 2)),
+            box_on(0, 0, 0, (w * 0.5, d * 0.5, 0.03)),
+        ]
     else:
         thick = rng.uniform(0.03, 0.07)
         parts += legs(w, d, h - top, thick, rng.uniform(0.03, 0.12), bool(rng.random() < 0.5))
@@ -77,8 +82,10 @@ def chair(rng: Rng, w: float, d: float, h: float) -> Parts:
 def sofa(rng: Rng, w: float, d: float, h: float) -> Parts:
     seat = 0.5 * h
     arm = rng.uniform(0.08, 0.2)
-    parts: Parts = [box_on(0, 0, rng.uniform(0.0, 0.12), (w, d, seat - 0.1)),
-                    box_on(0, -d / 2 + 0.1, 0.1, (w, 0.2, h - 0.1))]
+    parts: Parts = [
+        box_on(0, 0, rng.uniform(0.0, 0.12), (w, d, seat - 0.1)),
+        box_on(0, -d / 2 + 0.1, 0.1, (w, 0.2, h - 0.1)),
+    ]
     for sx in (-1, 1):
         parts.append(box_on(sx * (w / 2 - arm / 2), 0.02, 0.1, (arm, d - 0.04, seat * rng.uniform(1.1, 1.4))))
     cushions = int(rng.integers(1, 4))
@@ -98,8 +105,10 @@ def pouf(rng: Rng, w: float, d: float, h: float) -> Parts:
 def bed(rng: Rng, w: float, d: float, h: float) -> Parts:
     mattress_top = 0.5 * h
     frame = mattress_top * rng.uniform(0.4, 0.7)
-    parts: Parts = [box_on(0, 0, 0.05, (w, d, frame - 0.05)),
-                    box_on(0, 0.02, frame, (w * 0.96, d * 0.96, mattress_top - frame))]
+    parts: Parts = [
+        box_on(0, 0, 0.05, (w, d, frame - 0.05)),
+        box_on(0, 0.02, frame, (w * 0.96, d * 0.96, mattress_top - frame)),
+    ]
     parts += legs(w, d, 0.05, 0.06, 0.05, False)
     parts.append(box_on(0, -d / 2 + 0.03, 0, (w, 0.06, h)))
     if rng.random() < 0.5:  # footboard
@@ -121,8 +130,11 @@ def bin_(rng: Rng, w: float, d: float, h: float) -> Parts:
 def fireplace(rng: Rng, w: float, d: float, h: float) -> Parts:
     opening = rng.uniform(0.4, 0.6)
     parts = [box_on(sx * w * (0.5 - (1 - opening) / 4), 0, 0, (w * (1 - opening) / 2, d, h * 0.85)) for sx in (-1, 1)]
-    parts += [box_on(0, 0, h * 0.6, (w * opening, d, h * 0.25)), box_on(0, 0, h * 0.85, (w, d, h * 0.15)),
-              box_on(0, -d / 2 + 0.03, 0, (w * opening, 0.06, h * 0.6))]
+    parts += [
+        box_on(0, 0, h * 0.6, (w * opening, d, h * 0.25)),
+        box_on(0, 0, h * 0.85, (w, d, h * 0.15)),
+        box_on(0, -d / 2 + 0.03, 0, (w * opening, 0.06, h * 0.6)),
+    ]
     return parts
 
 
@@ -167,7 +179,14 @@ def floor(rng: Rng, w: float, d: float, h: float) -> Parts:
     parts += [box_on(0, sy * (d / 2 - rim / 2), 0, (w, rim, 0.02)) for sy in (-1, 1)]
     tiles = int(rng.integers(0, 4))
     for k in range(tiles):
-        parts.append(box_on(rng.uniform(-0.3, 0.3) * w, rng.uniform(-0.3, 0.3) * d, 0, (w * 0.2, d * 0.15, 0.002 * (k + 1))))
+        parts.append(
+            box_on(
+                rng.uniform(-0.3, 0.3) * w,
+                rng.uniform(-0.3, 0.3) * d,
+                0,
+                (w * 0.2, d * 0.15, 0.002 * (k + 1)),
+            )
+        )
     return parts
 
 

@@ -41,7 +41,14 @@ def lettuce(rng: Rng, w: float, d: float, h: float) -> Parts:
     parts = [sphere(0.5, (0, 0, h / 2), scale=(w * 0.8, d * 0.8, h))]
     for k in range(int(rng.integers(4, 8))):
         a = 2 * np.pi * k / 7
-        parts.append(sphere(0.5, (np.cos(a) * w * 0.2, np.sin(a) * d * 0.2, h * 0.45), scale=(w * 0.5, d * 0.5, h * 0.8), subdivisions=1))
+        parts.append(
+            sphere(
+                0.5,
+                (np.cos(a) * w * 0.2, np.sin(a) * d * 0.2, h * 0.45),
+                scale=(w * 0.5, d * 0.5, h * 0.8),
+                subdivisions=1,
+            )
+        )
     return parts
 
 
@@ -93,13 +100,18 @@ def bowl(rng: Rng, w: float, d: float, h: float) -> Parts:
 
 def plate(rng: Rng, w: float, d: float, h: float) -> Parts:
     r = min(w, d) / 2
-    return [cylinder(r * rng.uniform(0.5, 0.7), h * 0.4, (0, 0, h * 0.2), sections=28),
-            frustum(r * 0.7, r, h * 0.6, h * 0.4, sections=28)]
+    return [
+        cylinder(r * rng.uniform(0.5, 0.7), h * 0.4, (0, 0, h * 0.2), sections=28),
+        frustum(r * 0.7, r, h * 0.6, h * 0.4, sections=28),
+    ]
 
 
 def pot(rng: Rng, w: float, d: float, h: float) -> Parts:
     r = d / 2
-    parts = [cylinder(r, h * 0.85, (0, 0, h * 0.425), sections=24), cylinder(r * 1.02, h * 0.05, (0, 0, h * 0.9))]
+    parts = [
+        cylinder(r, h * 0.85, (0, 0, h * 0.425), sections=24),
+        cylinder(r * 1.02, h * 0.05, (0, 0, h * 0.9)),
+    ]
     for sx in (-1, 1):
         parts.append(torus(0.02, 0.006, (sx * (r + 0.02), 0, h * 0.75), axis="y"))
     if rng.random() < 0.5:
@@ -109,29 +121,40 @@ def pot(rng: Rng, w: float, d: float, h: float) -> Parts:
 
 def pan(rng: Rng, w: float, d: float, h: float) -> Parts:
     r = d / 2
-    return [frustum(r * 0.85, r, h, 0.0, (-w / 2 + r, 0), sections=24),
-            rod((-w / 2 + 2 * r, 0, h * 0.7), (w / 2, 0, h * rng.uniform(0.7, 1.0)), 0.012)]
+    return [
+        frustum(r * 0.85, r, h, 0.0, (-w / 2 + r, 0), sections=24),
+        rod((-w / 2 + 2 * r, 0, h * 0.7), (w / 2, 0, h * rng.uniform(0.7, 1.0)), 0.012),
+    ]
 
 
 def bottle(rng: Rng, w: float, d: float, h: float) -> Parts:
     r = min(w, d) / 2
     body = h * rng.uniform(0.55, 0.75)
     neck = r * rng.uniform(0.25, 0.5)
-    return [cylinder(r, body, (0, 0, body / 2)), frustum(r, neck, (h - body) * 0.5, body),
-            cylinder(neck, (h - body) * 0.5, (0, 0, body + (h - body) * 0.75))]
+    return [
+        cylinder(r, body, (0, 0, body / 2)),
+        frustum(r, neck, (h - body) * 0.5, body),
+        cylinder(neck, (h - body) * 0.5, (0, 0, body + (h - body) * 0.75)),
+    ]
 
 
 def spray_bottle(rng: Rng, w: float, d: float, h: float) -> Parts:
     r = d / 2
     body = h * 0.65
-    return [cylinder(r, body, (0, 0, body / 2)), box_on(0, 0, body, (r, r, h * 0.2)),
-            box_on(w / 2 - w * 0.25, 0, h * 0.85, (w * 0.5, r * 0.8, h * 0.15)),
-            rod((w * 0.1, 0, h * 0.8), (w * 0.15, 0, h * 0.7), 0.005)]
+    return [
+        cylinder(r, body, (0, 0, body / 2)),
+        box_on(0, 0, body, (r, r, h * 0.2)),
+        box_on(w / 2 - w * 0.25, 0, h * 0.85, (w * 0.5, r * 0.8, h * 0.15)),
+        rod((w * 0.1, 0, h * 0.8), (w * 0.15, 0, h * 0.7), 0.005),
+    ]
 
 
 def shaker(rng: Rng, w: float, d: float, h: float) -> Parts:
     r = min(w, d) / 2
-    return [frustum(r * rng.uniform(0.8, 1.0), r, h * 0.75, 0.0), sphere(r, (0, 0, h * 0.75), scale=(1, 1, h * 0.25 / r))]
+    return [
+        frustum(r * rng.uniform(0.8, 1.0), r, h * 0.75, 0.0),
+        sphere(r, (0, 0, h * 0.75), scale=(1, 1, h * 0.25 / r)),
+    ]
 
 
 def soap_bar(rng: Rng, w: float, d: float, h: float) -> Parts:
@@ -155,8 +178,11 @@ def towel(rng: Rng, w: float, d: float, h: float) -> Parts:
 
 def brush(rng: Rng, w: float, d: float, h: float) -> Parts:
     r = min(w, d) / 2
-    return [cylinder(r, h * 0.25, (0, 0, h * 0.125)), rod((0, 0, h * 0.25), (0, 0, h), 0.012),
-            sphere(0.02, (0, 0, h))]
+    return [
+        cylinder(r, h * 0.25, (0, 0, h * 0.125)),
+        rod((0, 0, h * 0.25), (0, 0, h), 0.012),
+        sphere(0.02, (0, 0, h)),
+    ]
 
 
 def plunger(rng: Rng, w: float, d: float, h: float) -> Parts:
@@ -166,7 +192,10 @@ def plunger(rng: Rng, w: float, d: float, h: float) -> Parts:
 
 def candle(rng: Rng, w: float, d: float, h: float) -> Parts:
     r = min(w, d) / 2
-    parts = [cylinder(r * rng.uniform(0.6, 1.0), h * 0.9, (0, 0, h * 0.45)), rod((0, 0, h * 0.9), (0, 0, h), 0.002)]
+    parts = [
+        cylinder(r * rng.uniform(0.6, 1.0), h * 0.9, (0, 0, h * 0.45)),
+        rod((0, 0, h * 0.9), (0, 0, h), 0.002),
+    ]
     if rng.random() < 0.5:  # holder dish
         parts.append(cylinder(r, 0.01, (0, 0, 0.005)))
     return parts
@@ -195,14 +224,22 @@ def keyboard(rng: Rng, w: float, d: float, h: float) -> Parts:
 def clock(rng: Rng, w: float, d: float, h: float) -> Parts:
     r = min(w, h) / 2
     face = cylinder(r, d * 0.6, (0, 0, h / 2), axis="y") if rng.random() < 0.6 else box_on(0, 0, 0, (w, d * 0.6, h))
-    return [face, box((0, d * 0.35, h / 2 + r * 0.25), (0.01, 0.005, r * 0.5)), box((r * 0.2, d * 0.35, h / 2), (r * 0.4, 0.005, 0.01))]
+    return [
+        face,
+        box((0, d * 0.35, h / 2 + r * 0.25), (0.01, 0.005, r * 0.5)),
+        box((r * 0.2, d * 0.35, h / 2), (r * 0.4, 0.005, 0.01)),
+    ]
 
 
 def book(rng: Rng, w: float, d: float, h: float) -> Parts:
     """Books and notebooks alike: covers around a page block."""
     cover = min(0.004, h * 0.2)
-    return [box_on(0, 0, 0, (w, d, cover)), box_on(0, 0, h - cover, (w, d, cover)),
-            box_on(0.003, 0, cover, (w - 0.006, d * 0.98, h - 2 * cover)), box_on(-w / 2 + cover / 2, 0, 0, (cover, d, h))]
+    return [
+        box_on(0, 0, 0, (w, d, cover)),
+        box_on(0, 0, h - cover, (w, d, cover)),
+        box_on(0.003, 0, cover, (w - 0.006, d * 0.98, h - 2 * cover)),
+        box_on(-w / 2 + cover / 2, 0, 0, (cover, d, h)),
+    ]
 
 
 def newspaper(rng: Rng, w: float, d: float, h: float) -> Parts:
@@ -256,7 +293,9 @@ def statue(rng: Rng, w: float, d: float, h: float) -> Parts:
     blobs = int(rng.integers(2, 5))
     for k in range(blobs):
         zc = h * (0.1 + 0.9 * (k + 0.5) / blobs)
-        parts.append(sphere(0.5, (0, 0, zc), scale=(w * rng.uniform(0.4, 0.9), d * rng.uniform(0.4, 0.9), h * 0.9 / blobs)))
+        parts.append(
+            sphere(0.5, (0, 0, zc), scale=(w * rng.uniform(0.4, 0.9), d * rng.uniform(0.4, 0.9), h * 0.9 / blobs))
+        )
     return parts
 
 
@@ -269,7 +308,8 @@ def ball(rng: Rng, w: float, d: float, h: float) -> Parts:
 
 def pillow(rng: Rng, w: float, d: float, h: float) -> Parts:
     return [sphere(0.5, (0, 0, h / 2), scale=(w, d, h), subdivisions=2)] + (
-        [box_on(0, 0, h * 0.3, (w * 1.02, d * 1.02, h * 0.4))] if rng.random() < 0.4 else [])
+        [box_on(0, 0, h * 0.3, (w * 1.02, d * 1.02, h * 0.4))] if rng.random() < 0.4 else []
+    )
 
 
 def plant(rng: Rng, w: float, d: float, h: float) -> Parts:
@@ -285,7 +325,9 @@ def plant(rng: Rng, w: float, d: float, h: float) -> Parts:
 
 def dumbbell(rng: Rng, w: float, d: float, h: float) -> Parts:
     r = min(d, h) / 2
-    return [rod((-w / 2, 0, r), (w / 2, 0, r), 0.015)] + [cylinder(r, w * 0.15, (sx * w * 0.4, 0, r), axis="x") for sx in (-1, 1)]
+    return [rod((-w / 2, 0, r), (w / 2, 0, r), 0.015)] + [
+        cylinder(r, w * 0.15, (sx * w * 0.4, 0, r), axis="x") for sx in (-1, 1)
+    ]
 
 
 def bat(rng: Rng, w: float, d: float, h: float) -> Parts:
@@ -302,5 +344,9 @@ def racket(rng: Rng, w: float, d: float, h: float) -> Parts:
 
 def globe(rng: Rng, w: float, d: float, h: float) -> Parts:
     r = min(w, d) / 2
-    return [cylinder(r * 0.5, 0.02, (0, 0, 0.01)), rod((0, 0, 0.02), (0, 0, h - 2 * r), 0.01),
-            sphere(r, (0, 0, h - r), subdivisions=3), torus(r * 1.05, 0.004, (0, 0, h - r), axis="x")]
+    return [
+        cylinder(r * 0.5, 0.02, (0, 0, 0.01)),
+        rod((0, 0, 0.02), (0, 0, h - 2 * r), 0.01),
+        sphere(r, (0, 0, h - r), subdivisions=3),
+        torus(r * 1.05, 0.004, (0, 0, h - r), axis="x"),
+    ]

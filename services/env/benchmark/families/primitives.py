@@ -32,7 +32,9 @@ def cylinder(radius: float, height: float, centre: Vec, axis: str = "z", section
     return mesh
 
 
-def frustum(r0: float, r1: float, height: float, z0: float, xy: Vec = (0.0, 0.0), sections: int = 20) -> trimesh.Trimesh:
+def frustum(
+    r0: float, r1: float, height: float, z0: float, xy: Vec = (0.0, 0.0), sections: int = 20
+) -> trimesh.Trimesh:
     """A cone frustum: radius r0 at the bottom (z0), r1 at the top."""
     mesh = trimesh.creation.cylinder(radius=1.0, height=height, sections=sections)
     verts = mesh.vertices.copy()

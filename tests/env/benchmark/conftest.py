@@ -1,0 +1,27 @@
+"""Shared fixtures: one cold cache per test session, with a handful of real scenes built in it."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from services.env.benchmark.scene import Scene
+from services.env.benchmark.store import BenchmarkStore
+
+SAMPLE_IDS = ("kitchen-train-0000", "bathroom-test-0001", "bedroom-train-0002", "living_room-ood-0003")
+
+
+@pytest.fixture(scope="session")
+def data_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return tmp_path_factory.mktemp("ifr-data")
+
+
+@pytest.fixture(scope="session")
+def store(data_dir: Path) -> BenchmarkStore:
+    return BenchmarkStore(data_dir)
+
+
+@pytest.fixture(scope="session")
+def scenes(store: BenchmarkStore) -> list[Scene]:
+    return [store.load(sid) for sid in SAMPLE_IDS]
