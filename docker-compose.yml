@@ -13,6 +13,7 @@ x-service-env: &service-env
   IFR_DATA_DIR: /data/benchmark
   IFR_MODEL_STORE: /data/models
   IFR_LOG_LEVEL: ${IFR_LOG_LEVEL:-INFO}
+  OMP_WAIT_POLICY: PASSIVE  # idle torch threads sleep instead of spinning on shared cores
 
 x-readyz: &readyz
   interval: 10s

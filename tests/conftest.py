@@ -74,6 +74,7 @@ def service_env(redis_url: str, auth_secret: str, data_dir: Path, tmp_path: Path
         IFR_LOG_LEVEL="INFO",
         PYTHONUNBUFFERED="1",
         OMP_NUM_THREADS="1",
+        OMP_WAIT_POLICY="PASSIVE",
     )
     return env
 

@@ -17,6 +17,7 @@ from services.common.errors import ErrorDetail, ErrorResponse, error_response, i
 from services.common.logs import configure_logging
 from services.common.metrics import render as render_metrics
 from services.common.middleware import BodyLimitMiddleware, RequestContextMiddleware
+from services.common.negotiation import BodyDoc, register_body_schemas
 from services.common.redis_client import open_redis, redis_problem
 from services.common.settings import ServiceSettings
 
@@ -91,7 +92,22 @@ def create_service_app(
     app.include_router(_ops_router(service, version, checks, ready_info))
     for router in routers:
         app.include_router(router)
+    _document_parsed_bodies(app, routers)
     return app
+
+
+def _document_parsed_bodies(app: FastAPI, routers: Sequence[APIRouter]) -> None:
+    build = app.openapi
+
+    def openapi() -> dict[str, Any]:
+        if app.openapi_schema is None:
+            spec = build()
+            extras = [getattr(route, "openapi_extra", None) for router in routers for route in router.routes]
+            register_body_schemas(spec, [extra.model for extra in extras if isinstance(extra, BodyDoc)])
+            app.openapi_schema = spec
+        return app.openapi_schema
+
+    app.openapi = openapi  # type: ignore[method-assign]
 
 
 def _ops_router(

@@ -66,16 +66,33 @@ async def parse_body(request: Request, model: type[M]) -> M:
         raise RequestValidationError(errors) from None
 
 
-def body_doc(model: type[BaseModel]) -> dict[str, Any]:
+class BodyDoc(dict[str, Any]):
+    """``openapi_extra`` that remembers its model, so the app factory can put the model (and what it
+    nests) into the OpenAPI components that the ``$ref`` names: FastAPI registers only declared bodies."""
+
+    def __init__(self, model: type[BaseModel]) -> None:
+        super().__init__(
+            requestBody={
+                "required": True,
+                "content": {
+                    "application/json": {"schema": {"$ref": f"#/components/schemas/{model.__name__}"}},
+                    BINARY_MEDIA_TYPE: {"schema": {"type": "string", "format": "binary"}},
+                },
+            }
+        )
+        self.model = model
+
+
+def body_doc(model: type[BaseModel]) -> BodyDoc:
     """``openapi_extra`` for a route that reads its body with ``parse_body``: documents both encodings."""
-    schema = model.model_json_schema(ref_template="#/components/schemas/{model}")
-    schema.pop("$defs", None)
-    return {
-        "requestBody": {
-            "required": True,
-            "content": {
-                "application/json": {"schema": {"$ref": f"#/components/schemas/{model.__name__}"}},
-                BINARY_MEDIA_TYPE: {"schema": {"type": "string", "format": "binary"}},
-            },
-        }
-    }
+    return BodyDoc(model)
+
+
+def register_body_schemas(spec: dict[str, Any], models: list[type[BaseModel]]) -> None:
+    """Add ``models`` and their nested definitions to ``spec``'s components (in place)."""
+    components = spec.setdefault("components", {}).setdefault("schemas", {})
+    for model in models:
+        schema = model.model_json_schema(ref_template="#/components/schemas/{model}")
+        for name, definition in schema.pop("$defs", {}).items():
+            components.setdefault(name, definition)
+        components.setdefault(model.__name__, schema)

@@ -17,10 +17,8 @@ from typing import Any
 
 import anyio
 from fastapi import FastAPI
-from pydantic import BaseModel
 
-from services.common.app import ReadyCheck, create_service_app
-from services.common.schemas.models import Observation, PosteriorRequest, PriorRequest, SessionCreate
+from services.common.app import ReadyCheck, ServiceLifespan, create_service_app
 from services.model.api import jobs, models, priors, sessions
 from services.model.config import ModelSettings
 from services.model.jobs.records import JobRecords
@@ -80,35 +78,11 @@ async def _follow_promotions(serving: ModelServing, period_s: float = 2.0) -> No
             log.exception("checking the promoted version failed")
 
 
-def register_body_schemas(app: FastAPI, models: list[type[BaseModel]]) -> None:
-    """Put the models that routes read with ``parse_body`` (and what they nest) into the OpenAPI
-    components: ``body_doc`` refers to them there, but FastAPI only registers declared parameters."""
-    build = app.openapi
-
-    def openapi() -> dict[str, Any]:
-        if app.openapi_schema is not None:
-            return app.openapi_schema
-        spec = build()
-        components = spec.setdefault("components", {}).setdefault("schemas", {})
-        for model in models:
-            schema = model.model_json_schema(ref_template="#/components/schemas/{model}")
-            for name, definition in schema.pop("$defs", {}).items():
-                components.setdefault(name, definition)
-            components.setdefault(model.__name__, schema)
-        app.openapi_schema = spec
-        return spec
-
-    app.openapi = openapi  # type: ignore[method-assign]
-
-
-def create_app(settings: ModelSettings | None = None) -> FastAPI:
-    settings = settings or ModelSettings()  # type: ignore[call-arg]
-
+def _lifespan(settings: ModelSettings) -> ServiceLifespan:
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        store = ModelStore(settings.store)
         serving = ModelServing(
-            store,
+            ModelStore(settings.store),
             threads=settings.threads,
             max_loaded=settings.loaded_versions,
             cache_entries=settings.feature_cache_entries,
@@ -119,8 +93,7 @@ def create_app(settings: ModelSettings | None = None) -> FastAPI:
         app.state.env_scenes = EnvScenes(settings.env_url, settings.auth_secret.get_secret_value())
         app.state.sessions = SessionStore(app.state.redis, serving, settings.session_ttl_s)
         app.state.jobs = JobRecords(app.state.redis)
-        runner = JobRunner(app.state.jobs, settings)
-        app.state.job_runner = runner
+        runner = app.state.job_runner = JobRunner(app.state.jobs, settings)
         tasks = [
             asyncio.create_task(_load_promoted(app, serving, settings)),
             asyncio.create_task(_follow_promotions(serving)),
@@ -137,19 +110,27 @@ def create_app(settings: ModelSettings | None = None) -> FastAPI:
             serving.close()
             await app.state.env_scenes.aclose()
 
-    async def model_check(app: FastAPI) -> str | None:
-        return None if app.state.serving.current is not None else app.state.model_problem
+    return lifespan
 
-    async def env_check(app: FastAPI) -> str | None:
-        return await app.state.env_scenes.ready_problem()
 
-    def ready_info(app: FastAPI) -> dict[str, Any]:
-        current = app.state.serving.current
-        return {"model_version": current.version, "trained": current.trained} if current else {}
+async def _model_check(app: FastAPI) -> str | None:
+    return None if app.state.serving.current is not None else app.state.model_problem
 
-    checks: dict[str, ReadyCheck] = {"model": model_check}
+
+async def _env_check(app: FastAPI) -> str | None:
+    return await app.state.env_scenes.ready_problem()
+
+
+def _ready_info(app: FastAPI) -> dict[str, Any]:
+    current = app.state.serving.current
+    return {"model_version": current.version, "trained": current.trained} if current else {}
+
+
+def create_app(settings: ModelSettings | None = None) -> FastAPI:
+    settings = settings or ModelSettings()  # type: ignore[call-arg]
+    checks: dict[str, ReadyCheck] = {"model": _model_check}
     if settings.require_env:
-        checks["env"] = env_check
+        checks["env"] = _env_check
     app = create_service_app(
         service="model",
         version=VERSION,
@@ -159,8 +140,7 @@ def create_app(settings: ModelSettings | None = None) -> FastAPI:
         "(Accept / Content-Type application/x-safetensors).",
         routers=[priors.router, sessions.router, jobs.router, models.router],
         ready_checks=checks,
-        lifespan=lifespan,
-        ready_info=ready_info,
+        lifespan=_lifespan(settings),
+        ready_info=_ready_info,
     )
-    register_body_schemas(app, [PriorRequest, PosteriorRequest, SessionCreate, Observation])
     return app

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 import torch
@@ -82,6 +83,10 @@ def _br_logits(net: BRPriorNet, scene: SceneTensors, trig: Tensor, resp: Tensor)
     return net.head(feats[inverse[:p]], feats[inverse[p:]], trig == resp)
 
 
+def _br_loss(net: BRPriorNet, scene: SceneTensors, trig: Tensor, resp: Tensor, target: Tensor, pw: float) -> Tensor:
+    return weighted_bce(_br_logits(net, scene, trig, resp), target, pw)
+
+
 @torch.no_grad()
 def _br_heldout(bundle: ModelBundle, scenes: list[SceneTensors]) -> tuple[float, float]:
     bundle.br.eval()
@@ -147,9 +152,7 @@ def train_br(
     def batches() -> Iterator[Callable[[], Tensor]]:
         for scene, trig, resp, target in br_batches(train, batch_size, rng):
             if trig.shape[0] >= 2 and torch.unique(torch.cat([trig, resp])).numel() >= 2:  # BatchNorm needs 2
-                yield lambda s=scene, i=trig, j=resp, t=target: weighted_bce(
-                    _br_logits(net, s, i, j), t, cfg.pos_weight
-                )
+                yield partial(_br_loss, net, scene, trig, resp, target, cfg.pos_weight)
 
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)
@@ -202,6 +205,10 @@ def _sr_logits(bundle: ModelBundle, sc: _SRScene) -> Tensor:
     return bundle.sr(sc.feats.expand(m, -1, -1), sc.centres.expand(m, -1, -1), sc.scales.expand(m, -1), sc.edges)
 
 
+def _sr_loss(bundle: ModelBundle, sc: _SRScene) -> Tensor:
+    return weighted_bce(_sr_logits(bundle, sc), sc.target, bundle.config.pos_weight, sc.supervised)
+
+
 @torch.no_grad()
 def _sr_heldout(bundle: ModelBundle, scenes: list[_SRScene]) -> tuple[float, float]:
     bundle.sr.eval()
@@ -232,13 +239,13 @@ def train_sr(
     """
     train_t, held_t = _split(trajectories, bundle)
     train, held = _sr_scenes(bundle, train_t), _sr_scenes(bundle, held_t)
-    net, cfg = bundle.sr, bundle.config
+    net = bundle.sr
     rng = np.random.default_rng(seed)
 
     def batches() -> Iterator[Callable[[], Tensor]]:
         for k in rng.permutation(len(train)):
             sc = train[int(k)]
-            yield lambda sc=sc: weighted_bce(_sr_logits(bundle, sc), sc.target, cfg.pos_weight, sc.supervised)
+            yield partial(_sr_loss, bundle, sc)
 
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)

@@ -78,6 +78,8 @@ class LocalStack:
         for name in SERVICES:
             env.setdefault(URL_VARS[name], address(name, env).url)
         env.setdefault("PYTHONUNBUFFERED", "1")
+        # idle OpenMP threads must sleep, not spin: the services and the job worker share two cores
+        env.setdefault("OMP_WAIT_POLICY", "PASSIVE")
         return env
 
     def redis(self) -> RedisServer:

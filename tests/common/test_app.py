@@ -94,7 +94,9 @@ def test_health_ready_metrics_and_docs(client: TestClient) -> None:
     ready = client.get("/readyz")
     assert ready.status_code == 200 and ready.json()["checks"] == {"redis": "ok"}
     client.get("/v1/nowhere")
+    client.post("/v1/orders", json={"count": 2, "label": "x"})
     metrics = client.get("/metrics").text
+    assert 'route="/v1/orders",service="test",status="200"' in metrics
     assert 'ifr_http_requests_total{method="GET",route="unmatched",service="test",status="404"}' in metrics
     assert client.get("/openapi.json").json()["info"]["title"].startswith("IFR-Explore")
     assert client.get("/docs").status_code == 200

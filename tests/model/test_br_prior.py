@@ -8,6 +8,7 @@ TINY = NetConfig.tiny()
 
 
 def _head() -> PairHead:
+    torch.manual_seed(0)  # the assertions below hold for any init; a seed keeps the run reproducible
     head = PairHead(TINY.feat_dim, TINY.pair_hidden).eval()
     randomise_bn(head)
     return head

@@ -22,6 +22,7 @@ def _clouds(b: int, n: int, seed: int = 0) -> torch.Tensor:
 
 @pytest.mark.parametrize("config", [TINY, NetConfig()], ids=["tiny", "paper"])
 def test_fast_path_equals_reference_path(config):
+    torch.manual_seed(0)
     enc = PointNet2Encoder(config).eval()
     randomise_bn(enc)
     xyz = _clouds(3 if config is TINY else 2, config.n_points)

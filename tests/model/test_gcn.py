@@ -49,6 +49,7 @@ def test_gcn_layer_matches_hand_computation():
 
 
 def test_gcn_batched_and_without_self_loops():
+    torch.manual_seed(0)
     layer = GCNLayer(3, 5)
     x, w = torch.randn(2, 6, 3), torch.rand(2, 6, 6)
     out = layer(x, w)

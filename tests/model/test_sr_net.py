@@ -18,6 +18,7 @@ def _scene(n: int = 6, seed: int = 0):
 
 
 def test_sr_net_shapes_and_batching():
+    torch.manual_seed(0)
     net = SRNet(TINY).eval()
     feats, centres, scales, rb = _scene()
     edges = initial_edges(rb, centres)
@@ -30,6 +31,7 @@ def test_sr_net_shapes_and_batching():
 
 
 def test_sr_net_equivariant_to_object_order_and_translation():
+    torch.manual_seed(0)
     net = SRNet(TINY).eval()
     feats, centres, scales, rb = _scene(seed=1)
     edges = initial_edges(rb, centres)
@@ -43,6 +45,7 @@ def test_sr_net_equivariant_to_object_order_and_translation():
 
 
 def test_observed_rows_change_the_posterior():
+    torch.manual_seed(0)
     net = SRNet(TINY).eval()
     feats, centres, scales, rb = _scene(seed=2)
     prior = initial_edges(rb, centres)

@@ -1,7 +1,7 @@
 """The on-disk benchmark: a catalogue of scene ids, per-variant point clouds, per-scene files.
 
-Layout under the data dir: `variants/<Category>/<NN>.safetensors` (one unit cloud per geometry
-variant, sampled once) and `scenes/seed<seed>/<scene_id>.safetensors` (the scene's arrays, with the
+Layout under the data dir: `variants/<version>/<Category>/<NN>.safetensors` (one unit cloud per
+geometry variant, sampled once) and `scenes/<version>-seed<seed>/<scene_id>.safetensors` (arrays, with the
 rest of the scene as JSON in the file's metadata). No pickle, ever. Every write goes to a temporary
 file first and is moved into place with os.replace, so a crash never leaves half a scene.
 """
@@ -27,6 +27,9 @@ from services.env.benchmark.pointcloud import sample_variant
 from services.env.benchmark.scene import ROOM_TYPES, Relation, Scene, SceneObject, scene_id_for
 from services.env.benchmark.stats import SceneFigures, group_of
 
+# Bump whenever generation changes (pools, layout, families, sampling): caches of other versions
+# live in other directories and are never mixed with this one.
+BENCHMARK_VERSION = "v1"
 SPLIT_SIZES = {"train": 210, "test": 90}
 OOD_PER_ROOM = 15  # 60 out-of-distribution scenes spread over the four room types
 _META = "ifr.scene"
@@ -147,7 +150,7 @@ class BenchmarkStore:
         return len(compose(room_type, split, index, self.seed)[0].items)
 
     def _catalogue_path(self) -> Path:
-        return self.data_dir / "scenes" / f"seed{self.seed}" / "catalogue.json"
+        return self.data_dir / "scenes" / f"{BENCHMARK_VERSION}-seed{self.seed}" / "catalogue.json"
 
     def _record(self, built: dict[str, int]) -> None:
         path = self._catalogue_path()
@@ -157,7 +160,7 @@ class BenchmarkStore:
 
     # -- scenes -----------------------------------------------------------------------------
     def scene_path(self, scene_id: str) -> Path:
-        return self.data_dir / "scenes" / f"seed{self.seed}" / f"{scene_id}.safetensors"
+        return self.data_dir / "scenes" / f"{BENCHMARK_VERSION}-seed{self.seed}" / f"{scene_id}.safetensors"
 
     def parse(self, scene_id: str) -> tuple[str, str, int]:
         m = _ID.match(scene_id)
@@ -237,7 +240,7 @@ class BenchmarkStore:
         return pts
 
     def _variant_path(self, variant: str) -> Path:
-        return self.data_dir / "variants" / f"{variant}.safetensors"
+        return self.data_dir / "variants" / BENCHMARK_VERSION / f"{variant}.safetensors"
 
 
 _WORKER: BenchmarkStore | None = None

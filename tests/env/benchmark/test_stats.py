@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from collections import Counter
 
 import pytest
@@ -62,10 +63,10 @@ def test_ood_holds_unseen_categories_and_variants() -> None:
 
 @pytest.mark.slow
 def test_full_benchmark_statistics(tmp_path_factory: pytest.TempPathFactory) -> None:
-    """Builds the whole benchmark (minutes): every figure, categories included, within 15 %."""
-    from services.env.benchmark.store import default_data_dir
-
-    store = BenchmarkStore(default_data_dir())
+    """Builds the whole benchmark (about 2 min on 2 cores, reused from $IFR_DATA_DIR when set):
+    every figure, categories included, within 15 %."""
+    data_dir = os.environ.get("IFR_DATA_DIR") or tmp_path_factory.mktemp("full-benchmark")
+    store = BenchmarkStore(data_dir)
     store.generate(workers=2)
     stats = summarise(store.figures(s.scene_id) for s in store.list_scenes())
     assert not _check(stats, categories=True)
