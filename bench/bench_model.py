@@ -158,7 +158,8 @@ def main() -> None:
         lambda: ref_out.append(reference_scene_prior(bundle, ref, points, centres, scales)), args.ref_repeats, warmup=0
     )
     pred = Predictor(bundle, threads=args.threads, neighbourhoods=None)  # cold: sampling every call
-    warm = Predictor(bundle, threads=args.threads, neighbourhoods=NeighbourhoodCache())
+    cache = NeighbourhoodCache()
+    warm = Predictor(bundle, threads=args.threads, neighbourhoods=cache)
     fast_out: list = []
 
     def fast_prior(p: Predictor) -> None:
@@ -169,22 +170,31 @@ def main() -> None:
     t_fast = timed(lambda: fast_prior(pred), args.repeats)
     t_warm = timed(lambda: fast_prior(warm), args.repeats)
     xyz = torch.from_numpy(points)
-    t_nbhd = timed(lambda: build_neighbourhoods(xyz, config), args.repeats)
+    assert pred.shards is not None
+    t_nbhd = timed(lambda: pred.shards.map(lambda x: build_neighbourhoods(x, config).centres[0], xyz), args.repeats)
     nbhd = build_neighbourhoods(xyz, config)
-    t_enc = timed(lambda: pred.fast_encoder(xyz, nbhd), args.repeats)
+    t_onecall = timed(lambda: pred.fast_encoder(xyz, build_neighbourhoods(xyz, config)), args.repeats)
+    others = {
+        p: Predictor(bundle, threads=args.threads, precision=p, neighbourhoods=cache) for p in ("mixed", "float32")
+    }
+    t_other = {p: timed(lambda q=q: q.encode(points), args.repeats) for p, q in others.items()}
     feats, rb, rs = fast_out[-1]
     t_heads = timed(lambda: pred.scene_prior(feats, centres, scales, pred.binary_prior(feats)), args.repeats)
+    t_mlp = p50(t_warm) - p50(t_heads)
     gflop = 3.36 * n  # encoder MACs x 2 at the paper's widths (reference-notes: ~3 GFLOP / object)
     print("\n(a) scene prior (encode + N^2 pair head + SR net), p50 seconds")
-    print(f"  reference eager fp32   {p50(t_ref):8.3f}")
-    print(f"  fast path ({pred.precision:8s}) {p50(t_fast):8.3f}   speed-up x{p50(t_ref) / p50(t_fast):.1f}")
-    print(f"    neighbourhoods (FPS + ball query)  {p50(t_nbhd):.3f}")
-    print(f"    encoder MLPs                       {p50(t_enc):.3f}  ({gflop / p50(t_enc):.0f} GFLOP/s eq.)")
-    print(f"    pair head + SR net                 {p50(t_heads):.4f}")
+    print(f"  reference eager fp32          {p50(t_ref):8.3f}")
+    print(f"  fast path, cold ({pred.precision})   {p50(t_fast):8.3f}   speed-up x{p50(t_ref) / p50(t_fast):.1f}")
+    print(f"    neighbourhoods (FPS + ball query, sharded)  {p50(t_nbhd):.3f}")
+    print(f"    encoder MLPs (+ cache look-up)              {t_mlp:.3f}  ({gflop / t_mlp:.0f} GFLOP/s eq.)")
+    print(f"    pair head + SR net                          {p50(t_heads):.4f}")
+    print(f"    the same encode as one call, 2 intra-op threads, no shards: {p50(t_onecall):.3f}")
     print(
-        f"  fast, neighbourhoods cached {p50(t_warm):8.3f}   speed-up x{p50(t_ref) / p50(t_warm):.1f}"
+        f"  fast, neighbourhoods cached   {p50(t_warm):8.3f}   speed-up x{p50(t_ref) / p50(t_warm):.1f}"
         "   (a cloud seen before, e.g. under another model version)"
     )
+    for name, ts in t_other.items():
+        print(f"    encode, neighbourhoods cached, precision {name:8s} {p50(ts):.3f}")
 
     # (b) posterior update with cached features and binary prior
     rng = np.random.default_rng(1)
@@ -202,6 +212,10 @@ def main() -> None:
     # (d) accuracy against the float32 eager reference
     r_feats, r_rb, r_rs = ref_out[-1]
     f32 = FastEncoder(bundle.br.encoder, dtype=torch.float32)(xyz, nbhd).numpy()
+    mixed = others["mixed"].encode(points)
+    jitter = xyz + 1e-3 * torch.randn(xyz.shape, generator=torch.Generator().manual_seed(0))
+    with torch.no_grad():
+        jittered = bundle.br.encoder(jitter, nbhd).numpy()
     print("\n(d) accuracy vs float32 reference (max abs diff)")
     scale = np.abs(r_feats).max()
     print(
@@ -209,8 +223,16 @@ def main() -> None:
         f" ({np.abs(feats - r_feats).max() / scale:.1%} of the largest feature {scale:.2f}),"
         f" mean {np.abs(feats - r_feats).mean():.2e} (mean |feature| {np.abs(r_feats).mean():.3f})"
     )
-    print(f"  features  fast float32: max {np.abs(f32 - r_feats).max():.2e}")
-    print(f"  R^b probabilities: {np.abs(rb - r_rb).max():.2e}    R^s probabilities: {np.abs(rs - r_rs).max():.2e}")
+    for name, f in (("mixed", mixed), ("float32", f32)):
+        print(f"  features  fast {name}: max {np.abs(f - r_feats).max():.2e}, mean {np.abs(f - r_feats).mean():.2e}")
+    print(
+        f"  for scale, float32 features of clouds jittered by 0.001 (1 mm per metre): max"
+        f" {np.abs(jittered - r_feats).max():.2e}, mean {np.abs(jittered - r_feats).mean():.2e}"
+    )
+    print(
+        f"  R^b probabilities: max {np.abs(rb - r_rb).max():.2e}, mean {np.abs(rb - r_rb).mean():.2e};"
+        f"  R^s probabilities: max {np.abs(rs - r_rs).max():.2e}"
+    )
     print(f"  graph flips at tau={config.tau}: R^s {int(((rs > config.tau) != (r_rs > config.tau)).sum())} of {n * n}")
 
 

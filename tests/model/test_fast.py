@@ -73,6 +73,10 @@ def test_predictor_rejects_bad_input():
         pred.posterior(feats, centres, scales, rb, {5: np.zeros(3)})
     with pytest.raises(ValueError, match="centres"):
         pred.scene_prior(feats, centres[:2], scales, rb)
+    with pytest.raises(ValueError, match="precision"):
+        Predictor(ModelBundle.random_init(TINY), precision="float8")
+    mixed = Predictor(ModelBundle.random_init(TINY), precision="mixed")
+    assert [lv.dtype for lv in mixed.fast_encoder.levels] == [torch.float32] * 2 + [torch.bfloat16] * 2
 
 
 def test_bundle_roundtrip_is_exact_and_safe(tmp_path):
@@ -112,3 +116,21 @@ def test_neighbourhood_cache_is_shared_and_exact():
     assert np.allclose(plain.encode(points), first, atol=1e-6)
     cached.encode(_scene(3, seed=5)[0])
     assert len(cache._lru) == 5  # least recently used evicted
+
+
+def test_sharded_encoding_equals_one_call_and_keeps_thread_settings():
+    from concurrent.futures import ThreadPoolExecutor
+
+    before = torch.get_num_threads()
+    bundle = ModelBundle.random_init(TINY, seed=2)
+    points, _, _ = _scene(5)
+    one = Predictor(bundle, threads=1, precision="float32", neighbourhoods=None).encode(points)
+    torch.set_num_threads(before)
+    sharded = Predictor(bundle, threads=2, precision="float32", neighbourhoods=None)
+    assert sharded.shards is not None and sharded.shards.n == 2
+    assert np.allclose(sharded.encode(points), one, atol=1e-6)
+    assert torch.get_num_threads() == 2  # threads=2 was asked for this thread
+    with ThreadPoolExecutor(1) as fresh:  # threads created later keep the process default
+        assert fresh.submit(torch.get_num_threads).result() == 2
+    assert sharded.shards.pool.submit(torch.get_num_threads).result() == 1
+    torch.set_num_threads(before)

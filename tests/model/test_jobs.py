@@ -1,4 +1,5 @@
-"""Training jobs through Redis: a real replay stream, a real worker process, the record's life."""
+"""Training jobs through Redis: replay the real env service wrote, a real worker process, the
+record's life. Scenes are the benchmark's (the env service as a process, see conftest.py)."""
 
 from __future__ import annotations
 
@@ -8,63 +9,36 @@ from collections.abc import Iterator
 
 import numpy as np
 import pytest
-from _api_data import bearer, learnable_scene, make_scene, wait_ready
-from _fake_env import FakeEnv
+from _api_data import bearer, wait_ready
+from _env_data import ENV_POINTS, small_scenes
 from fastapi.testclient import TestClient
 
 from services.common.redis_client import open_redis
-from services.common.replay import ReplayRecord, append_replay
 from services.model.config import ModelSettings
 from services.model.jobs.records import JobRecords
 from services.model.jobs.runner import ORPHAN_MESSAGE
 from services.model.main import create_app
 
 TERMINAL = {"SUCCEEDED", "FAILED", "STOPPED"}
-TINY = {"preset": "tiny"}
+TINY = {"preset": "tiny", "n_points": ENV_POINTS}  # narrow networks on the env's 2048-point clouds
+TINY_SERVED = {"IFR_MODEL_INIT_PRESET": "tiny", "IFR_MODEL_INIT_OVERRIDES": f'{{"n_points": {ENV_POINTS}}}'}
 
 
 @pytest.fixture
-def scenes() -> dict[str, tuple[dict[str, np.ndarray], np.ndarray]]:
-    return {f"train-{k}": learnable_scene(12, 128, seed=k) for k in range(4)}
+def scene_ids(explorer) -> list[str]:
+    """The four smallest bathroom train scenes of the benchmark."""
+    return small_scenes(explorer, 4)
 
 
 @pytest.fixture
-def fake_env(scenes) -> Iterator[FakeEnv]:
-    with FakeEnv({sid: arrays for sid, (arrays, _) in scenes.items()}) as env:
-        yield env
-
-
-@pytest.fixture
-def jobs_client(model_settings: ModelSettings, fake_env: FakeEnv) -> Iterator[TestClient]:
-    settings = model_settings.model_copy(update={"env_url": fake_env.url, "require_env": True})
+def jobs_client(model_settings: ModelSettings, env) -> Iterator[TestClient]:
+    """The model app in process, talking to the real env service over HTTP (so does its worker)."""
+    settings = model_settings.model_copy(
+        update={"env_url": env.url, "require_env": True, "init_overrides": {"n_points": ENV_POINTS}}
+    )
     with TestClient(create_app(settings)) as client:
         wait_ready(client)
         yield client
-
-
-def write_replay(redis_url: str, stream: str, scenes) -> int:
-    """One episode per scene acting on every object, each record the scene's true row."""
-
-    async def run() -> int:
-        redis = open_redis(redis_url)
-        count = 0
-        for scene_id, (arrays, truth) in scenes.items():
-            n = arrays["points"].shape[0]
-            for step, i in enumerate(range(n)):
-                record = ReplayRecord(
-                    scene_id=scene_id,
-                    episode_id=f"ep-{scene_id}",
-                    step=step,
-                    object_id=i,
-                    num_objects=n,
-                    changed=[int(j) for j in np.flatnonzero(truth[i])],
-                )
-                await append_replay(redis, stream, record)
-                count += 1
-        await redis.aclose()
-        return count
-
-    return asyncio.run(run())
 
 
 def wait_status(client: TestClient, token: str, job_id: str, states: set[str], timeout: float = 90.0) -> dict:
@@ -77,13 +51,15 @@ def wait_status(client: TestClient, token: str, job_id: str, states: set[str], t
     raise AssertionError(f"job {job_id} never reached {states}: {job}")
 
 
-def test_tiny_job_end_to_end_lowers_the_loss(jobs_client, tokens, redis_url, scenes) -> None:
+def test_tiny_job_end_to_end_lowers_the_loss(jobs_client, tokens, play_replay, explorer, scene_ids) -> None:
     ev, admin = tokens["evaluator"], tokens["admin"]
-    assert write_replay(redis_url, "kitchen-loop1", scenes) == 48
+    # every trigger of each scene acted on (its rows hold the relations) plus eight bystanders
+    replay = play_replay("bathroom-loop1", scene_ids)
+    assert all(replay.positives[s] > 0 for s in scene_ids), replay
     spec = {
         "job_id": "tiny-e2e",
         "kind": "both",
-        "replay_stream": "kitchen-loop1",
+        "replay_stream": "bathroom-loop1",
         "epochs": 6,
         "seed": 0,
         "net_config": TINY,
@@ -96,8 +72,8 @@ def test_tiny_job_end_to_end_lowers_the_loss(jobs_client, tokens, redis_url, sce
     # inference stays responsive while the worker process trains
     running = wait_status(jobs_client, ev, "tiny-e2e", {"RUNNING"} | TERMINAL)
     started = time.perf_counter()
-    prior = jobs_client.post("/v1/priors", json={"scene_id": "train-0"}, headers=bearer(tokens["participant"]))
-    assert prior.status_code == 200 and time.perf_counter() - started < 2.0
+    prior = jobs_client.post("/v1/priors", json={"scene_id": scene_ids[0]}, headers=bearer(tokens["participant"]))
+    assert prior.status_code == 200 and time.perf_counter() - started < 2.0, prior.text
     assert running["status"] != "FAILED", running
 
     job = wait_status(jobs_client, ev, "tiny-e2e", TERMINAL)
@@ -109,7 +85,7 @@ def test_tiny_job_end_to_end_lowers_the_loss(jobs_client, tokens, redis_url, sce
     assert sr[-1] < sr[0], sr
     assert job["progress"]["stage"] == "sr" and job["progress"]["epoch"] == 6
     logs = jobs_client.get("/v1/jobs/tiny-e2e/logs", headers=bearer(ev)).json()["logs"]
-    assert "read 48 records, 4 episodes over 4 scenes" in logs and "br epoch 6/6" in logs
+    assert replay.log_line in logs and "br epoch 6/6" in logs
 
     version = job["result_version"]
     listed = jobs_client.get("/v1/models", headers=bearer(ev)).json()
@@ -117,8 +93,18 @@ def test_tiny_job_end_to_end_lowers_the_loss(jobs_client, tokens, redis_url, sce
     assert jobs_client.post(f"/v1/models/{version}/promote", headers=bearer(ev)).status_code == 403
     promoted = jobs_client.post(f"/v1/models/{version}/promote", headers=bearer(admin))
     assert promoted.status_code == 200 and promoted.json()["trained"] is True
-    again = jobs_client.post("/v1/priors", json={"scene_id": "train-1"}, headers=bearer(tokens["participant"]))
+    again = jobs_client.post("/v1/priors", json={"scene_id": scene_ids[1]}, headers=bearer(tokens["participant"]))
     assert again.json()["model_version"] == version and again.json()["trained"] is True
+    # the loss fell for the relations too, not only by learning to say "no": the trained R^b ranks
+    # the scenes' true relations above the other pairs (a random init scores both alike)
+    true_pairs, other_pairs = [], []
+    for scene_id in scene_ids:
+        adjacency = explorer.ground_truth(scene_id).adjacency
+        prior = jobs_client.post("/v1/priors", json={"scene_id": scene_id}, headers=bearer(tokens["participant"]))
+        rb = np.reshape(prior.json()["binary_prior"]["data"], adjacency.shape)
+        true_pairs.append(rb[adjacency].mean())
+        other_pairs.append(rb[~adjacency].mean())
+    assert np.mean(true_pairs) > np.mean(other_pairs), (true_pairs, other_pairs)
 
 
 def test_setup_failure_ends_failed_with_a_message(jobs_client, tokens) -> None:
@@ -130,7 +116,7 @@ def test_setup_failure_ends_failed_with_a_message(jobs_client, tokens) -> None:
     assert job["finished_at"] is not None and job["result_version"] is None
 
 
-def test_client_chosen_id_is_idempotent(jobs_client, tokens, redis_url, scenes) -> None:
+def test_client_chosen_id_is_idempotent(jobs_client, tokens) -> None:
     ev = tokens["evaluator"]
     spec = {"job_id": "same", "kind": "br", "replay_stream": "s1", "epochs": 1, "net_config": TINY}
     first = jobs_client.post("/v1/jobs", json=spec, headers=bearer(ev)).json()
@@ -143,9 +129,9 @@ def test_client_chosen_id_is_idempotent(jobs_client, tokens, redis_url, scenes) 
     assert jobs_client.post("/v1/jobs", json=spec, headers=bearer(tokens["participant"])).status_code == 403
 
 
-def test_stop_works_from_every_state(jobs_client, tokens, redis_url, scenes) -> None:
+def test_stop_works_from_every_state(jobs_client, tokens, play_replay, scene_ids) -> None:
     ev = tokens["evaluator"]
-    write_replay(redis_url, "long", scenes)
+    play_replay("long", scene_ids[:2])
     long_spec = {"kind": "br", "replay_stream": "long", "epochs": 1000, "net_config": TINY}
     jobs_client.post("/v1/jobs", json={**long_spec, "job_id": "a"}, headers=bearer(ev))
     wait_status(jobs_client, ev, "a", {"RUNNING"})
@@ -180,16 +166,10 @@ def test_running_job_orphaned_by_a_crash_is_failed_at_startup(model_settings, re
     assert job["status"] == "FAILED" and job["message"] == ORPHAN_MESSAGE
 
 
-def test_service_restart_mid_job_never_leaves_it_running(start_service, tokens, redis_url, scenes, fake_env):
-    write_replay(redis_url, "restart", scenes)
-    model = start_service(
-        "model",
-        extra_env={
-            "IFR_ENV_URL": fake_env.url,
-            "IFR_MODEL_INIT_PRESET": "tiny",
-            "IFR_MODEL_JOB_THREADS": "1",
-        },
-    )
+def test_service_restart_mid_job_never_leaves_it_running(start_service, tokens, play_replay, scene_ids) -> None:
+    replay = play_replay("restart", scene_ids[:2])
+    # started after the env service (the ``env`` fixture), so IFR_ENV_URL names it
+    model = start_service("model", extra_env={**TINY_SERVED, "IFR_MODEL_JOB_THREADS": "1"})
     from services.common.clients.model import ModelClient
     from services.common.schemas.models import JobRequest
 
@@ -202,13 +182,12 @@ def test_service_restart_mid_job_never_leaves_it_running(start_service, tokens, 
     model.restart()
     job = client.job("mid")
     assert job.status == "FAILED" and "submit it again" in (job.message or "")
-    # and the restarted service still serves
-    scene = make_scene(3)
+    # and the restarted service still serves, a scene of the env service by id
     participant = ModelClient(model.url, tokens["participant"])
-    assert participant.prior(scene=scene).num_objects == 3
+    assert participant.prior(scene_id=scene_ids[0]).num_objects == replay.num_objects[scene_ids[0]]
 
 
-def test_a_crashed_service_leaves_no_job_running(start_service, tokens, redis_url, scenes, fake_env) -> None:
+def test_a_crashed_service_leaves_no_job_running(start_service, tokens, play_replay, scene_ids) -> None:
     """SIGKILL: no shutdown code runs. The worker dies with its service (PDEATHSIG) and the next
     service fails the job once the dead runner's heartbeat has expired."""
     import os
@@ -217,13 +196,8 @@ def test_a_crashed_service_leaves_no_job_running(start_service, tokens, redis_ur
     from services.common.clients.model import ModelClient
     from services.common.schemas.models import JobRequest
 
-    write_replay(redis_url, "crash", scenes)
-    extra = {
-        "IFR_ENV_URL": fake_env.url,
-        "IFR_MODEL_INIT_PRESET": "tiny",
-        "IFR_MODEL_JOB_THREADS": "1",
-        "IFR_MODEL_JOB_HEARTBEAT_TTL_S": "1.5",
-    }
+    play_replay("crash", scene_ids[:2])
+    extra = {**TINY_SERVED, "IFR_MODEL_JOB_THREADS": "1", "IFR_MODEL_JOB_HEARTBEAT_TTL_S": "1.5"}
     model = start_service("model", extra_env=extra)
     client = ModelClient(model.url, tokens["evaluator"])
     client.submit_job(JobRequest(job_id="crash", kind="br", replay_stream="crash", epochs=1000, net_config=TINY))
@@ -240,43 +214,22 @@ def test_a_crashed_service_leaves_no_job_running(start_service, tokens, redis_ur
     assert job.status == "FAILED" and job.message == ORPHAN_MESSAGE
 
 
-def test_job_on_replay_the_real_env_service_wrote(start_service, tokens, model_settings) -> None:
+def test_job_on_replay_the_real_env_service_wrote(jobs_client, tokens, play_replay, scene_ids) -> None:
     """The whole loop with the real env service: its episodes append the replay stream, the job's
     worker reads it and fetches the scenes' 2048-point clouds back from it."""
-    from services.common.clients.env import EnvClient
-
-    env = start_service("env")
-    explorer = EnvClient(env.url, tokens["evaluator"])
-    scene_ids = [s.scene_id for s in explorer.list_scenes(split="train", limit=2).items]
-    for scene_id in scene_ids:
-        episode = explorer.create_episode(scene_id, budget=8, replay_stream="real-loop")
-        for object_id in range(8):
-            explorer.interact(episode.episode_id, object_id)
-    settings = model_settings.model_copy(
-        update={"env_url": env.url, "require_env": True, "init_overrides": {"n_points": 2048}}
-    )
+    replay = play_replay("real-loop", scene_ids[:2])
     ev = tokens["evaluator"]
-    with TestClient(create_app(settings)) as client:
-        wait_ready(client)
-        spec = {
-            "job_id": "real",
-            "kind": "both",
-            "replay_stream": "real-loop",
-            "epochs": 2,
-            "net_config": {"preset": "tiny", "n_points": 2048},
-        }
-        assert client.post("/v1/jobs", json=spec, headers=bearer(ev)).status_code == 202
-        job = wait_status(client, ev, "real", TERMINAL)
-        assert job["status"] == "SUCCEEDED", client.get("/v1/jobs/real/logs", headers=bearer(ev)).json()
-        assert (
-            "read 16 records, 2 episodes over 2 scenes"
-            in client.get("/v1/jobs/real/logs", headers=bearer(ev)).json()["logs"]
-        )
-        # a robot session on an env scene, by id, with the trained version
-        session = client.post(
-            "/v1/sessions",
-            json={"scene_id": scene_ids[0], "model_version": job["result_version"]},
-            headers=bearer(tokens["participant"]),
-        )
-        assert session.status_code == 201, session.text
-        assert session.json()["model_version"] == job["result_version"] and session.json()["trained"] is True
+    spec = {"job_id": "real", "kind": "both", "replay_stream": "real-loop", "epochs": 2, "net_config": TINY}
+    assert jobs_client.post("/v1/jobs", json=spec, headers=bearer(ev)).status_code == 202
+    job = wait_status(jobs_client, ev, "real", TERMINAL)
+    assert job["status"] == "SUCCEEDED", jobs_client.get("/v1/jobs/real/logs", headers=bearer(ev)).json()
+    assert replay.log_line in jobs_client.get("/v1/jobs/real/logs", headers=bearer(ev)).json()["logs"]
+    # a robot session on an env scene, by id, with the trained version
+    session = jobs_client.post(
+        "/v1/sessions",
+        json={"scene_id": scene_ids[0], "model_version": job["result_version"]},
+        headers=bearer(tokens["participant"]),
+    )
+    assert session.status_code == 201, session.text
+    assert session.json()["model_version"] == job["result_version"] and session.json()["trained"] is True
+    assert session.json()["num_objects"] == replay.num_objects[scene_ids[0]]

@@ -7,7 +7,7 @@ from collections.abc import Iterator
 import numpy as np
 import pytest
 from _api_data import bearer, make_scene, wait_ready
-from _fake_env import FakeEnv
+from _env_data import ENV_POINTS, scene_fetches, small_scenes
 from fastapi.testclient import TestClient
 
 from services.common.codec import BINARY_MEDIA_TYPE, array_to_wire, pack, unpack
@@ -86,29 +86,37 @@ def test_pinned_unknown_version_is_404(client, tokens) -> None:
 
 
 @pytest.fixture
-def env_client(model_settings) -> Iterator[tuple[TestClient, FakeEnv]]:
-    with FakeEnv({"kitchen-0001": make_scene(7, seed=5)}) as env:
-        settings = model_settings.model_copy(update={"env_url": env.url, "require_env": True})
-        with TestClient(create_app(settings)) as client:
-            wait_ready(client)
-            yield client, env
+def env_client(model_settings, env) -> Iterator[TestClient]:
+    """The model app in process, fetching scenes by id from the real env service."""
+    settings = model_settings.model_copy(
+        update={"env_url": env.url, "require_env": True, "init_overrides": {"n_points": ENV_POINTS}}
+    )
+    with TestClient(create_app(settings)) as client:
+        wait_ready(client)
+        yield client
 
 
-def test_prior_of_an_env_scene_is_fetched_once_and_cached(env_client, tokens) -> None:
-    client, env = env_client
+def test_prior_of_an_env_scene_is_fetched_once_and_cached(env_client, env, explorer, tokens) -> None:
+    (scene_id,) = small_scenes(explorer, 1)
+    size = explorer.get_scene(scene_id).num_objects
+    fetched = scene_fetches(env.url)
     h = bearer(tokens["participant"])
-    first = client.post("/v1/priors", json={"scene_id": "kitchen-0001"}, headers=h).json()
-    second = client.post("/v1/priors", json={"scene_id": "kitchen-0001"}, headers=h).json()
-    assert first["num_objects"] == 7 and first["scene_prior"] == second["scene_prior"]
+    first = env_client.post("/v1/priors", json={"scene_id": scene_id}, headers=h).json()
+    second = env_client.post("/v1/priors", json={"scene_id": scene_id}, headers=h).json()
+    assert first["num_objects"] == size and first["scene_prior"] == second["scene_prior"]
+    assert first["scene_prior"]["shape"] == [size, size]
     assert (first["reused_features"], second["reused_features"]) == (False, True)
-    assert env.requests == 1
-    missing = client.post("/v1/priors", json={"scene_id": "kitchen-9999"}, headers=h)
+    assert scene_fetches(env.url) - fetched == 1  # counted by the env service itself
+    missing = env_client.post("/v1/priors", json={"scene_id": "bathroom-train-9999"}, headers=h)
     assert missing.status_code == 404 and missing.json()["error"]["details"][0]["field"] == "scene_id"
 
 
-def test_readiness_reports_the_env_service(model_settings) -> None:
-    settings = model_settings.model_copy(update={"env_url": "http://127.0.0.1:9", "require_env": True})
+def test_readiness_reports_the_env_service(model_settings, env) -> None:
+    settings = model_settings.model_copy(update={"env_url": env.url, "require_env": True})
     with TestClient(create_app(settings)) as client:
+        wait_ready(client)
+        assert client.get("/readyz").json()["checks"]["env"] == "ok"
+        env.stop()
         answer = client.get("/readyz")
         assert answer.status_code == 503 and "env" in {d["field"] for d in answer.json()["error"]["details"]}
 

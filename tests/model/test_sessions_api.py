@@ -111,8 +111,9 @@ def add_version(store_dir: Path, name: str, seed: int) -> None:
     )
 
 
-def test_sessions_survive_a_restart_and_keep_their_version(start_service, service_env, tokens) -> None:
-    model = start_service("model", extra_env={"IFR_MODEL_INIT_PRESET": "tiny", "IFR_MODEL_REQUIRE_ENV": "false"})
+def test_sessions_survive_a_restart_and_keep_their_version(start_service, service_env, env, tokens) -> None:
+    # deployed as it runs: after the real env service (IFR_ENV_URL), counted in /readyz
+    model = start_service("model", extra_env={"IFR_MODEL_INIT_PRESET": "tiny"})
     robot = ModelClient(model.url, tokens["participant"])
     scene = make_scene(6, seed=8)
     state = robot.create_session(scene=scene, budget_count=4)

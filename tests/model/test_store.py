@@ -70,8 +70,9 @@ def test_promotion_needs_an_admin_and_a_known_version(client, tokens) -> None:
     assert [m["version"] for m in rest["items"]] == ["v2"] and rest["next_page_token"] is None
 
 
-def test_hot_swap_under_concurrent_requests_fails_none(start_service, service_env, tokens) -> None:
-    model = start_service("model", extra_env={"IFR_MODEL_INIT_PRESET": "tiny", "IFR_MODEL_REQUIRE_ENV": "false"})
+def test_hot_swap_under_concurrent_requests_fails_none(start_service, service_env, env, tokens) -> None:
+    # deployed as it runs: after the real env service (IFR_ENV_URL), counted in /readyz
+    model = start_service("model", extra_env={"IFR_MODEL_INIT_PRESET": "tiny"})
     store = ModelStore(Path(service_env["IFR_MODEL_STORE"]))
     store.add(ModelBundle.random_init(NetConfig.tiny(), seed=1), meta("v-hot"))
     old = ModelClient(model.url, tokens["admin"]).models().serving

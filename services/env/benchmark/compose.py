@@ -15,15 +15,7 @@ from services.env.benchmark.grammar import GRAMMAR, responder_categories, trigge
 from services.env.benchmark.layout import Item, Layout, keep_out
 from services.env.benchmark.placement import Room
 from services.env.benchmark.pointcloud import stable_seed
-from services.env.benchmark.rooms import (
-    OOD_BOOST,
-    OOD_CATEGORIES,
-    OOD_ONLY_POOL,
-    OOD_RELATED_BOOST,
-    OOD_SCALE,
-    ROOMS,
-    Pool,
-)
+from services.env.benchmark.rooms import OOD_BOOSTS, OOD_CATEGORIES, OOD_ONLY_POOL, OOD_SCALE, ROOMS, Pool
 
 # wall items that hang by a piece of furniture: category -> furniture it goes with
 ANCHORS = {
@@ -39,7 +31,7 @@ ANCHORS = {
     "Painting": ("Sofa", "Bed"),
 }
 ABOVE = ("RangeHood", "Mirror", "Television", "WallCabinet", "Painting", "ShowerHead", "ShowerCurtain")
-FOLLOWERS = ("Microwave", "Toaster")  # appliances placed by the food already on the counter
+FOLLOWERS = ("Microwave", "Toaster")  # placed last, by the food already on the counter if there is room
 _FOOD = ("Microwave", "Toaster", "Bread", "Potato", "Egg", "Tomato", "Apple", "Knife", "ButterKnife", "CuttingBoard")
 CLUSTERS = {
     **dict.fromkeys(_FOOD, "food"),
@@ -64,17 +56,22 @@ SINK_SUPPORTS = {"kitchen": ("CounterTop", "KitchenIsland"), "bathroom": ("Vanit
 def draw_counts(
     pool: tuple[Pool, ...],
     rng: np.random.Generator,
-    allowed: frozenset[str] | None,
-    boost: tuple[float, int] = (0.0, 0),
-    related_boost: tuple[float, int] = (0.0, 0),
+    allowed: frozenset[str] | None = None,
+    boosts: dict[str, tuple[float, int]] | None = None,
 ) -> list[str]:
+    """Category names of one room. `boosts` (OOD style) add presence probability and extra counts
+    to small background things, floor background and many-to-many categories; a room keeps one
+    bed or stove however full it is, and one-to-one relations stay as sparse."""
+    boosts = boosts or {}
     names: list[str] = []
     for entry in pool:
         if allowed is not None and entry.category not in allowed:
             continue
-        # boost only background: a room has one toilet, bed or stove, and relations stay as sparse
-        plain = entry.category not in RELATED and not (entry.hi == 1 and entry.p >= 0.9)
-        more = boost if plain else related_boost if entry.category in MANY else (0.0, 0)
+        if entry.category not in RELATED and not (entry.hi == 1 and entry.p >= 0.9):
+            kind = "small" if by_name()[entry.category].mount in ("surface", "wall") else "floor"
+        else:
+            kind = "related" if entry.category in MANY else "none"
+        more = boosts.get(kind, (0.0, 0))
         if rng.random() < entry.p + more[0]:
             names += [entry.category] * int(rng.integers(entry.lo, entry.hi + 1 + more[1]))
     return names
@@ -85,11 +82,7 @@ def compose(room_type: str, split: str, index: int, seed: int) -> tuple[Layout, 
     rng = np.random.default_rng(stable_seed("scene", room_type, split, index, seed))
     spec = ROOMS[room_type]  # type: ignore[index]
     ood = split == "ood"
-    names = (
-        draw_counts(spec.pool, rng, OOD_CATEGORIES, OOD_BOOST, OOD_RELATED_BOOST)
-        if ood
-        else draw_counts(spec.pool, rng, None)
-    )
+    names = draw_counts(spec.pool, rng, OOD_CATEGORIES, OOD_BOOSTS) if ood else draw_counts(spec.pool, rng)
     if ood:
         names += draw_counts(OOD_ONLY_POOL, rng, None)
     lay = Layout(rng, Room(1.0, 1.0, 1.0), ood)
@@ -114,7 +107,7 @@ def compose(room_type: str, split: str, index: int, seed: int) -> tuple[Layout, 
         controls.add_sink(lay, SINK_SUPPORTS.get(room_type, ("CounterTop", "Vanity")))
     anchors: dict[str, np.ndarray] = {}
     surface = [n for n in names if cats[n].mount == "surface"]
-    for name in sorted(surface, key=lambda n: n in FOLLOWERS):  # anchors first, then what joins them
+    for name in sorted(surface, key=lambda n: n in FOLLOWERS):
         _place_clustered(lay, name, anchors)
     controls.add_switches(lay, door, spec)
     controls.add_remotes_and_mice(lay, spec.mouse_p)
@@ -163,7 +156,10 @@ def _shell(lay: Layout, room_type: str, ood: bool) -> Item:
 
 
 def _place_anchored(lay: Layout, name: str) -> None:
-    anchors = [it for it in lay.items if it.category in ANCHORS.get(name, ()) and it.wall >= 0]
+    """By its furniture (a hood over the stove, a holder by the toilet), else anywhere on a wall.
+    A second towel bar joins the first: towel bars come in racks."""
+    same = [it for it in lay.items if it.category == name and name == "TowelHolder"]
+    anchors = same or [it for it in lay.items if it.category in ANCHORS.get(name, ()) and it.wall >= 0]
     if anchors and lay.rng.random() < 0.85:
         a = anchors[int(lay.rng.integers(0, len(anchors)))]
         t = lay.wall_t(a)

@@ -33,7 +33,7 @@ WALL_Z: dict[str, tuple[float, float]] = {
     "AirConditioner": (2.05, 2.15),
     "ToiletPaperHanger": (0.65, 0.8),
     "HandTowelHolder": (0.95, 1.1),
-    "TowelHolder": (0.75, 1.0),
+    "TowelHolder": (0.7, 0.9),
     "ShowerHead": (1.85, 2.0),
     "ShowerHandle": (1.0, 1.2),
     "Television": (1.1, 1.4),
@@ -245,7 +245,7 @@ class Layout:
         if near is not None:  # the support(s) closest to the anchor, whatever they are
             closest = sorted(self.supports(tuple(by_name())), key=lambda s: self.items[s].footprint().distance(near))
             for s in closest[:2]:
-                for _ in range(TRIES // 4):
+                for _ in range(TRIES // 2):
                     if self._try_surface(item, s, near):
                         return self.add(item)
         for candidates in (preferred, self.supports(tuple(by_name()))):
@@ -276,7 +276,7 @@ class Layout:
         if area.x1 - area.x0 < e[0] or area.y1 - area.y0 < e[1]:
             return False
         if near is not None:
-            angle, r = self.rng.uniform(0, 2 * np.pi), self.rng.uniform(0.05, 0.35)  # beside, not on it
+            angle, r = self.rng.uniform(0, 2 * np.pi), self.rng.uniform(0.05, 0.2 + max(e[0], e[1]) / 2)  # beside it
             x = float(np.clip(near[0] + r * np.cos(angle), area.x0 + e[0] / 2, area.x1 - e[0] / 2))
             y = float(np.clip(near[1] + r * np.sin(angle), area.y0 + e[1] / 2, area.y1 - e[1] / 2))
         else:

@@ -63,16 +63,16 @@ ROOMS: dict[RoomType, RoomSpec] = {
         area=(5.0, 10.0), height=(2.4, 2.7), windows=(0, 1),
         switch_p={"ExhaustFan": 0.15, "WallLamp": 0.3}, panel_max=2,
         pool=(
-            _p("Outlet", 0.8, 1, 3), _p("GarbageCan", 0.2), _p("HousePlant", 0.4), _p("Painting", 0.4),
-            _p("CeilingLamp", 0.65), _p("WallLamp", 0.2),
+            _p("Outlet", 0.8, 2, 4), _p("GarbageCan", 0.2), _p("HousePlant", 0.4), _p("Painting", 0.4),
+            _p("CeilingLamp", 0.6), _p("WallLamp", 0.2),
             _p("ExhaustFan", 0.4), _p("Toilet", 1.0), _p("Vanity", 1.0), _p("Sink", 1.0), _p("Bathtub", 0.7),
             _p("ShowerHead", 0.1), _p("ShowerCurtain", 0.5), _p("Mirror", 0.9), _p("ToiletPaper", 0.9, 1, 3),
             _p("ToiletPaperHanger", 0.9), _p("HandTowel", 0.35, 1, 2), _p("HandTowelHolder", 0.35),
-            _p("Towel", 0.9, 2, 4), _p("TowelHolder", 0.85, 1, 2), _p("ScrubBrush", 0.45), _p("Plunger", 0.35),
-            _p("SprayBottle", 0.8), _p("SoapBar", 0.8, 1, 3), _p("SoapBottle", 0.9, 1, 3), _p("Cloth", 0.45),
+            _p("Towel", 0.9, 2, 4), _p("TowelHolder", 0.85, 1, 3), _p("ScrubBrush", 0.4), _p("Plunger", 0.3),
+            _p("SprayBottle", 0.8), _p("SoapBar", 0.8, 1, 3), _p("SoapBottle", 0.9, 1, 3), _p("Cloth", 0.35),
             _p("WallShelf", 0.7, 1, 2), _p("Candle", 0.1), _p("Toothbrush", 0.8, 1, 4), _p("ToothbrushHolder", 0.6),
             _p("TissueBox", 0.6), _p("BathMat", 0.8, 1, 2), _p("BathScale", 0.4), _p("LaundryHamper", 0.6),
-            _p("WashingMachine", 0.1), _p("Cabinet", 0.5), _p("Bottle", 0.6, 1, 4), _p("Box", 0.4, 1, 2),
+            _p("WashingMachine", 0.1), _p("Cabinet", 0.5), _p("Bottle", 0.6, 1, 5),
         ),
     ),
     "bedroom": RoomSpec(
@@ -80,14 +80,14 @@ ROOMS: dict[RoomType, RoomSpec] = {
         switch_p={"CeilingFan": 0.8, "WallLamp": 0.4, "FloorLamp": 0.3, "Blinds": 0.2}, mouse_p=0.5,
         pool=(
             _p("Outlet", 0.9, 1, 4), _p("SmokeDetector", 0.5), _p("GarbageCan", 0.3), _p("HousePlant", 0.5, 1, 2),
-            _p("Painting", 0.6, 1, 3), _p("Clock", 0.4), _p("CeilingLamp", 0.65), _p("CeilingFan", 0.2),
-            _p("WallLamp", 0.2, 1, 2), _p("Bed", 1.0), _p("Pillow", 0.95, 2, 5), _p("Nightstand", 0.9, 1, 2),
+            _p("Painting", 0.6, 1, 3), _p("Clock", 0.4), _p("CeilingLamp", 0.6), _p("CeilingFan", 0.2),
+            _p("WallLamp", 0.2, 1, 2), _p("Bed", 1.0), _p("Pillow", 0.95, 2, 6), _p("Nightstand", 0.9, 1, 2),
             _p("Dresser", 0.7), _p("Desk", 0.5), _p("Chair", 0.5), _p("ArmChair", 0.3), _p("Wardrobe", 0.6),
             _p("Bookshelf", 0.5), _p("Mirror", 0.5), _p("DeskLamp", 0.4), _p("FloorLamp", 0.25),
             _p("Television", 0.15), _p("TVStand", 0.2), _p("Laptop", 0.3), _p("Keyboard", 0.2),
             _p("CellPhone", 0.5), _p("AlarmClock", 0.35), _p("Book", 0.7, 2, 5), _p("Notebook", 0.5, 1, 2),
-            _p("Newspaper", 0.15), _p("Pen", 0.5, 1, 2), _p("Pencil", 0.4, 1, 2), _p("CD", 0.5, 1, 4),
-            _p("KeyChain", 0.6), _p("CreditCard", 0.5), _p("Watch", 0.5), _p("Box", 0.6, 1, 3), _p("Vase", 0.5),
+            _p("Newspaper", 0.15), _p("Pen", 0.5, 1, 2), _p("Pencil", 0.45, 1, 2), _p("CD", 0.5, 1, 5),
+            _p("KeyChain", 0.6), _p("CreditCard", 0.5), _p("Watch", 0.5), _p("Box", 0.6, 1, 4), _p("Vase", 0.5),
             _p("Poster", 0.4, 1, 2), _p("Blinds", 0.4), _p("Curtains", 0.6), _p("Rug", 0.6),
             _p("LaundryHamper", 0.5), _p("Safe", 0.05), _p("Candle", 0.15), _p("TeddyBear", 0.4),
             _p("BasketBall", 0.2), _p("Statue", 0.5, 1, 2), _p("Mug", 0.3), _p("Bottle", 0.4), _p("TissueBox", 0.5),
@@ -96,17 +96,17 @@ ROOMS: dict[RoomType, RoomSpec] = {
     ),
     "living_room": RoomSpec(
         area=(18.0, 34.0), height=(2.5, 2.9), windows=(1, 3),
-        switch_p={"CeilingFan": 0.7, "WallLamp": 0.3, "FloorLamp": 0.15, "Blinds": 0.15},
+        switch_p={"CeilingFan": 0.7, "WallLamp": 0.3, "FloorLamp": 0.1, "Blinds": 0.1},
         pool=(
             _p("Outlet", 0.9, 2, 5), _p("SmokeDetector", 0.5), _p("GarbageCan", 0.1), _p("HousePlant", 0.8, 1, 3),
             _p("Painting", 0.7, 1, 3), _p("Clock", 0.5), _p("CeilingLamp", 0.4), _p("CeilingFan", 0.1),
-            _p("WallLamp", 0.15, 1, 2), _p("Sofa", 1.0), _p("ArmChair", 0.7, 1, 2), _p("CoffeeTable", 0.9),
+            _p("Sofa", 1.0), _p("ArmChair", 0.7, 1, 2), _p("CoffeeTable", 0.9),
             _p("SideTable", 0.7, 1, 2), _p("TVStand", 0.7), _p("Television", 0.4), _p("FloorLamp", 0.35, 1, 2),
             _p("DeskLamp", 0.15), _p("Bookshelf", 0.6), _p("Book", 0.75, 2, 6), _p("Newspaper", 0.5, 1, 2),
             _p("Pen", 0.35, 1, 3), _p("Pencil", 0.15), _p("CellPhone", 0.45), _p("Laptop", 0.05),
-            _p("Pillow", 0.95, 2, 6), _p("Rug", 0.7), _p("Curtains", 0.6), _p("Blinds", 0.3), _p("Box", 0.5, 1, 2),
-            _p("Statue", 0.7, 1, 3), _p("Vase", 0.7, 1, 3), _p("Candle", 0.05), _p("KeyChain", 0.6),
-            _p("CreditCard", 0.5), _p("Watch", 0.5), _p("Speaker", 0.6, 1, 2), _p("GameConsole", 0.4),
+            _p("Pillow", 0.95, 2, 7), _p("Rug", 0.7), _p("Curtains", 0.6), _p("Blinds", 0.3), _p("Box", 0.5, 1, 2),
+            _p("Statue", 0.7, 1, 4), _p("Vase", 0.7, 1, 4), _p("KeyChain", 0.6),
+            _p("CreditCard", 0.5), _p("Watch", 0.5), _p("Speaker", 0.6, 1, 3), _p("GameConsole", 0.4),
             _p("VacuumCleaner", 0.1), _p("Ottoman", 0.4), _p("Fireplace", 0.3), _p("Bowl", 0.4),
             _p("Chair", 0.4, 1, 3), _p("DiningTable", 0.25), _p("AirConditioner", 0.1),
             _p("Mug", 0.4), _p("TissueBox", 0.4), _p("CD", 0.3, 1, 3),
@@ -118,59 +118,28 @@ ROOMS: dict[RoomType, RoomSpec] = {
 # The out-of-distribution split: apartment-style rooms (RoboTHOR-like), a smaller shared pool with
 # categories never seen in train, taller ceilings, and only the geometry variants held out.
 OOD_ONLY_POOL: tuple[Pool, ...] = (
-    _p("Dumbbell", 0.3, 1, 2),
-    _p("BaseballBat", 0.2),
-    _p("TennisRacket", 0.2),
+    _p("Dumbbell", 0.5, 1, 3),
+    _p("BaseballBat", 0.3),
+    _p("TennisRacket", 0.3),
     _p("DogBed", 0.3),
-    _p("Globe", 0.3),
-    _p("ArtStand", 0.3),
+    _p("Globe", 0.4, 1, 2),
+    _p("ArtStand", 0.4, 1, 2),
+    # apartment clutter, whatever the room: many things of few kinds
+    _p("Box", 0.9, 3, 8),
+    _p("Vase", 0.8, 2, 5),
+    _p("Painting", 0.8, 1, 3),
+    _p("Chair", 0.5, 1, 2),
 )
-OOD_CATEGORIES: frozenset[str] = frozenset(
-    {
-        "Outlet",
-        "GarbageCan",
-        "HousePlant",
-        "Painting",
-        "CeilingLamp",
-        "FloorLamp",
-        "DeskLamp",
-        "Sofa",
-        "ArmChair",
-        "CoffeeTable",
-        "TVStand",
-        "Television",
-        "Bookshelf",
-        "Book",
-        "CellPhone",
-        "Laptop",
-        "Pillow",
-        "Egg",
-        "Tomato",
-        "Newspaper",
-        "Candle",
-        "Bed",
-        "Desk",
-        "Chair",
-        "Pen",
-        "CounterTop",
-        "Fridge",
-        "Stove",
-        "Sink",
-        "Microwave",
-        "Bread",
-        "Apple",
-        "Knife",
-        "Toilet",
-        "Vanity",
-        "Mirror",
-        "ToiletPaper",
-        "ToiletPaperHanger",
-        "DiningTable",
-    }
-)
+# fmt: off
+OOD_CATEGORIES: frozenset[str] = frozenset({
+    "Outlet", "GarbageCan", "Box", "Painting", "CeilingLamp", "FloorLamp", "Sofa", "ArmChair",
+    "CoffeeTable", "Vase", "Television", "Bookshelf", "Book", "CellPhone", "Laptop", "Pillow", "Egg",
+    "Tomato", "Newspaper", "Candle", "Bed", "Desk", "Chair", "Pen", "CounterTop", "Fridge", "Stove", "Sink",
+    "Microwave", "Bread", "Apple", "Knife", "Toilet", "Vanity", "Mirror", "ToiletPaper",
+    "ToiletPaperHanger", "DiningTable",
+})
+# fmt: on
 OOD_SCALE = {"area": 1.3, "height": 1.1}
-OOD_BOOST = (0.6, 6)  # OOD rooms are fuller: background presence p + 0.4, up to 3 more of each
-OOD_RELATED_BOOST = (
-    0.1,
-    0,
-)  # for many-to-many categories only  # and a little more of what takes part in relations
+# OOD rooms are fuller (RoboTHOR apartments hold many things of few kinds): (extra presence
+# probability, extra count) for small background things, floor background, many-to-many categories
+OOD_BOOSTS: dict[str, tuple[float, int]] = {"small": (0.6, 6), "floor": (0.3, 1), "related": (0.09, 0)}

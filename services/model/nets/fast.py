@@ -9,6 +9,9 @@ coordinates would lose most of its digits. Never used for training.
 
 from __future__ import annotations
 
+import threading
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import torch
@@ -31,6 +34,7 @@ def fold_bn(lin: nn.Module, bn: nn.Module) -> tuple[Tensor, Tensor]:
 class _Level:
     """Folded weights of one SA level: hidden layers (weight [O, I], bias) and the last (weight^T, bias)."""
 
+    dtype: torch.dtype  # compute dtype of this level's matmuls
     hidden: list[tuple[Tensor, Tensor]]  # first layer on [p - c, f] included
     last_wt: Tensor  # [I, O], so the last matmul is a plain mm with no bias: bias and ReLU follow max pool
     last_b: Tensor  # [O] float32
@@ -64,16 +68,18 @@ class FastEncoder:
     rows: group members (centres x neighbours) per matmul, sized so activations stay in cache.
     """
 
-    def __init__(self, encoder: PointNet2Encoder, dtype: torch.dtype = torch.bfloat16, rows: int = 8192):
-        self.dtype = dtype
+    def __init__(
+        self, encoder: PointNet2Encoder, dtype: torch.dtype | tuple[torch.dtype, ...] = torch.bfloat16, rows: int = 8192
+    ):
+        dtypes = dtype if isinstance(dtype, tuple) else (dtype,) * len(encoder.sa)
         self.rows = rows
         self.levels: list[_Level] = []
-        for sa in encoder.sa:
+        for sa, dtype in zip(encoder.sa, dtypes, strict=True):
             assert isinstance(sa, SetAbstraction)
             folded = [fold_bn(lin, bn) for lin, bn in zip([sa.first, *sa.rest], sa.bns, strict=True)]
             hidden = [(w.to(dtype).contiguous(), b.to(dtype)) for w, b in folded[:-1]]
             last_w, last_b = folded[-1]
-            self.levels.append(_Level(hidden, last_w.T.contiguous().to(dtype), last_b))
+            self.levels.append(_Level(dtype, hidden, last_w.T.contiguous().to(dtype), last_b))
         self.head_w, self.head_b = fold_bn(encoder.head, encoder.head_bn)
 
     def _level(self, lv: _Level, xyz: Tensor, feats: Tensor, c_idx: Tensor, g_idx: Tensor):
@@ -81,7 +87,7 @@ class FastEncoder:
         new_xyz = index_points(xyz, c_idx)
         # Gather [p, f] rows in the compute dtype, then overwrite the xyz columns with p - c computed
         # in float32: the reference's concat, without a second pass over the features.
-        h = index_points(torch.cat([xyz, feats], dim=-1).to(self.dtype), g_idx)  # [B, S, K, 3 + C]
+        h = index_points(torch.cat([xyz, feats.to(xyz.dtype)], dim=-1).to(lv.dtype), g_idx)  # [B, S, K, 3 + C]
         h[..., :3] = index_points(xyz, g_idx) - new_xyz[:, :, None]
         b, s, k, _ = h.shape
         h = h.view(b * s * k, -1)
@@ -109,3 +115,42 @@ class FastEncoder:
             l_feats = torch.cat([p[1] for p in parts])
         pooled = l_feats.amax(dim=1)
         return F.linear(pooled, self.head_w, self.head_b).relu_()
+
+
+class ObjectShards:
+    """Run a per-object function over shards of objects on `n` threads with ONE intra-op thread each.
+
+    Why: with torch's own 2 intra-op threads every small op of FPS and every layer ends at a
+    barrier, and on a shared machine a descheduled thread stalls the other at each one (measured
+    4x slower under load). Independent objects need no barriers: each worker takes a shard.
+    torch.set_num_threads is per thread but also sets the default of threads created later, so the
+    caller's setting is restored once the workers are pinned to one thread.
+    """
+
+    def __init__(self, n: int) -> None:
+        self.n = n
+        self.pool = ThreadPoolExecutor(n, thread_name_prefix="encode-shard")
+        before = torch.get_num_threads()
+        ready = threading.Barrier(n)
+
+        def pin() -> None:
+            torch.set_num_threads(1)
+            torch.ones(1 << 17).add_(1)  # first parallel op: the thread adopts 1 thread for good
+            ready.wait()  # one pin per worker thread
+
+        for fut in [self.pool.submit(pin) for _ in range(n)]:
+            fut.result()
+        torch.set_num_threads(before)
+
+    def map(self, fn: Callable[[Tensor], Tensor], xyz: Tensor) -> Tensor:
+        """fn: [n_i, ...] -> [n_i, F] per shard; -> [N, F], shards concatenated in order."""
+        shards = [s for s in torch.tensor_split(xyz, self.n) if s.shape[0]]
+
+        def run(part: Tensor) -> Tensor:
+            with torch.inference_mode():
+                return fn(part)
+
+        return torch.cat([f.result() for f in [self.pool.submit(run, part) for part in shards]])
+
+    def close(self) -> None:
+        self.pool.shutdown(wait=False)

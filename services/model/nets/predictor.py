@@ -18,7 +18,7 @@ from torch import Tensor
 from services.model.nets.bundle import ModelBundle
 from services.model.nets.config import NetConfig
 from services.model.nets.edges import edges_from_config, write_observed_rows
-from services.model.nets.fast import FastEncoder, bf16_supported
+from services.model.nets.fast import FastEncoder, ObjectShards, bf16_supported
 from services.model.nets.pointnet2 import Neighbourhoods, build_neighbourhoods
 
 
@@ -79,9 +79,13 @@ SHARED_NEIGHBOURHOODS = NeighbourhoodCache()
 class Predictor:
     """Prior and posterior graphs of one model version.
 
-    precision: "bfloat16" (default where the CPU has native bf16) or "float32" for the encoder's
-    wide layers; the pair head and SR-Net always run in float32 (they are cheap).
+    precision of the encoder's matmuls: "bfloat16" (default where the CPU has native bf16),
+    "float32", or "mixed" (float32 for the first half of the levels, bfloat16 after); the pair
+    head and SR-Net always run in float32 (they are cheap). bench/bench_model.py reports each one's
+    accuracy against the float32 reference.
     neighbourhoods: the cache of per-cloud sampling and grouping (None: recompute every call).
+    threads: CPU threads for encoding (default torch's); objects are sharded over that many
+    single-threaded workers (nets/fast.py ObjectShards) rather than one call with intra-op threads.
     """
 
     def __init__(
@@ -94,13 +98,25 @@ class Predictor:
         self.neighbourhoods = neighbourhoods
         if threads is not None:
             torch.set_num_threads(threads)
+        n_workers = threads if threads is not None else torch.get_num_threads()
+        self.shards = ObjectShards(n_workers) if n_workers > 1 else None
         self.bundle = bundle
         self.config = bundle.config
         bundle.br.eval()
         bundle.sr.eval()
         if precision is None:
             precision = "bfloat16" if bf16_supported() else "float32"
-        dtype = {"bfloat16": torch.bfloat16, "float32": torch.float32}[precision]
+        bf16, f32 = torch.bfloat16, torch.float32
+        levels = len(self.config.sa_npoints)
+        half = levels // 2
+        dtypes = {
+            "bfloat16": (bf16,) * levels,
+            "float32": (f32,) * levels,
+            "mixed": (f32,) * half + (bf16,) * (levels - half),  # early levels set most of the error
+        }
+        if precision not in dtypes:
+            raise ValueError(f"precision must be one of {sorted(dtypes)}, got {precision!r}")
+        dtype = dtypes[precision]
         self.precision = precision
         self.fast_encoder = FastEncoder(bundle.br.encoder, dtype=dtype)
 
@@ -114,11 +130,15 @@ class Predictor:
         xyz = _array("points", points, (None, self.config.n_points, 3))
         if xyz.shape[0] == 0:
             return np.zeros((0, self.config.feat_dim), dtype=np.float32)
-        if self.neighbourhoods is None:
-            nbhd = build_neighbourhoods(xyz, self.config)
-        else:
-            nbhd = self.neighbourhoods.get(xyz, self.config)
-        return self.fast_encoder(xyz, nbhd).numpy()
+        if self.shards is None or xyz.shape[0] < 2:
+            return self._encode(xyz).numpy()
+        return self.shards.map(self._encode, xyz).numpy()
+
+    def _encode(self, xyz: Tensor) -> Tensor:
+        """[n, P, 3] -> [n, F]: sampling and grouping (cached if enabled), then the fast encoder."""
+        cache = self.neighbourhoods
+        nbhd = build_neighbourhoods(xyz, self.config) if cache is None else cache.get(xyz, self.config)
+        return self.fast_encoder(xyz, nbhd)
 
     def _feats(self, feats: np.ndarray) -> Tensor:
         return _array("feats", feats, (None, self.config.feat_dim))
