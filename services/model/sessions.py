@@ -121,15 +121,15 @@ class SessionStore:
         scene: EncodedScene,
         prior: np.ndarray,
         *,
-        budget_count: int | None,
-        budget_fraction: float | None,
+        budget_spec: tuple[int | None, float | None],
         stop_threshold: float,
         tau: float,
     ) -> SessionState:
         n = scene.num_objects
+        count, fraction = budget_spec
         budget = None
-        if budget_count is not None or budget_fraction is not None:
-            budget = interaction_budget(n, count=budget_count, fraction=budget_fraction)
+        if count is not None or fraction is not None:
+            budget = interaction_budget(n, count=count, fraction=fraction)
         record = SessionRecord(
             session_id=str(uuid.uuid4()),
             owner=principal.subject,

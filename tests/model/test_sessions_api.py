@@ -116,7 +116,7 @@ def test_sessions_survive_a_restart_and_keep_their_version(start_service, servic
     model = start_service("model", extra_env={"IFR_MODEL_INIT_PRESET": "tiny"})
     robot = ModelClient(model.url, tokens["participant"])
     scene = make_scene(6, seed=8)
-    state = robot.create_session(scene=scene, budget_count=4)
+    state = robot.create_session(scene=scene, budget=4)
     first_version = state.model_version
     state = robot.observe(state.session_id, state.next_object or 0, [1])
 

@@ -125,7 +125,7 @@ class ModelClient(ServiceClient):
     def create_session(
         self, *, scene_id: str | None = None, scene: Scene | None = None, **options: Any
     ) -> SessionState:
-        """options: budget_count | budget_fraction, stop_threshold, tau, model_version."""
+        """options: budget | budget_fraction, stop_threshold, tau, model_version."""
         return self._do(_Calls.create_session(scene_id, scene, **options))
 
     def observe(self, session_id: str, object_id: int, changed: list[int]) -> SessionState:

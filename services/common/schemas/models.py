@@ -75,15 +75,15 @@ class PosteriorResponse(BaseModel):
 
 
 class SessionCreate(SceneInput):
-    budget_count: int | None = Field(None, ge=0, description="interactions allowed (capped at N)")
+    budget: int | None = Field(None, ge=0, description="interactions allowed (capped at N)")
     budget_fraction: float | None = Field(None, gt=0.0, le=1.0, description="or a fraction of N")
     stop_threshold: float = Field(STOP_THRESHOLD, gt=0.0, lt=0.5)
     tau: float = Field(DECISION_THRESHOLD, gt=0.0, lt=1.0)
 
     @model_validator(mode="after")
     def _one_budget(self) -> SessionCreate:
-        if self.budget_count is not None and self.budget_fraction is not None:
-            raise ValueError("give at most one of budget_count or budget_fraction")
+        if self.budget is not None and self.budget_fraction is not None:
+            raise ValueError("give at most one of budget or budget_fraction")
         return self
 
 

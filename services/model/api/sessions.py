@@ -40,8 +40,7 @@ async def create_session(
         model,
         scene,
         prior,
-        budget_count=body.budget_count,
-        budget_fraction=body.budget_fraction,
+        budget_spec=(body.budget, body.budget_fraction),
         stop_threshold=body.stop_threshold,
         tau=body.tau,
     )
