@@ -30,8 +30,10 @@ logs:
 status:
 	$(BIN)/ifr status
 
+# The main job: the stack, its status, then one test scene played end to end like a robot would.
 demo: up
 	$(BIN)/ifr status
+	$(BIN)/ifr demo
 
 lint: setup
 	$(BIN)/ruff check services tests bench

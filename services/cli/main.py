@@ -4,21 +4,18 @@ from __future__ import annotations
 
 import typer
 
-from services.cli import stack, status, tokens
+from services.cli import demo, stack, status, tokens
+from services.cli.data import app as data_app
 
 app = typer.Typer(help="IFR-Explore: environment, model and orchestrator services.", no_args_is_help=True)
 app.command("status")(status.status)
 app.command("up")(stack.up)
 app.command("down")(stack.down)
 app.command("logs")(stack.logs)
+app.command("demo")(demo.demo)
 app.add_typer(tokens.app, name="token")
 
-try:  # the benchmark commands (`ifr data ...`) arrive with the generator
-    from services.cli.data import app as data_app
-
-    app.add_typer(data_app, name="data")
-except ImportError:
-    pass
+app.add_typer(data_app, name="data")
 
 if __name__ == "__main__":
     app()
