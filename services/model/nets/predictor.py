@@ -10,6 +10,8 @@ from __future__ import annotations
 import hashlib
 import threading
 from collections import OrderedDict
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import torch
@@ -143,9 +145,35 @@ class Predictor:
     def _feats(self, feats: np.ndarray) -> Tensor:
         return _array("feats", feats, (None, self.config.feat_dim))
 
-    @torch.inference_mode()
+    def _small(self, fn: Callable[..., np.ndarray], *args: Any) -> np.ndarray:
+        """Run a small network call on one single-threaded worker: a few ms of tiny ops gain nothing
+        from intra-op threads and, on a busy machine, lose tens of ms to their barriers."""
+        if self.shards is None:
+            with torch.inference_mode():
+                return fn(*args)
+
+        def run() -> np.ndarray:
+            with torch.inference_mode():
+                return fn(*args)
+
+        return self.shards.pool.submit(run).result()
+
     def binary_prior(self, feats: np.ndarray) -> np.ndarray:
         """feats [N, F] -> R^b float32 [N, N], entry (i, j): does acting on i change j."""
+        return self._small(self._binary_prior, feats)
+
+    def scene_prior(self, feats, centres, scales, rb) -> np.ndarray:
+        """feats [N, F], centres [N, 3], scales [N], rb [N, N] -> R^s float32 [N, N]."""
+        return self._small(self._scene_prior, feats, centres, scales, rb)
+
+    def posterior(self, feats, centres, scales, rb, observed: dict[int, np.ndarray]) -> np.ndarray:
+        """As scene_prior, with observed rows {i: e_i [N] (0/1 or bool)} written into the edges.
+
+        Returns R^(t) float32 [N, N] whose observed rows equal the observations exactly.
+        """
+        return self._small(self._posterior, feats, centres, scales, rb, observed)
+
+    def _binary_prior(self, feats: np.ndarray) -> np.ndarray:
         f = self._feats(feats)
         return torch.sigmoid(self.bundle.br.pairs(f)).numpy()
 
@@ -157,19 +185,12 @@ class Predictor:
         r = _array("rb", rb, (n, n))
         return f, c, s, r
 
-    @torch.inference_mode()
-    def scene_prior(self, feats, centres, scales, rb) -> np.ndarray:
-        """feats [N, F], centres [N, 3], scales [N], rb [N, N] -> R^s float32 [N, N]."""
+    def _scene_prior(self, feats, centres, scales, rb) -> np.ndarray:
         f, c, s, r = self._scene(feats, centres, scales, rb)
         edges = edges_from_config(r, c, self.config)
         return torch.sigmoid(self.bundle.sr(f[None], c[None], s[None], edges[None]))[0].numpy()
 
-    @torch.inference_mode()
-    def posterior(self, feats, centres, scales, rb, observed: dict[int, np.ndarray]) -> np.ndarray:
-        """As scene_prior, with observed rows {i: e_i [N] (0/1 or bool)} written into the edges.
-
-        Returns R^(t) float32 [N, N] whose observed rows equal the observations exactly.
-        """
+    def _posterior(self, feats, centres, scales, rb, observed: dict[int, np.ndarray]) -> np.ndarray:
         f, c, s, r = self._scene(feats, centres, scales, rb)
         n = f.shape[0]
         mask = torch.zeros(n, dtype=torch.bool)
