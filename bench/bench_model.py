@@ -16,6 +16,8 @@ import statistics
 import sys
 import time
 from collections.abc import Callable
+from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -131,8 +133,132 @@ def bench_training(bundle, points, batch: int, steps: int) -> tuple[float, float
     return batch / p50(t_ref), batch / p50(t_fast)
 
 
+@dataclass
+class Run:
+    """What the sections share: the scene, the bundle and the outputs of (a) that (d) checks."""
+
+    args: argparse.Namespace
+    config: NetConfig
+    bundle: ModelBundle
+    points: np.ndarray
+    centres: np.ndarray
+    scales: np.ndarray
+    ref_out: tuple = ()
+    fast_out: tuple = ()
+    pred: Predictor | None = None
+    cache: NeighbourhoodCache = field(default_factory=NeighbourhoodCache)
+
+
+def section_scene_prior(run: Run) -> None:
+    """(a) reference vs fast scene prior for one scene, from point clouds to R^s."""
+    args, config, bundle, points, centres, scales = (
+        run.args,
+        run.config,
+        run.bundle,
+        run.points,
+        run.centres,
+        run.scales,
+    )
+    ref = ReferenceEncoder.from_encoder(bundle.br.encoder).eval()
+    ref_outs: list = []
+    t_ref = timed(
+        lambda: ref_outs.append(reference_scene_prior(bundle, ref, points, centres, scales)), args.ref_repeats, 0
+    )
+    run.ref_out = ref_outs[-1]
+    pred = run.pred = Predictor(bundle, threads=args.threads, neighbourhoods=None)  # cold: sampling every call
+    warm = Predictor(bundle, threads=args.threads, neighbourhoods=run.cache)
+    outs: list = []
+
+    def prior(p: Predictor) -> None:
+        feats = p.encode(points)
+        rb = p.binary_prior(feats)
+        outs.append((feats, rb, p.scene_prior(feats, centres, scales, rb)))
+
+    t_cold, t_warm = timed(lambda: prior(pred), args.repeats), timed(lambda: prior(warm), args.repeats)
+    run.fast_out = outs[-1]
+    xyz = torch.from_numpy(points)
+    shards = pred.shards
+    assert shards is not None
+    t_nbhd = timed(lambda: shards.map(lambda x: build_neighbourhoods(x, config).centres[0], xyz), args.repeats)
+    t_onecall = timed(lambda: pred.fast_encoder(xyz, build_neighbourhoods(xyz, config)), args.repeats)
+    feats = run.fast_out[0]
+    t_heads = timed(lambda: pred.scene_prior(feats, centres, scales, pred.binary_prior(feats)), args.repeats)
+    t_mlp = p50(t_warm) - p50(t_heads)
+    gflop = 3.36 * len(points)  # encoder MACs x 2 at the paper's widths (notes: ~3 GFLOP per object)
+    print("\n(a) scene prior (encode + N^2 pair head + SR net), p50 seconds; target <= 0.5 s")
+    print(f"  reference eager fp32          {p50(t_ref):8.3f}")
+    print(f"  fast path, cold ({pred.precision})   {p50(t_cold):8.3f}   speed-up x{p50(t_ref) / p50(t_cold):.1f}")
+    print(f"    neighbourhoods (FPS + ball query, sharded)  {p50(t_nbhd):.3f}")
+    print(f"    encoder MLPs (+ cache look-up)              {t_mlp:.3f}  ({gflop / t_mlp:.0f} GFLOP/s eq.)")
+    print(f"    pair head + SR net                          {p50(t_heads):.4f}")
+    print(f"    the same encode as one call, 2 intra-op threads, no shards: {p50(t_onecall):.3f}")
+    print(
+        f"  fast, neighbourhoods cached   {p50(t_warm):8.3f}   speed-up x{p50(t_ref) / p50(t_warm):.1f}"
+        "   (a cloud seen before, e.g. under another model version)"
+    )
+    for name in ("mixed", "float32"):
+        other = Predictor(bundle, threads=args.threads, precision=name, neighbourhoods=run.cache)
+        t_other = timed(partial(other.encode, points), args.repeats)
+        print(f"    encode, neighbourhoods cached, precision {name:8s} {p50(t_other):.3f}")
+
+
+def section_posterior(run: Run) -> None:
+    """(b) one posterior update with features and R^b cached."""
+    assert run.pred is not None
+    feats, rb, _ = run.fast_out
+    n = len(run.points)
+    rng = np.random.default_rng(1)
+    obs = {int(i): rng.random(n) < 0.05 for i in rng.choice(n, 7, replace=False)}
+    t_post = timed(lambda: run.pred.posterior(feats, run.centres, run.scales, rb, obs), 200, warmup=5)  # type: ignore[union-attr]
+    print("\n(b) posterior update, features cached, 7 observed rows; target < 10 ms")
+    print(f"  p50 {p50(t_post) * 1e3:.2f} ms   p90 {np.percentile(t_post, 90) * 1e3:.2f} ms")
+
+
+def section_training(run: Run) -> None:
+    """(c) BR-Net training throughput, on a copy so the other sections keep their weights."""
+    args = run.args
+    ref_ops, fast_ops = bench_training(copy.deepcopy(run.bundle), run.points, args.train_batch, args.train_steps)
+    print(f"\n(c) BR-Net training (fwd + bwd + Adam, batch of {args.train_batch} objects, all pairs), objects/s")
+    print(f"  reference eager fp32   {ref_ops:7.2f}")
+    print(f"  ours (cached groups)   {fast_ops:7.2f}   speed-up x{fast_ops / ref_ops:.1f}")
+
+
+def section_accuracy(run: Run) -> None:
+    """(d) the fast path against the float32 eager reference, with input jitter for scale."""
+    (r_feats, r_rb, r_rs), (feats, rb, rs) = run.ref_out, run.fast_out
+    xyz = torch.from_numpy(run.points)
+    nbhd = build_neighbourhoods(xyz, run.config)
+    f32 = FastEncoder(run.bundle.br.encoder, dtype=torch.float32)(xyz, nbhd).numpy()
+    mixed = Predictor(run.bundle, precision="mixed", neighbourhoods=run.cache).encode(run.points)
+    jitter = xyz + 1e-3 * torch.randn(xyz.shape, generator=torch.Generator().manual_seed(0))
+    with torch.no_grad():
+        jittered = run.bundle.br.encoder(jitter, nbhd).numpy()
+    scale = np.abs(r_feats).max()
+    err = np.abs(feats - r_feats)
+    print("\n(d) accuracy vs float32 reference (abs diff)")
+    print(
+        f"  features  fast bfloat16: max {err.max():.2e} ({err.max() / scale:.1%} of the largest feature"
+        f" {scale:.2f}), mean {err.mean():.2e} (mean |feature| {np.abs(r_feats).mean():.3f})"
+    )
+    for name, f in (("mixed", mixed), ("float32", f32)):
+        print(f"  features  fast {name}: max {np.abs(f - r_feats).max():.2e}, mean {np.abs(f - r_feats).mean():.2e}")
+    print(
+        f"  for scale, float32 features of clouds jittered by 0.001 (1 mm per metre): max"
+        f" {np.abs(jittered - r_feats).max():.2e}, mean {np.abs(jittered - r_feats).mean():.2e}"
+    )
+    print(
+        f"  R^b probabilities: max {np.abs(rb - r_rb).max():.2e}, mean {np.abs(rb - r_rb).mean():.2e};"
+        f"  R^s probabilities: max {np.abs(rs - r_rs).max():.2e}"
+    )
+    tau, n2 = run.config.tau, len(run.points) ** 2
+    print(
+        f"  graph flips: R^s > tau={tau}: {int(((rs > tau) != (r_rs > tau)).sum())} of {n2};"
+        f" R^b > 0.5: {int(((rb > 0.5) != (r_rb > 0.5)).sum())} of {n2}"
+    )
+
+
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(description=(__doc__ or "").split("\n")[0])
     ap.add_argument("--objects", type=int, default=70)
     ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--ref-repeats", type=int, default=2)
@@ -145,95 +271,14 @@ def main() -> None:
     config = NetConfig()
     points, centres, scales = scene(args.objects, config.n_points)
     bundle = load_bundle(args.bundle) if args.bundle else calibrated_bundle(config, points)
-    n = args.objects
     print(
-        f"# {n} objects x {config.n_points} points, paper widths, {torch.get_num_threads()} threads, "
+        f"# {args.objects} objects x {config.n_points} points, paper widths, {args.threads} threads, "
         f"torch {torch.__version__}, bundle {bundle.version}, load average {os.getloadavg()[0]:.2f}"
     )
-
-    # (a) scene prior, end to end from point clouds
-    ref = ReferenceEncoder.from_encoder(bundle.br.encoder).eval()
-    ref_out: list = []
-    t_ref = timed(
-        lambda: ref_out.append(reference_scene_prior(bundle, ref, points, centres, scales)), args.ref_repeats, warmup=0
-    )
-    pred = Predictor(bundle, threads=args.threads, neighbourhoods=None)  # cold: sampling every call
-    cache = NeighbourhoodCache()
-    warm = Predictor(bundle, threads=args.threads, neighbourhoods=cache)
-    fast_out: list = []
-
-    def fast_prior(p: Predictor) -> None:
-        feats = p.encode(points)
-        rb = p.binary_prior(feats)
-        fast_out.append((feats, rb, p.scene_prior(feats, centres, scales, rb)))
-
-    t_fast = timed(lambda: fast_prior(pred), args.repeats)
-    t_warm = timed(lambda: fast_prior(warm), args.repeats)
-    xyz = torch.from_numpy(points)
-    assert pred.shards is not None
-    t_nbhd = timed(lambda: pred.shards.map(lambda x: build_neighbourhoods(x, config).centres[0], xyz), args.repeats)
-    nbhd = build_neighbourhoods(xyz, config)
-    t_onecall = timed(lambda: pred.fast_encoder(xyz, build_neighbourhoods(xyz, config)), args.repeats)
-    others = {
-        p: Predictor(bundle, threads=args.threads, precision=p, neighbourhoods=cache) for p in ("mixed", "float32")
-    }
-    t_other = {p: timed(lambda q=q: q.encode(points), args.repeats) for p, q in others.items()}
-    feats, rb, rs = fast_out[-1]
-    t_heads = timed(lambda: pred.scene_prior(feats, centres, scales, pred.binary_prior(feats)), args.repeats)
-    t_mlp = p50(t_warm) - p50(t_heads)
-    gflop = 3.36 * n  # encoder MACs x 2 at the paper's widths (reference-notes: ~3 GFLOP / object)
-    print("\n(a) scene prior (encode + N^2 pair head + SR net), p50 seconds")
-    print(f"  reference eager fp32          {p50(t_ref):8.3f}")
-    print(f"  fast path, cold ({pred.precision})   {p50(t_fast):8.3f}   speed-up x{p50(t_ref) / p50(t_fast):.1f}")
-    print(f"    neighbourhoods (FPS + ball query, sharded)  {p50(t_nbhd):.3f}")
-    print(f"    encoder MLPs (+ cache look-up)              {t_mlp:.3f}  ({gflop / t_mlp:.0f} GFLOP/s eq.)")
-    print(f"    pair head + SR net                          {p50(t_heads):.4f}")
-    print(f"    the same encode as one call, 2 intra-op threads, no shards: {p50(t_onecall):.3f}")
-    print(
-        f"  fast, neighbourhoods cached   {p50(t_warm):8.3f}   speed-up x{p50(t_ref) / p50(t_warm):.1f}"
-        "   (a cloud seen before, e.g. under another model version)"
-    )
-    for name, ts in t_other.items():
-        print(f"    encode, neighbourhoods cached, precision {name:8s} {p50(ts):.3f}")
-
-    # (b) posterior update with cached features and binary prior
-    rng = np.random.default_rng(1)
-    obs = {int(i): rng.random(n) < 0.05 for i in rng.choice(n, 7, replace=False)}
-    t_post = timed(lambda: pred.posterior(feats, centres, scales, rb, obs), 200, warmup=5)
-    print("\n(b) posterior update, features cached, 7 observed rows")
-    print(f"  p50 {p50(t_post) * 1e3:.2f} ms   p90 {np.percentile(t_post, 90) * 1e3:.2f} ms")
-
-    # (c) BR training throughput
-    ref_ops, fast_ops = bench_training(copy.deepcopy(bundle), points, args.train_batch, args.train_steps)
-    print(f"\n(c) BR-Net training (fwd + bwd + Adam, batch of {args.train_batch} objects, all pairs), objects/s")
-    print(f"  reference eager fp32   {ref_ops:7.2f}")
-    print(f"  ours (cached groups)   {fast_ops:7.2f}   speed-up x{fast_ops / ref_ops:.1f}")
-
-    # (d) accuracy against the float32 eager reference
-    r_feats, r_rb, r_rs = ref_out[-1]
-    f32 = FastEncoder(bundle.br.encoder, dtype=torch.float32)(xyz, nbhd).numpy()
-    mixed = others["mixed"].encode(points)
-    jitter = xyz + 1e-3 * torch.randn(xyz.shape, generator=torch.Generator().manual_seed(0))
-    with torch.no_grad():
-        jittered = bundle.br.encoder(jitter, nbhd).numpy()
-    print("\n(d) accuracy vs float32 reference (max abs diff)")
-    scale = np.abs(r_feats).max()
-    print(
-        f"  features  fast {pred.precision}: max {np.abs(feats - r_feats).max():.2e}"
-        f" ({np.abs(feats - r_feats).max() / scale:.1%} of the largest feature {scale:.2f}),"
-        f" mean {np.abs(feats - r_feats).mean():.2e} (mean |feature| {np.abs(r_feats).mean():.3f})"
-    )
-    for name, f in (("mixed", mixed), ("float32", f32)):
-        print(f"  features  fast {name}: max {np.abs(f - r_feats).max():.2e}, mean {np.abs(f - r_feats).mean():.2e}")
-    print(
-        f"  for scale, float32 features of clouds jittered by 0.001 (1 mm per metre): max"
-        f" {np.abs(jittered - r_feats).max():.2e}, mean {np.abs(jittered - r_feats).mean():.2e}"
-    )
-    print(
-        f"  R^b probabilities: max {np.abs(rb - r_rb).max():.2e}, mean {np.abs(rb - r_rb).mean():.2e};"
-        f"  R^s probabilities: max {np.abs(rs - r_rs).max():.2e}"
-    )
-    print(f"  graph flips at tau={config.tau}: R^s {int(((rs > config.tau) != (r_rs > config.tau)).sum())} of {n * n}")
+    run = Run(args, config, bundle, points, centres, scales)
+    for section in (section_scene_prior, section_posterior, section_training, section_accuracy):
+        section(run)
+    print(f"# load average at the end {os.getloadavg()[0]:.2f} (the machine is shared: figures vary with it)")
 
 
 if __name__ == "__main__":

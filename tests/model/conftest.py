@@ -7,13 +7,13 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
-from _api_data import wait_ready
-from _env_data import Replay, play_episodes
 from fastapi.testclient import TestClient
 
 from services.common.clients.env import EnvClient
 from services.model.config import ModelSettings
 from services.model.main import create_app
+from tests.model._api_data import wait_ready
+from tests.model._env_data import Replay, play_episodes
 
 
 @pytest.fixture

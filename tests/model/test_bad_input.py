@@ -6,10 +6,10 @@ import json
 
 import numpy as np
 import pytest
-from _api_data import bearer, make_scene
 from fastapi.testclient import TestClient
 
 from services.common.codec import BINARY_MEDIA_TYPE, array_to_wire, pack
+from tests.model._api_data import bearer, make_scene
 
 
 @pytest.fixture

@@ -1,13 +1,13 @@
 import numpy as np
 import pytest
 import torch
-from _model_data import cloud, randomise_bn
 
 from services.model.nets.bundle import ModelBundle, load_bundle, save_bundle
 from services.model.nets.config import NetConfig
 from services.model.nets.fast import FastEncoder
 from services.model.nets.pointnet2 import PointNet2Encoder, build_neighbourhoods
 from services.model.nets.predictor import Predictor
+from tests.model._model_data import cloud, randomise_bn
 
 TINY = NetConfig.tiny()
 # Tolerances: float32 fast path vs module differs by summation order only; bfloat16 keeps ~3

@@ -9,8 +9,6 @@ from collections.abc import Iterator
 
 import numpy as np
 import pytest
-from _api_data import bearer, wait_ready
-from _env_data import ENV_POINTS, small_scenes
 from fastapi.testclient import TestClient
 
 from services.common.redis_client import open_redis
@@ -18,6 +16,8 @@ from services.model.config import ModelSettings
 from services.model.jobs.records import JobRecords
 from services.model.jobs.runner import ORPHAN_MESSAGE
 from services.model.main import create_app
+from tests.model._api_data import bearer, wait_ready
+from tests.model._env_data import ENV_POINTS, small_scenes
 
 TERMINAL = {"SUCCEEDED", "FAILED", "STOPPED"}
 TINY = {"preset": "tiny", "n_points": ENV_POINTS}  # narrow networks on the env's 2048-point clouds

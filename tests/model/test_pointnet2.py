@@ -1,6 +1,5 @@
 import numpy as np
 import torch
-from _model_data import cloud, randomise_bn
 
 from services.model.nets.config import NetConfig
 from services.model.nets.pointnet2 import (
@@ -11,6 +10,7 @@ from services.model.nets.pointnet2 import (
     index_points,
 )
 from services.model.nets.reference import ReferenceEncoder
+from tests.model._model_data import cloud, randomise_bn
 
 TINY = NetConfig.tiny()
 

@@ -6,12 +6,12 @@ from collections.abc import Iterator
 
 import numpy as np
 import pytest
-from _api_data import bearer, make_scene, wait_ready
-from _env_data import ENV_POINTS, scene_fetches, small_scenes
 from fastapi.testclient import TestClient
 
 from services.common.codec import BINARY_MEDIA_TYPE, array_to_wire, pack, unpack
 from services.model.main import create_app
+from tests.model._api_data import bearer, make_scene, wait_ready
+from tests.model._env_data import ENV_POINTS, scene_fetches, small_scenes
 
 BINARY = {"content-type": BINARY_MEDIA_TYPE, "accept": BINARY_MEDIA_TYPE}
 

@@ -7,7 +7,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-from _api_data import bearer, learnable_scene, make_scene
 from fastapi.testclient import TestClient
 
 from services.common.adaptation import decide
@@ -16,6 +15,7 @@ from services.common.codec import BINARY_MEDIA_TYPE, pack, unpack
 from services.model.nets.bundle import ModelBundle
 from services.model.nets.config import NetConfig
 from services.model.store import ModelStore, VersionMeta
+from tests.model._api_data import bearer, learnable_scene, make_scene
 
 BINARY = {"content-type": BINARY_MEDIA_TYPE, "accept": BINARY_MEDIA_TYPE}
 
@@ -91,9 +91,8 @@ def test_sessions_belong_to_their_owner(client, tokens) -> None:
 
 
 def test_sessions_expire_after_their_idle_ttl(model_settings, tokens) -> None:
-    from _api_data import wait_ready
-
     from services.model.main import create_app
+    from tests.model._api_data import wait_ready
 
     with TestClient(create_app(model_settings.model_copy(update={"session_ttl_s": 1}))) as client:
         wait_ready(client)

@@ -7,7 +7,6 @@ import time
 from pathlib import Path
 
 import pytest
-from _api_data import bearer, make_scene
 
 from services.common.clients.model import ModelClient
 from services.common.errors import ApiError
@@ -15,6 +14,7 @@ from services.model import store as store_module
 from services.model.nets.bundle import ModelBundle
 from services.model.nets.config import NetConfig
 from services.model.store import ModelStore, UnknownVersion, VersionMeta
+from tests.model._api_data import bearer, make_scene
 
 
 def meta(name: str, trained: bool = True) -> VersionMeta:

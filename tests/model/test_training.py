@@ -1,12 +1,12 @@
 import numpy as np
 import pytest
 import torch
-from _model_data import trajectory
 
 from services.model.datasets import heldout_split, sr_batch, to_tensors
 from services.model.nets.bundle import ModelBundle
 from services.model.nets.config import NetConfig
 from services.model.training import EpochReport, train_br, train_sr
+from tests.model._model_data import trajectory
 
 TINY = NetConfig.tiny()
 

@@ -1,15 +1,18 @@
-"""Fast inference path of the PointNet++ encoder: same function as PointNet2Encoder in eval mode.
+"""Fast inference path of the PointNet++ encoder: the function of PointNet2Encoder in eval mode.
 
-What makes it fast (all exact except the last): BatchNorm folded into the linear layers, the first
-layer of each level evaluated per point instead of per group member, channels-last matmuls over a
-chunk of objects at once, in-place ReLU, and bfloat16 matmuls (AMX) for the wide layers. The
-first layer and the centre subtraction stay float32: in bfloat16 the difference of two nearby
-coordinates would lose most of its digits. Never used for training.
+What makes it fast (exact unless noted): BatchNorm folded into the linear layers; bias + ReLU fused
+into oneDNN matmuls; the last layer's bias and ReLU applied after max pooling (both commute with a
+max, so they touch K times fewer values); level-by-level chunks sized to stay in cache; objects
+sharded over single-threaded workers (ObjectShards); bfloat16 matmuls on AMX (not exact: see
+bench/bench_model.py (d)). Relative coordinates p - c are formed in float32 before the rounding,
+which would otherwise eat the digits of a small difference of two nearby points. Never trains.
 """
 
 from __future__ import annotations
 
+import ctypes
 import threading
+import weakref
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -50,6 +53,38 @@ def _linear_relu(x: Tensor, w: Tensor, b: Tensor) -> Tensor:
 _HAS_FUSED = hasattr(torch.ops.mkldnn, "_linear_pointwise")
 
 
+def tune_allocator() -> bool:
+    """Ask glibc malloc to keep freed memory for reuse instead of returning it to the OS.
+
+    Each encode allocates and frees tens of MB-sized activations; by default glibc maps them
+    fresh every time, and the page faults cost ~0.06 s of a 70-object encode (38k faults per
+    call, measured; 4k after this). M_MMAP_THRESHOLD to its 32 MB maximum and M_TRIM_THRESHOLD to
+    1 GB: the process keeps up to its peak working set. Process-wide, best effort: False where
+    there is no glibc.
+    """
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+        m_trim_threshold, m_mmap_threshold = -1, -3
+        return bool(libc.mallopt(m_mmap_threshold, 32 << 20) and libc.mallopt(m_trim_threshold, 1 << 30))
+    except (OSError, AttributeError):
+        return False
+
+
+def precision_dtypes(precision: str, levels: int) -> tuple[torch.dtype, ...]:
+    """Compute dtype per SA level: "bfloat16", "float32", or "mixed" (float32 for the first half of
+    the levels, where rounding errors are born and then amplified, bfloat16 after)."""
+    bf16, f32 = torch.bfloat16, torch.float32
+    half = levels // 2
+    table = {
+        "bfloat16": (bf16,) * levels,
+        "float32": (f32,) * levels,
+        "mixed": (f32,) * half + (bf16,) * (levels - half),
+    }
+    if precision not in table:
+        raise ValueError(f"precision must be one of {sorted(table)}, got {precision!r}")
+    return table[precision]
+
+
 def bf16_supported() -> bool:
     """True when this CPU has native bfloat16 matmuls (AMX or AVX512-BF16); else bf16 is emulated, slow."""
     try:
@@ -64,7 +99,7 @@ class FastEncoder:
     """Inference-only twin of a PointNet2Encoder (snapshot of its weights at construction).
 
     __call__(xyz [B, N, 3] float32, nbhd: Neighbourhoods) -> [B, feat_dim] float32.
-    dtype: compute dtype of the wide layers (torch.bfloat16 or torch.float32).
+    dtype: compute dtype of the matmuls (torch.bfloat16 or torch.float32), or one per level.
     rows: group members (centres x neighbours) per matmul, sized so activations stay in cache.
     """
 
@@ -141,6 +176,7 @@ class ObjectShards:
         for fut in [self.pool.submit(pin) for _ in range(n)]:
             fut.result()
         torch.set_num_threads(before)
+        weakref.finalize(self, self.pool.shutdown, False)  # a dropped model version frees its threads
 
     def map(self, fn: Callable[[Tensor], Tensor], xyz: Tensor) -> Tensor:
         """fn: [n_i, ...] -> [n_i, F] per shard; -> [N, F], shards concatenated in order."""

@@ -20,7 +20,7 @@ from torch import Tensor
 from services.model.nets.bundle import ModelBundle
 from services.model.nets.config import NetConfig
 from services.model.nets.edges import edges_from_config, write_observed_rows
-from services.model.nets.fast import FastEncoder, ObjectShards, bf16_supported
+from services.model.nets.fast import FastEncoder, ObjectShards, bf16_supported, precision_dtypes, tune_allocator
 from services.model.nets.pointnet2 import Neighbourhoods, build_neighbourhoods
 
 
@@ -88,6 +88,9 @@ class Predictor:
     neighbourhoods: the cache of per-cloud sampling and grouping (None: recompute every call).
     threads: CPU threads for encoding (default torch's); objects are sharded over that many
     single-threaded workers (nets/fast.py ObjectShards) rather than one call with intra-op threads.
+    tune_malloc: let glibc keep freed memory for reuse (nets/fast.py tune_allocator; process-wide).
+    The encoder's weights are folded into a snapshot here: after changing the bundle's weights,
+    build a new Predictor.
     """
 
     def __init__(
@@ -96,31 +99,27 @@ class Predictor:
         threads: int | None = None,
         precision: str | None = None,
         neighbourhoods: NeighbourhoodCache | None = SHARED_NEIGHBOURHOODS,
+        tune_malloc: bool = True,
     ):
+        if precision is None:
+            precision = "bfloat16" if bf16_supported() else "float32"
+        self.precision = precision
+        self.fast_encoder = FastEncoder(
+            bundle.br.encoder, dtype=precision_dtypes(precision, len(bundle.config.sa_mlps))
+        )
+        self.bundle = bundle
+        self.config = bundle.config
+        bundle.br.eval()
+        bundle.sr.eval()
+        if tune_malloc:
+            tune_allocator()
         self.neighbourhoods = neighbourhoods
         if threads is not None:
             torch.set_num_threads(threads)
         n_workers = threads if threads is not None else torch.get_num_threads()
         self.shards = ObjectShards(n_workers) if n_workers > 1 else None
-        self.bundle = bundle
-        self.config = bundle.config
-        bundle.br.eval()
-        bundle.sr.eval()
-        if precision is None:
-            precision = "bfloat16" if bf16_supported() else "float32"
-        bf16, f32 = torch.bfloat16, torch.float32
-        levels = len(self.config.sa_npoints)
-        half = levels // 2
-        dtypes = {
-            "bfloat16": (bf16,) * levels,
-            "float32": (f32,) * levels,
-            "mixed": (f32,) * half + (bf16,) * (levels - half),  # early levels set most of the error
-        }
-        if precision not in dtypes:
-            raise ValueError(f"precision must be one of {sorted(dtypes)}, got {precision!r}")
-        dtype = dtypes[precision]
-        self.precision = precision
-        self.fast_encoder = FastEncoder(bundle.br.encoder, dtype=dtype)
+        # Small calls get their own single-threaded worker, so a posterior never waits behind an encode.
+        self.small_worker = ObjectShards(1)
 
     @property
     def version(self) -> str:
@@ -146,17 +145,14 @@ class Predictor:
         return _array("feats", feats, (None, self.config.feat_dim))
 
     def _small(self, fn: Callable[..., np.ndarray], *args: Any) -> np.ndarray:
-        """Run a small network call on one single-threaded worker: a few ms of tiny ops gain nothing
+        """Run a small network call on the single-threaded worker: a few ms of tiny ops gain nothing
         from intra-op threads and, on a busy machine, lose tens of ms to their barriers."""
-        if self.shards is None:
-            with torch.inference_mode():
-                return fn(*args)
 
         def run() -> np.ndarray:
             with torch.inference_mode():
                 return fn(*args)
 
-        return self.shards.pool.submit(run).result()
+        return self.small_worker.pool.submit(run).result()
 
     def binary_prior(self, feats: np.ndarray) -> np.ndarray:
         """feats [N, F] -> R^b float32 [N, N], entry (i, j): does acting on i change j."""
