@@ -4,12 +4,39 @@ codec on both directions, and the JSON error shape turned back into ``ApiError``
 from __future__ import annotations
 
 import json
-from typing import Any, Self
+from dataclasses import dataclass, field
+from typing import Any, Generic, Self, TypeVar
 
 import httpx
+from pydantic import BaseModel
 
 from services.common.codec import BINARY_MEDIA_TYPE, pack, unpack
 from services.common.errors import ApiError
+
+R = TypeVar("R", bound=BaseModel)
+
+
+@dataclass
+class Call(Generic[R]):
+    """One endpoint call, described once and sent by either client (so the sync and asyncio twins
+    of a typed client cannot drift apart): method, path, body model, the model of the answer."""
+
+    method: str
+    path: str
+    result: type[R] | None
+    body: BaseModel | None = None
+    params: dict[str, Any] = field(default_factory=dict)
+    arrays: bool = False  # body or answer holds arrays: worth the binary encoding
+
+    def kwargs(self, binary: bool) -> dict[str, Any]:
+        use_binary = binary and self.arrays
+        body = None
+        if self.body is not None:
+            body = self.body.model_dump(mode="python" if use_binary else "json", exclude_none=True)
+        return dict(body=body, params=self.params or None, binary=use_binary, binary_body=use_binary)
+
+    def parse(self, document: Any) -> Any:
+        return None if self.result is None else self.result.model_validate(document)
 
 
 def _headers(token: str | None, binary: bool) -> dict[str, str]:
@@ -48,6 +75,8 @@ def _as_error(response: httpx.Response) -> ApiError:
 class ServiceClient:
     """Synchronous client; ``binary=True`` asks for (and sends) the binary encoding."""
 
+    binary = True  # typed clients send and ask for arrays in the binary encoding unless told otherwise
+
     def __init__(
         self, base_url: str, token: str | None = None, *, timeout: float = 30.0,
         transport: httpx.BaseTransport | None = None,
@@ -66,6 +95,9 @@ class ServiceClient:
         )
         return decode_response(response)
 
+    def call(self, call: Call[Any]) -> Any:
+        return call.parse(self.request(call.method, call.path, **call.kwargs(self.binary)))
+
     def close(self) -> None:
         self._http.close()
 
@@ -78,6 +110,8 @@ class ServiceClient:
 
 class AsyncServiceClient:
     """The asyncio twin of ``ServiceClient``, for services calling services."""
+
+    binary = True
 
     def __init__(
         self, base_url: str, token: str | None = None, *, timeout: float = 30.0,
@@ -96,6 +130,9 @@ class AsyncServiceClient:
             method, path, content=content, params=params, headers={**_headers(self.token, binary), **extra}
         )
         return decode_response(response)
+
+    async def call(self, call: Call[Any]) -> Any:
+        return call.parse(await self.request(call.method, call.path, **call.kwargs(self.binary)))
 
     async def ready_problem(self) -> str | None:
         """None if the service's /readyz is 200, else why not (for the caller's own /readyz)."""

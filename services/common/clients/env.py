@@ -1,47 +1,73 @@
 """Typed clients of the environment service (sync and asyncio), returning the shared wire models.
 
 Scenes come in the binary encoding by default (a 70-object scene is ~1.7 MB of FP32 points; JSON
-would be several times larger and far slower to decode).
+would be several times larger and far slower to decode). Both clients send the same ``Call``
+descriptions of ``_Calls``, so they cannot drift apart.
 """
 
 from __future__ import annotations
 
 from collections.abc import AsyncIterator, Iterator
-from typing import Any
 
-from services.common.http_client import AsyncServiceClient, ServiceClient
-from services.common.schemas.episodes import Episode, EpisodeCreate, EpisodeHistory, InteractionResult
+from services.common.http_client import AsyncServiceClient, Call, ServiceClient
+from services.common.schemas.episodes import (
+    Episode,
+    EpisodeCreate,
+    EpisodeHistory,
+    InteractionRequest,
+    InteractionResult,
+)
 from services.common.schemas.scenes import GroundTruth, ScenePage, SceneSummary, SceneView
 
 
-def _scene_params(
-    split: str | None, room_type: str | None, limit: int | None, page_token: str | None
-) -> dict[str, Any]:
-    params = {"split": split, "room_type": room_type, "limit": limit, "page_token": page_token}
-    return {k: v for k, v in params.items() if v is not None}
+class _Calls:
+    """What each endpoint takes and returns; the clients only add the transport."""
 
+    @staticmethod
+    def list_scenes(
+        split: str | None, room_type: str | None, limit: int | None, page_token: str | None
+    ) -> Call[ScenePage]:
+        params = {"split": split, "room_type": room_type, "limit": limit, "page_token": page_token}
+        return Call("GET", "/v1/scenes", ScenePage, params={k: v for k, v in params.items() if v is not None})
 
-def _create_body(
-    scene_id: str, budget: int | None, budget_fraction: float | None, replay_stream: str | None
-) -> dict[str, Any]:
-    # not validated here: the server is the one judge of a budget, and answers ApiError 422
-    spec = EpisodeCreate.model_construct(
-        scene_id=scene_id, budget=budget, budget_fraction=budget_fraction, replay_stream=replay_stream
-    )
-    return spec.model_dump(mode="json", exclude_none=True)
+    @staticmethod
+    def get_scene(scene_id: str) -> Call[SceneView]:
+        return Call("GET", f"/v1/scenes/{scene_id}", SceneView, arrays=True)
+
+    @staticmethod
+    def ground_truth(scene_id: str) -> Call[GroundTruth]:
+        return Call("GET", f"/v1/scenes/{scene_id}/ground-truth", GroundTruth, arrays=True)
+
+    @staticmethod
+    def create_episode(
+        scene_id: str, budget: int | None, budget_fraction: float | None, replay_stream: str | None
+    ) -> Call[Episode]:
+        # not validated here: the server is the one judge of a budget, and answers ApiError 422
+        body = EpisodeCreate.model_construct(
+            scene_id=scene_id, budget=budget, budget_fraction=budget_fraction, replay_stream=replay_stream
+        )
+        return Call("POST", "/v1/episodes", Episode, body)
+
+    @staticmethod
+    def interact(episode_id: str, object_id: int) -> Call[InteractionResult]:
+        body = InteractionRequest.model_construct(object_id=object_id)
+        return Call("POST", f"/v1/episodes/{episode_id}/interactions", InteractionResult, body)
+
+    @staticmethod
+    def get_episode(episode_id: str) -> Call[EpisodeHistory]:
+        return Call("GET", f"/v1/episodes/{episode_id}", EpisodeHistory)
+
+    @staticmethod
+    def close_episode(episode_id: str) -> Call[Episode]:
+        return Call("DELETE", f"/v1/episodes/{episode_id}", Episode)
 
 
 class EnvClient(ServiceClient):
     def list_scenes(
-        self,
-        *,
-        split: str | None = None,
-        room_type: str | None = None,
-        limit: int | None = None,
+        self, *, split: str | None = None, room_type: str | None = None, limit: int | None = None,
         page_token: str | None = None,
     ) -> ScenePage:
-        params = _scene_params(split, room_type, limit, page_token)
-        return ScenePage.model_validate(self.request("GET", "/v1/scenes", params=params))
+        return self.call(_Calls.list_scenes(split, room_type, limit, page_token))
 
     def iter_scenes(self, *, split: str | None = None, room_type: str | None = None) -> Iterator[SceneSummary]:
         """Every scene matching the filters, following the pages."""
@@ -53,46 +79,35 @@ class EnvClient(ServiceClient):
                 return
             token = page.next_page_token
 
-    def get_scene(self, scene_id: str, *, binary: bool = True) -> SceneView:
-        return SceneView.model_validate(self.request("GET", f"/v1/scenes/{scene_id}", binary=binary))
+    def get_scene(self, scene_id: str) -> SceneView:
+        return self.call(_Calls.get_scene(scene_id))
 
     def ground_truth(self, scene_id: str) -> GroundTruth:
         """Needs an evaluator or admin token."""
-        return GroundTruth.model_validate(self.request("GET", f"/v1/scenes/{scene_id}/ground-truth", binary=True))
+        return self.call(_Calls.ground_truth(scene_id))
 
     def create_episode(
-        self,
-        scene_id: str,
-        *,
-        budget: int | None = None,
-        budget_fraction: float | None = None,
+        self, scene_id: str, *, budget: int | None = None, budget_fraction: float | None = None,
         replay_stream: str | None = None,
     ) -> Episode:
-        body = _create_body(scene_id, budget, budget_fraction, replay_stream)
-        return Episode.model_validate(self.request("POST", "/v1/episodes", body=body))
+        return self.call(_Calls.create_episode(scene_id, budget, budget_fraction, replay_stream))
 
     def interact(self, episode_id: str, object_id: int) -> InteractionResult:
-        reply = self.request("POST", f"/v1/episodes/{episode_id}/interactions", body={"object_id": object_id})
-        return InteractionResult.model_validate(reply)
+        return self.call(_Calls.interact(episode_id, object_id))
 
     def get_episode(self, episode_id: str) -> EpisodeHistory:
-        return EpisodeHistory.model_validate(self.request("GET", f"/v1/episodes/{episode_id}"))
+        return self.call(_Calls.get_episode(episode_id))
 
     def close_episode(self, episode_id: str) -> Episode:
-        return Episode.model_validate(self.request("DELETE", f"/v1/episodes/{episode_id}"))
+        return self.call(_Calls.close_episode(episode_id))
 
 
 class AsyncEnvClient(AsyncServiceClient):
     async def list_scenes(
-        self,
-        *,
-        split: str | None = None,
-        room_type: str | None = None,
-        limit: int | None = None,
+        self, *, split: str | None = None, room_type: str | None = None, limit: int | None = None,
         page_token: str | None = None,
     ) -> ScenePage:
-        params = _scene_params(split, room_type, limit, page_token)
-        return ScenePage.model_validate(await self.request("GET", "/v1/scenes", params=params))
+        return await self.call(_Calls.list_scenes(split, room_type, limit, page_token))
 
     async def iter_scenes(
         self, *, split: str | None = None, room_type: str | None = None
@@ -106,30 +121,23 @@ class AsyncEnvClient(AsyncServiceClient):
                 return
             token = page.next_page_token
 
-    async def get_scene(self, scene_id: str, *, binary: bool = True) -> SceneView:
-        return SceneView.model_validate(await self.request("GET", f"/v1/scenes/{scene_id}", binary=binary))
+    async def get_scene(self, scene_id: str) -> SceneView:
+        return await self.call(_Calls.get_scene(scene_id))
 
     async def ground_truth(self, scene_id: str) -> GroundTruth:
-        reply = await self.request("GET", f"/v1/scenes/{scene_id}/ground-truth", binary=True)
-        return GroundTruth.model_validate(reply)
+        return await self.call(_Calls.ground_truth(scene_id))
 
     async def create_episode(
-        self,
-        scene_id: str,
-        *,
-        budget: int | None = None,
-        budget_fraction: float | None = None,
+        self, scene_id: str, *, budget: int | None = None, budget_fraction: float | None = None,
         replay_stream: str | None = None,
     ) -> Episode:
-        body = _create_body(scene_id, budget, budget_fraction, replay_stream)
-        return Episode.model_validate(await self.request("POST", "/v1/episodes", body=body))
+        return await self.call(_Calls.create_episode(scene_id, budget, budget_fraction, replay_stream))
 
     async def interact(self, episode_id: str, object_id: int) -> InteractionResult:
-        reply = await self.request("POST", f"/v1/episodes/{episode_id}/interactions", body={"object_id": object_id})
-        return InteractionResult.model_validate(reply)
+        return await self.call(_Calls.interact(episode_id, object_id))
 
     async def get_episode(self, episode_id: str) -> EpisodeHistory:
-        return EpisodeHistory.model_validate(await self.request("GET", f"/v1/episodes/{episode_id}"))
+        return await self.call(_Calls.get_episode(episode_id))
 
     async def close_episode(self, episode_id: str) -> Episode:
-        return Episode.model_validate(await self.request("DELETE", f"/v1/episodes/{episode_id}"))
+        return await self.call(_Calls.close_episode(episode_id))
