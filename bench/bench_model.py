@@ -29,7 +29,7 @@ from services.model.nets.bundle import ModelBundle, load_bundle  # noqa: E402
 from services.model.nets.config import NetConfig  # noqa: E402
 from services.model.nets.edges import edges_from_config  # noqa: E402
 from services.model.nets.fast import FastEncoder  # noqa: E402
-from services.model.nets.pointnet2 import build_neighbourhoods  # noqa: E402
+from services.model.nets.pointnet2 import build_neighbourhoods, farthest_point_sample, index_points  # noqa: E402
 from services.model.nets.predictor import NeighbourhoodCache, Predictor  # noqa: E402
 from services.model.nets.reference import ReferenceEncoder  # noqa: E402
 from services.model.training import weighted_bce  # noqa: E402
@@ -88,6 +88,13 @@ def timed(fn: Callable[[], object], repeats: int, warmup: int = 1) -> list[float
 
 def p50(xs: list[float]) -> float:
     return statistics.median(xs)
+
+
+def sample_levels(xyz: torch.Tensor, config: NetConfig) -> torch.Tensor:
+    """The FPS chain of every level alone (no ball query): -> the last level's centres [B, 3]."""
+    for npoint in config.sa_npoints:
+        xyz = index_points(xyz, farthest_point_sample(xyz, npoint))
+    return xyz[:, 0]
 
 
 def reference_scene_prior(bundle, ref: ReferenceEncoder, points, centres, scales, batch: int = 10):
@@ -180,6 +187,7 @@ def section_scene_prior(run: Run) -> None:
     shards = pred.shards
     assert shards is not None
     t_nbhd = timed(lambda: shards.map(lambda x: build_neighbourhoods(x, config).centres[0], xyz), args.repeats)
+    t_fps = timed(lambda: shards.map(partial(sample_levels, config=config), xyz), args.repeats)
     t_onecall = timed(lambda: pred.fast_encoder(xyz, build_neighbourhoods(xyz, config)), args.repeats)
     feats = run.fast_out[0]
     t_heads = timed(lambda: pred.scene_prior(feats, centres, scales, pred.binary_prior(feats)), args.repeats)
@@ -189,6 +197,7 @@ def section_scene_prior(run: Run) -> None:
     print(f"  reference eager fp32          {p50(t_ref):8.3f}")
     print(f"  fast path, cold ({pred.precision})   {p50(t_cold):8.3f}   speed-up x{p50(t_ref) / p50(t_cold):.1f}")
     print(f"    neighbourhoods (FPS + ball query, sharded)  {p50(t_nbhd):.3f}")
+    print(f"      of which FPS of every level               {p50(t_fps):.3f}")
     print(f"    encoder MLPs (+ cache look-up)              {t_mlp:.3f}  ({gflop / t_mlp:.0f} GFLOP/s eq.)")
     print(f"    pair head + SR net                          {p50(t_heads):.4f}")
     print(f"    the same encode as one call, 2 intra-op threads, no shards: {p50(t_onecall):.3f}")

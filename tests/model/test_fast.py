@@ -4,7 +4,7 @@ import torch
 
 from services.model.nets.bundle import ModelBundle, load_bundle, save_bundle
 from services.model.nets.config import NetConfig
-from services.model.nets.fast import FastEncoder
+from services.model.nets.fast import FastEncoder, _max_pool
 from services.model.nets.pointnet2 import PointNet2Encoder, build_neighbourhoods
 from services.model.nets.predictor import Predictor
 from tests.model._model_data import cloud, randomise_bn
@@ -134,3 +134,13 @@ def test_sharded_encoding_equals_one_call_and_keeps_thread_settings():
         assert fresh.submit(torch.get_num_threads).result() == 2
     assert sharded.shards.pool.submit(torch.get_num_threads).result() == 1
     torch.set_num_threads(before)
+
+
+@pytest.mark.parametrize("dtype", [torch.bfloat16, torch.float32])
+def test_max_pool_on_bits_equals_amax(dtype):
+    h = torch.randn(6 * 5, 7, generator=torch.Generator().manual_seed(0)).relu().to(dtype)
+    h[:5] = 0.0  # an all-zero group
+    h[5:10, 0] = -0.0  # negative zeros tie with zeros
+    pooled = _max_pool(h, 5)
+    assert pooled.dtype == torch.float32
+    assert torch.equal(pooled, h.view(6, 5, 7).amax(dim=1).float())

@@ -7,7 +7,9 @@ from services.model.nets.pointnet2 import (
     ball_query,
     build_neighbourhoods,
     farthest_point_sample,
+    first_in_ball,
     index_points,
+    priority_order,
 )
 from services.model.nets.reference import ReferenceEncoder
 from tests.model._model_data import cloud, randomise_bn
@@ -28,6 +30,44 @@ def test_fps_spreads_distinct_points_starting_far_from_centroid():
         assert len(set(idx[b].tolist())) == 16
         far = (xyz[b] - xyz[b].mean(0)).square().sum(-1).argmax()
         assert idx[b, 0] == far
+
+
+def test_fps_equals_a_plain_loop():
+    xyz = _clouds(3, 300, seed=4)
+    idx = farthest_point_sample(xyz, 40)
+    for b in range(3):
+        pts = xyz[b].double()
+        far = int((pts - pts.mean(0)).square().sum(-1).argmax())
+        nearest, picked = torch.full((300,), float("inf"), dtype=torch.float64), []
+        for _ in range(40):
+            picked.append(far)
+            nearest = torch.minimum(nearest, (pts - pts[far]).square().sum(-1))
+            far = int(nearest.argmax())
+        assert idx[b].tolist() == picked
+
+
+def test_first_in_ball_takes_the_first_k_trues_and_pads_with_the_first():
+    inside = np.zeros((4, 10), dtype=bool)
+    inside[0, [1, 3, 4, 7, 9]] = True  # more than k
+    inside[1, [2, 5]] = True  # fewer than k: padded with the first
+    inside[3, :] = True
+    out = first_in_ball(inside, 3)
+    assert out.tolist() == [[1, 3, 4], [2, 5, 2], [0, 0, 0], [0, 1, 2]]  # row 2 is empty: 0
+    full = np.ones((2, 10), dtype=bool)
+    assert first_in_ball(full, 4).tolist() == [[0, 1, 2, 3]] * 2  # the all-full fast path
+
+
+def test_ball_query_is_the_first_k_in_priority_order_within_radius():
+    xyz = _clouds(2, 150, seed=3)
+    centres = index_points(xyz, farthest_point_sample(xyz, 12))
+    idx = ball_query(0.25, 8, xyz, centres)
+    order = priority_order(xyz)
+    for b in range(2):
+        ranked = xyz[b, order[b]].double()
+        for s in range(12):
+            dist = (ranked - centres[b, s].double()).norm(dim=-1)
+            first = order[b, torch.nonzero(dist <= 0.25).flatten()[:8]].tolist()
+            assert idx[b, s].tolist() == first + [first[0]] * (8 - len(first))
 
 
 def test_ball_query_takes_points_within_radius_independent_of_order():
@@ -71,7 +111,7 @@ def test_precomputed_neighbourhoods_equal_on_the_fly_and_reference_port():
     enc = PointNet2Encoder(TINY).eval()
     randomise_bn(enc)
     xyz = _clouds(5, TINY.n_points, seed=2)
-    nbhd = build_neighbourhoods(xyz, TINY, chunk=2)
+    nbhd = build_neighbourhoods(xyz, TINY)
     ref = ReferenceEncoder.from_encoder(enc).eval()
     with torch.no_grad():
         a = enc(xyz)

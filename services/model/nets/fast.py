@@ -1,12 +1,12 @@
 """Fast inference path of the PointNet++ encoder: the function of PointNet2Encoder in eval mode.
 
 What makes it fast (exact unless noted): BatchNorm folded into the linear layers; bias + ReLU fused
-into oneDNN matmuls; the last layer's bias and ReLU applied after max pooling (both commute with a
-max, so they touch K times fewer values); level-by-level chunks sized to stay in cache; objects
-sharded over single-threaded workers (ObjectShards); bfloat16 matmuls on AMX (not exact: see
-bench/bench_model.py (d)). Relative coordinates p - c are formed in float32 before the rounding,
-which would otherwise eat the digits of a small difference of two nearby points. Never trains.
-"""
+into oneDNN matmuls, the last layer's too, so that max pooling sees non-negative values and runs
+as an integer max on their bits (_max_pool); blocks of about 16k group members sized to stay in
+cache; objects sharded over single-threaded workers (ObjectShards); bfloat16 matmuls on AMX (not
+exact: see bench/bench_model.py (d)). Relative coordinates p - c are formed in float32 before the
+rounding, which would otherwise eat the digits of a small difference of two nearby points. Never
+trains."""
 
 from __future__ import annotations
 
@@ -35,12 +35,27 @@ def fold_bn(lin: nn.Module, bn: nn.Module) -> tuple[Tensor, Tensor]:
 
 @dataclass
 class _Level:
-    """Folded weights of one SA level: hidden layers (weight [O, I], bias) and the last (weight^T, bias)."""
+    """Folded weights of one SA level: every layer as (weight [O, I], bias [O]) in the compute dtype."""
 
     dtype: torch.dtype  # compute dtype of this level's matmuls
-    hidden: list[tuple[Tensor, Tensor]]  # first layer on [p - c, f] included
-    last_wt: Tensor  # [I, O], so the last matmul is a plain mm with no bias: bias and ReLU follow max pool
-    last_b: Tensor  # [O] float32
+    layers: list[tuple[Tensor, Tensor]]  # the first acts on [p - c, f]
+
+
+_NARROW = 32
+"""Widest level input (3 + C) gathered in float32 and rounded after: for level 1 ([p - c, p], 6 wide)
+that is half the cost of gathering in bfloat16 and patching p - c in (measured); wider levels would
+gather twice the bytes."""
+
+
+def _max_pool(h: Tensor, k: int) -> Tensor:
+    """Max over groups of k consecutive rows of a non-negative h [R * k, C] -> [R, C] float32.
+
+    Non-negative floats order as their bit patterns read as integers, and torch's integer amax is
+    vectorised where its bfloat16 one is not: 5x faster, and exact (measured: the bfloat16 amax
+    was 29% of the encoder). -0.0 reads as the smallest integer, so it never beats a real value.
+    """
+    bits = {torch.bfloat16: torch.int16, torch.float32: torch.int32}[h.dtype]
+    return h.view(bits).view(-1, k, h.shape[-1]).amax(dim=1).view(h.dtype).float()
 
 
 def _linear_relu(x: Tensor, w: Tensor, b: Tensor) -> Tensor:
@@ -104,7 +119,10 @@ class FastEncoder:
     """
 
     def __init__(
-        self, encoder: PointNet2Encoder, dtype: torch.dtype | tuple[torch.dtype, ...] = torch.bfloat16, rows: int = 8192
+        self,
+        encoder: PointNet2Encoder,
+        dtype: torch.dtype | tuple[torch.dtype, ...] = torch.bfloat16,
+        rows: int = 16384,
     ):
         dtypes = dtype if isinstance(dtype, tuple) else (dtype,) * len(encoder.sa)
         self.rows = rows
@@ -112,25 +130,43 @@ class FastEncoder:
         for sa, dtype in zip(encoder.sa, dtypes, strict=True):
             assert isinstance(sa, SetAbstraction)
             folded = [fold_bn(lin, bn) for lin, bn in zip([sa.first, *sa.rest], sa.bns, strict=True)]
-            hidden = [(w.to(dtype).contiguous(), b.to(dtype)) for w, b in folded[:-1]]
-            last_w, last_b = folded[-1]
-            self.levels.append(_Level(dtype, hidden, last_w.T.contiguous().to(dtype), last_b))
+            self.levels.append(_Level(dtype, [(w.to(dtype).contiguous(), b.to(dtype)) for w, b in folded]))
         self.head_w, self.head_b = fold_bn(encoder.head, encoder.head_bn)
 
     def _level(self, lv: _Level, xyz: Tensor, feats: Tensor, c_idx: Tensor, g_idx: Tensor):
-        """One SA level on a chunk: xyz [B, N, 3] f32, feats [B, N, C] -> ([B, S, 3], [B, S, C_out] f32)."""
+        """One SA level on a chunk: xyz [B, N, 3] f32, feats [B, N, C] -> ([B, S, 3], [B, S, C_out] f32).
+
+        Centres in blocks of about `rows` group members (an object's level 1 alone has 32768).
+        """
         new_xyz = index_points(xyz, c_idx)
-        # Gather [p, f] rows in the compute dtype, then overwrite the xyz columns with p - c computed
-        # in float32: the reference's concat, without a second pass over the features.
-        h = index_points(torch.cat([xyz, feats.to(xyz.dtype)], dim=-1).to(lv.dtype), g_idx)  # [B, S, K, 3 + C]
-        h[..., :3] = index_points(xyz, g_idx) - new_xyz[:, :, None]
+        source = torch.cat([xyz, feats.to(xyz.dtype)], dim=-1)  # [B, N, 3 + C], gathered per block
+        if source.shape[-1] > _NARROW:
+            source = source.to(lv.dtype)
+        step = max(1, self.rows // (g_idx.shape[0] * g_idx.shape[2]))
+        pooled = [
+            self._block(lv, xyz, source, new_xyz[:, j : j + step], g_idx[:, j : j + step])
+            for j in range(0, g_idx.shape[1], step)
+        ]
+        return new_xyz, torch.cat(pooled, dim=1)
+
+    @staticmethod
+    def _block(lv: _Level, xyz: Tensor, source: Tensor, centres: Tensor, g_idx: Tensor) -> Tensor:
+        """Shared MLP and max pool of a block of groups: -> [B, s, C_out] float32."""
+        h = index_points(source, g_idx)  # [B, s, K, 3 + C]
+        if h.dtype != lv.dtype:  # a narrow float32 source (level 1): p - c in place, then round once
+            h[..., :3] -= centres[:, :, None]
+            h = h.to(lv.dtype)
+        else:  # wide: rows gathered in the compute dtype, the xyz columns overwritten with p - c in float32
+            h[..., :3] = index_points(xyz, g_idx) - centres[:, :, None]
         b, s, k, _ = h.shape
         h = h.view(b * s * k, -1)
-        for w, bias in lv.hidden:
-            h = _linear_relu(h, w, bias)
-        pooled = (h @ lv.last_wt).view(b, s, k, -1).amax(dim=2).float()
-        # max_k relu(x_k + b) = relu(max_k x_k + b): bias and ReLU on the pooled tensor, K times smaller.
-        return new_xyz, pooled.add_(lv.last_b).relu_()
+        *hidden, (w, bias) = lv.layers
+        for hw, hb in hidden:
+            h = _linear_relu(h, hw, hb)
+        if lv.dtype == torch.bfloat16:  # fused bias + ReLU, then the integer max
+            return _max_pool(_linear_relu(h, w, bias), k).view(b, s, -1)
+        # float32 has no fused ReLU: bias and ReLU after the max (both commute with it), on K times fewer values
+        return F.linear(h, w).view(b, s, k, -1).amax(dim=2).add_(bias).relu_()
 
     @torch.inference_mode()
     def __call__(self, xyz: Tensor, nbhd: Neighbourhoods) -> Tensor:

@@ -7,12 +7,49 @@ fast inference path (nets/fast.py). Layers work channels-last ([..., C]) with nn
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 from torch import Tensor, nn
 
 from services.model.nets.config import NetConfig
+
+
+def _fps_steps(planes: Tensor, far: Tensor, npoint: int) -> Tensor:
+    """The sequential loop of farthest_point_sample: planes [3, B, N], far [B] -> idx [npoint, B].
+
+    Three [B, N] coordinate planes and preallocated buffers updated in place: a few vector ops
+    per step, npoint steps.
+    """
+    b, n = planes.shape[1], planes.shape[2]
+    flat = planes.permute(1, 2, 0).reshape(-1, 3)
+    offset = torch.arange(b) * n
+    idx = torch.empty(npoint, b, dtype=torch.long)
+    nearest = torch.full((b, n), float("inf"))
+    d, tmp = torch.empty(b, n), torch.empty(b, n)
+    for k in range(npoint):
+        idx[k] = far
+        p = flat.index_select(0, far + offset)  # [B, 3]
+        torch.sub(planes[0], p[:, 0:1], out=d).square_()
+        torch.sub(planes[1], p[:, 1:2], out=tmp)
+        d.addcmul_(tmp, tmp)
+        torch.sub(planes[2], p[:, 2:3], out=tmp)
+        d.addcmul_(tmp, tmp)
+        torch.minimum(nearest, d, out=nearest)
+        far = torch.max(nearest, 1)[1]  # the first maximum; max is 3x faster than argmax here
+    return idx
+
+
+# Scripted, the loop runs without Python and so without the GIL: two threads sampling two shards
+# of objects at once (ObjectShards) no longer wait on each other at every one of their ~5000 small
+# ops (measured: 0.09 s for both shards as Python, 0.055 s scripted, 0.035 s for one alone; the
+# cold 70-object encode gains 0.02-0.04 s). TorchScript is deprecated in favour of torch.compile,
+# which needs a C++ toolchain at run time; the warning is silenced here, once.
+with warnings.catch_warnings():
+    warnings.simplefilter("ignore", DeprecationWarning)
+    _fps_steps_scripted = torch.jit.script(_fps_steps)
 
 
 def farthest_point_sample(xyz: Tensor, npoint: int) -> Tensor:
@@ -20,43 +57,17 @@ def farthest_point_sample(xyz: Tensor, npoint: int) -> Tensor:
 
     xyz: [B, N, 3] -> idx: [B, npoint] (long), indices into N.
     Starts at the point farthest from the centroid (not at index 0) so that the sample, and with
-    it the encoder, does not depend on the order of the points. Coordinates are kept as three
-    [B, N] planes and updated in place: npoint sequential steps of a few vector ops each.
+    it the encoder, does not depend on the order of the points. The loop is _fps_steps.
     """
-    b, n, _ = xyz.shape
-    planes = xyz.permute(2, 0, 1).contiguous()  # [3, B, N]
-    batch = torch.arange(b)
-    idx = torch.empty(b, npoint, dtype=torch.long)
-    nearest = torch.full((b, n), float("inf"), dtype=xyz.dtype)
-    d, tmp = torch.empty(b, n, dtype=xyz.dtype), torch.empty(b, n, dtype=xyz.dtype)
+    xyz = xyz.detach().float()
     far = (xyz - xyz.mean(1, keepdim=True)).square().sum(-1).argmax(-1)
-    for k in range(npoint):
-        idx[:, k] = far
-        p = planes[:, batch, far]  # [3, B]
-        torch.sub(planes[0], p[0, :, None], out=d).square_()
-        torch.sub(planes[1], p[1, :, None], out=tmp)
-        d.addcmul_(tmp, tmp)
-        torch.sub(planes[2], p[2, :, None], out=tmp)
-        d.addcmul_(tmp, tmp)
-        torch.minimum(nearest, d, out=nearest)
-        far = nearest.argmax(-1)
-    return idx
+    return _fps_steps_scripted(xyz.permute(2, 0, 1).contiguous(), far, npoint).T.contiguous()
 
 
 def square_distance(a: Tensor, b: Tensor) -> Tensor:
     """a: [B, S, 3], b: [B, N, 3] -> [B, S, N] squared distances (one batched matmul; cdist is slower)."""
     d = torch.baddbmm(b.square().sum(-1)[:, None, :], a, b.transpose(1, 2), alpha=-2.0)
     return d.add_(a.square().sum(-1)[:, :, None])
-
-
-def within_radius(radius: float, centres: Tensor, xyz: Tensor) -> Tensor:
-    """centres: [B, S, 3], xyz: [B, N, 3] -> [B, S, N] bool, ||c - p|| <= radius.
-
-    As a·p - |p|^2 / 2 >= (|c|^2 - r^2) / 2: one batched matmul and one compare, no distance matrix.
-    """
-    ones = torch.ones_like(centres[..., :1])
-    lhs = torch.bmm(torch.cat([centres, ones], -1), torch.cat([xyz, -0.5 * xyz.square().sum(-1, keepdim=True)], -1).mT)
-    return lhs >= (0.5 * (centres.square().sum(-1) - radius * radius))[..., None]
 
 
 def priority_order(xyz: Tensor) -> Tensor:
@@ -71,6 +82,33 @@ def priority_order(xyz: Tensor) -> Tensor:
     return (key ^ (key >> 32)).argsort(dim=1)
 
 
+_BLOCK = 1 << 18
+"""Ball-query mask elements per block: 1 MB of float32 dot products, which stays in L2."""
+
+
+def first_in_ball(inside: np.ndarray, k: int) -> np.ndarray:
+    """inside: [R, N] bool -> [R, k] int64, the column positions of each row's first k trues.
+
+    Slots beyond a row's count repeat its first position; a row with no true gets 0. The
+    numpy/torch split is by speed: torch's int16 row cumsum is ~4x numpy's, numpy's compares
+    and flatnonzero are ~10x torch's on bool arrays.
+    """
+    r, n = inside.shape
+    count = torch.from_numpy(inside).cumsum(-1, dtype=torch.int16 if n < 32767 else torch.int32).numpy()
+    keep = count <= k
+    keep &= inside
+    flat = np.flatnonzero(keep)  # row-major, so each row's first min(k, count) positions in order
+    if flat.size == r * k:  # every row has k or more (rows hold at most k): the common case
+        return flat.reshape(r, k) % n
+    sizes = np.minimum(count[:, -1], k).astype(np.int64)
+    start = np.cumsum(sizes) - sizes
+    slot = np.arange(k)
+    pos = np.where(slot < sizes[:, None], start[:, None] + slot, start[:, None])
+    out = flat[np.minimum(pos, flat.size - 1)] % n if flat.size else np.zeros((r, k), dtype=np.int64)
+    out[sizes == 0] = 0
+    return out
+
+
 def ball_query(radius: float, nsample: int, xyz: Tensor, new_xyz: Tensor) -> Tensor:
     """PointNet++ ball query: the first `nsample` points within `radius` of each centre.
 
@@ -79,17 +117,27 @@ def ball_query(radius: float, nsample: int, xyz: Tensor, new_xyz: Tensor) -> Ten
     depend on the order of the points; with shuffled clouds both are a random subset of the ball.
     Slots beyond the points inside the ball repeat the first one (max pooling ignores repeats); an
     empty ball (a centre that is not a point of xyz) gets the top-priority point.
-    Cost: a mask, a cumulative count and a binary search per slot, no sort of distances.
+    Inside the ball as c.p - |p|^2 / 2 >= (|c|^2 - r^2) / 2: one matmul and one compare per block
+    of centres, blocks of objects or centres sized to stay in cache, then first_in_ball.
     """
     b, n, _ = xyz.shape
+    s = new_xyz.shape[1]
+    xyz, new_xyz = xyz.detach().float(), new_xyz.detach().float()
     order = priority_order(xyz)
-    mask = within_radius(radius, new_xyz, index_points(xyz, order))  # [B, S, N], columns in priority order
-    count = mask.cumsum(-1, dtype=torch.int16 if n < 32767 else torch.int32)
-    slots = torch.arange(1, nsample + 1, dtype=count.dtype).expand(b, new_xyz.shape[1], nsample).contiguous()
-    pos = torch.searchsorted(count, slots)  # position of the k-th point inside the ball; n if none
-    pos = torch.where(pos < n, pos, pos[..., :1])
-    pos = torch.where(pos < n, pos, torch.zeros_like(pos))
-    return order.gather(1, pos.view(b, -1)).view_as(pos)
+    pts = index_points(xyz, order)  # columns in priority order
+    p_side = torch.cat([pts, -0.5 * pts.square().sum(-1, keepdim=True)], -1).mT.contiguous()  # [B, 4, N]
+    c_side = torch.cat([new_xyz, torch.ones_like(new_xyz[..., :1])], -1)  # [B, S, 4]
+    thresh = (0.5 * (new_xyz.square().sum(-1) - radius * radius))[..., None].numpy()  # [B, S, 1]
+    objects, rows = max(1, _BLOCK // (s * n)), max(1, _BLOCK // n)
+    pos = np.empty((b, s, nsample), dtype=np.int64)
+    for i in range(0, b, objects):
+        for j in range(0, s, rows):
+            dots = torch.bmm(c_side[i : i + objects, j : j + rows], p_side[i : i + objects]).numpy()
+            inside = dots >= thresh[i : i + objects, j : j + rows]
+            pos[i : i + objects, j : j + rows] = first_in_ball(inside.reshape(-1, n), nsample).reshape(
+                *inside.shape[:2], nsample
+            )
+    return order.gather(1, torch.from_numpy(pos).view(b, -1)).view(b, s, nsample)
 
 
 def index_points(points: Tensor, idx: Tensor) -> Tensor:
@@ -129,22 +177,18 @@ class Neighbourhoods:
 
 
 @torch.no_grad()
-def build_neighbourhoods(xyz: Tensor, config: NetConfig, chunk: int = 4) -> Neighbourhoods:
+def build_neighbourhoods(xyz: Tensor, config: NetConfig) -> Neighbourhoods:
     """FPS and ball query of every level. xyz: [B, N, 3] float32 -> Neighbourhoods (int32).
 
     FPS runs on all objects at once (its cost is the number of sequential steps); the ball query
-    in chunks of objects so the [chunk, S, N] distance matrices stay small.
+    blocks its own work to stay in cache.
     """
     l_xyz = xyz.float()
     centres, groups = [], []
     for npoint, radius in zip(config.sa_npoints, config.sa_radii, strict=True):
         c_idx = farthest_point_sample(l_xyz, npoint)
         new_xyz = index_points(l_xyz, c_idx)
-        parts = [
-            ball_query(radius, config.sa_nsample, l_xyz[s : s + chunk], new_xyz[s : s + chunk]).int()
-            for s in range(0, xyz.shape[0], chunk)
-        ]
-        groups.append(torch.cat(parts))
+        groups.append(ball_query(radius, config.sa_nsample, l_xyz, new_xyz).int())
         centres.append(c_idx.int())
         l_xyz = new_xyz
     return Neighbourhoods(centres, groups)
