@@ -78,7 +78,32 @@ def stop(pid: int, *, expect: str | None = None, timeout: float = 10.0) -> bool:
     child = _children.pop(pid, None)
     if child is not None:
         child.wait(timeout=5)
+    _reap_group(pid, deadline=time.monotonic() + timeout)
     return not alive(pid)
+
+
+def _reap_group(pgid: int, deadline: float) -> None:
+    """Wait until no process of the group is left (a service's worker processes exit after it);
+    SIGKILL the stragglers at the deadline. Nothing the stack started may outlive `down`."""
+    while time.monotonic() < deadline:
+        if not group_alive(pgid):
+            return
+        time.sleep(0.05)
+    with contextlib.suppress(ProcessLookupError, PermissionError):
+        os.killpg(pgid, signal.SIGKILL)
+
+
+def group_alive(pgid: int) -> bool:
+    """Whether a live (not zombie) process of group ``pgid`` is left. A zombie has exited and only
+    waits for its new parent to reap it, which some container inits do only every second or two."""
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(") ", 1)[1].split()
+        except (OSError, IndexError):
+            continue
+        if int(fields[2]) == pgid and fields[0] != "Z":  # fields: state, ppid, pgrp, ...
+            return True
+    return False
 
 
 def _signal(pid: int, sig: int) -> None:

@@ -11,7 +11,7 @@ from typer.testing import CliRunner
 
 from services.cli.main import app as cli
 from services.stack.local import PREFIXES, SERVICES, LocalStack
-from services.stack.processes import alive
+from services.stack.processes import alive, group_alive
 from services.stack.redis_server import free_port
 
 
@@ -42,6 +42,7 @@ def test_up_brings_everything_to_ready_and_down_leaves_nothing(stack: LocalStack
         assert httpx.get(f"{url}/readyz", timeout=5).status_code == 200
     pids = stack.running()
     assert set(pids) == {*SERVICES, "redis"}
+    assert all(group_alive(pid) for pid in pids.values())
 
     ok = _cli(stack_env, "status")
     assert ok.exit_code == 0, ok.output
@@ -68,6 +69,7 @@ def test_up_brings_everything_to_ready_and_down_leaves_nothing(stack: LocalStack
 
     assert set(stack.down()) == {*SERVICES, "redis"}
     assert not any(alive(pid) for pid in pids.values())
+    assert not any(group_alive(pid) for pid in pids.values()), "a child of a service outlived `down`"
     assert stack.running() == {}
 
 
