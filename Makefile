@@ -40,7 +40,7 @@ lint: setup
 	$(BIN)/mypy
 
 # Compose reads its secrets from .env; make one from the local stack's (gitignored, mode 600).
-.env:
+.env: $(STAMP)
 	@$(BIN)/python -c "from services.stack.local import LocalStack as S; s=S().secrets(); \
 	open('.env','w').write(''.join(f'{k}={v}\n' for k,v in s.items()))" && chmod 600 .env
 

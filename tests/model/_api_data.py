@@ -7,6 +7,8 @@ import time
 import numpy as np
 from fastapi.testclient import TestClient
 
+from tests.model._model_data import cloud
+
 
 def make_scene(n: int, n_points: int = 128, seed: int = 0) -> dict[str, np.ndarray]:
     """n objects: unit-sized random clouds, centres in a 4 m room, scales in [0.1, 1]."""
@@ -38,19 +40,9 @@ def learnable_scene(n: int, n_points: int, seed: int) -> tuple[dict[str, np.ndar
     rng = np.random.default_rng(seed)
     kinds = rng.integers(0, 3, n)
     kinds[:2] = [1, 0]
-    clouds = []
-    for kind in kinds:
-        if kind == 0:
-            p = rng.normal(size=(n_points, 3))
-            p /= np.linalg.norm(p, axis=1, keepdims=True)
-        elif kind == 1:
-            r, t = np.sqrt(rng.uniform(size=n_points)), rng.uniform(0, 2 * np.pi, n_points)
-            p = np.stack([r * np.cos(t), r * np.sin(t), rng.normal(scale=0.02, size=n_points)], 1)
-        else:
-            p = np.stack([rng.uniform(-1, 1, n_points), *rng.normal(scale=0.03, size=(2, n_points))], 1)
-        clouds.append(0.5 * p)
+    clouds = [cloud(int(kind), n_points, rng) for kind in kinds]
     scene = {
-        "points": np.stack(clouds).astype(np.float32),
+        "points": np.stack(clouds),
         "centres": rng.uniform(0, 4, (n, 3)).astype(np.float32),
         "scales": rng.uniform(0.2, 1.0, n).astype(np.float32),
     }
