@@ -51,6 +51,12 @@ class ApiError(Exception):
         self.message = message
         self.details = details or []
 
+    @classmethod
+    def for_field(cls, status: int, code: str, field: str, message: str, *, detail: str | None = None) -> ApiError:
+        """An error about one input field: the message starts with the field, ``details`` names it
+        (with ``detail`` as its message, default ``message``)."""
+        return cls(status, code, f"{field}: {message}", [ErrorDetail(field=field, message=detail or message)])
+
 
 _DEFAULT_CODES = {
     400: "bad_request",

@@ -11,7 +11,7 @@ import numpy as np
 
 from services.common.auth import issue_token
 from services.common.clients.env import AsyncEnvClient
-from services.common.errors import ApiError, ErrorDetail
+from services.common.errors import ApiError
 from services.model.serving import SceneArrays
 
 SERVICE_SUBJECT = "svc:model"
@@ -35,7 +35,7 @@ class EnvScenes:
         except ApiError as exc:
             if exc.status == 404:
                 message = f"the env service has no scene {scene_id!r}"
-                raise ApiError(404, "unknown_scene", message, [ErrorDetail(field=field, message=message)]) from None
+                raise ApiError.for_field(404, "unknown_scene", field, message) from None
             raise ApiError(503, "env_unavailable", f"env service answered {exc.status}: {exc.message}") from None
         except Exception as exc:  # httpx transport errors: the env service is down or unreachable
             raise ApiError(503, "env_unavailable", f"env service unreachable: {exc.__class__.__name__}") from None

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import anyio
 import numpy as np
 
-from services.common.errors import ApiError, ErrorDetail
+from services.common.errors import ApiError
 from services.model.nets.config import NetConfig
 from services.model.nets.predictor import Predictor
 from services.model.store import ModelStore, UnknownVersion
@@ -62,7 +62,7 @@ def content_key(points: np.ndarray) -> str:
 
 
 def _bad(field: str, message: str) -> ApiError:
-    return ApiError(422, "validation_error", f"{field}: {message}", [ErrorDetail(field=field, message=message)])
+    return ApiError.for_field(422, "validation_error", field, message)
 
 
 def check_scene(scene: SceneArrays, config: NetConfig, max_objects: int, where: str) -> SceneArrays:
@@ -180,11 +180,9 @@ class ModelServing:
         try:
             return await anyio.to_thread.run_sync(self.load_blocking, version)
         except UnknownVersion:
-            raise ApiError(
-                404,
-                "unknown_model_version",
-                f"no model version {version!r} in the store",
-                [ErrorDetail(field="model_version", message="not in the store")],
+            raise ApiError.for_field(
+                404, "unknown_model_version", "model_version", f"no model version {version!r} in the store",
+                detail="not in the store",
             ) from None
 
     async def promote(self, version: str) -> LoadedModel:

@@ -19,7 +19,7 @@ from services.common.adaptation import decide, final_graph, write_observations
 from services.common.auth import Principal, may_access
 from services.common.budget import interaction_budget
 from services.common.codec import pack, unpack
-from services.common.errors import ApiError, ErrorDetail
+from services.common.errors import ApiError
 from services.common.schemas.models import Observation, SessionState
 from services.model.serving import EncodedScene, LoadedModel, ModelServing
 
@@ -63,21 +63,11 @@ def observation_problem(obs: Observation, n: int, where: str) -> ApiError | None
     """A 422 naming the field when an observation names an object the scene does not have."""
     if obs.object_id >= n:
         message = f"object {obs.object_id} is not in this scene of {n} objects"
-        return ApiError(
-            422,
-            "unknown_object",
-            f"{where}.object_id: {message}",
-            [ErrorDetail(field=f"{where}.object_id", message=message)],
-        )
+        return ApiError.for_field(422, "unknown_object", f"{where}.object_id", message)
     bad = [j for j in obs.changed if j < 0 or j >= n]
     if bad:
         message = f"objects {bad} are not in this scene of {n} objects"
-        return ApiError(
-            422,
-            "unknown_object",
-            f"{where}.changed: {message}",
-            [ErrorDetail(field=f"{where}.changed", message=message)],
-        )
+        return ApiError.for_field(422, "unknown_object", f"{where}.changed", message)
     return None
 
 

@@ -3,19 +3,16 @@ history, ownership, the idle TTL and the replay stream."""
 
 from __future__ import annotations
 
-import asyncio
-
 import httpx
 import pytest
 import redis as redis_sync
 from fastapi.testclient import TestClient
 
 from services.common.budget import interaction_budget
-from services.common.redis_client import open_redis
-from services.common.replay import read_replay
 from services.common.schemas.episodes import Episode, EpisodeHistory, InteractionResult
 from services.env.benchmark import dynamics
 from services.env.benchmark.store import BenchmarkStore
+from tests.env._replay import replay_records
 
 
 def _code(response: httpx.Response) -> str:
@@ -187,16 +184,10 @@ def test_replay_stream_needs_an_evaluator_and_records_new_interactions(
     episode = _create(api, auth["evaluator"], scene_id, budget=2, replay_stream="loop-0")
     for object_id in (1, 1, 0):
         _act(api, auth["evaluator"], episode.episode_id, object_id)
-    records = asyncio.run(_read("loop-0", redis_url))
+    records = replay_records(redis_url, "loop-0")
     scene = store.load(scene_id)
     assert [(r.step, r.object_id) for r in records] == [(0, 1), (1, 0)]
     assert records[0].episode_id == episode.episode_id and records[0].num_objects == scene.num_objects
     assert records[0].changed == sorted(dynamics.observe(scene, 1))
 
 
-async def _read(name: str, redis_url: str) -> list:
-    redis = open_redis(redis_url)
-    try:
-        return await read_replay(redis, name)
-    finally:
-        await redis.aclose()

@@ -8,8 +8,7 @@ from typing import Any
 
 import httpx
 
-from services.common.redis_client import open_redis
-from services.common.replay import read_replay
+from tests.env._replay import replay_records
 
 BUDGET = 5
 REQUESTS = 50
@@ -37,14 +36,6 @@ def _create(url: str, headers: dict[str, str], body: dict[str, Any]) -> dict[str
     return response.json()
 
 
-async def _replay(redis_url: str, name: str) -> list:
-    redis = open_redis(redis_url)
-    try:
-        return await read_replay(redis, name)
-    finally:
-        await redis.aclose()
-
-
 def test_fifty_concurrent_interactions_grant_exactly_the_budget(
     start_service,
     auth: dict,
@@ -68,5 +59,5 @@ def test_fifty_concurrent_interactions_grant_exactly_the_budget(
     history = httpx.get(f"{urls[1]}/v1/episodes/{episode['episode_id']}", headers=headers).json()
     assert history["budget_left"] == 0 and len(history["interactions"]) == BUDGET
     # the replay stream got one record per granted interaction, no more, no fewer
-    records = asyncio.run(_replay(redis_url, "storm"))
+    records = replay_records(redis_url, "storm")
     assert sorted((r.step, r.object_id) for r in records) == sorted((g["step"], g["object_id"]) for g in granted)

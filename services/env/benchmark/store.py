@@ -2,8 +2,11 @@
 
 Layout under the data dir: `variants/<version>/<Category>/<NN>.safetensors` (one unit cloud per
 geometry variant, sampled once) and `scenes/<version>-seed<seed>/<scene_id>.safetensors` (arrays, with the
-rest of the scene as JSON in the file's metadata). No pickle, ever. Every write goes to a temporary
-file first and is moved into place with os.replace, so a crash never leaves half a scene.
+rest of the scene as JSON in the file's metadata). No pickle, ever. Scenes keep named tensors rather
+than the wire codec's document form (``services.common.codec.pack``) so that statistics can read a
+scene's metadata and centres from the memory-mapped file without loading its point clouds. Every write
+goes to a temporary file first and is moved into place with os.replace, so a crash never leaves half a
+scene.
 """
 
 from __future__ import annotations

@@ -9,7 +9,7 @@ from fastapi import APIRouter, Query, Request, Response
 from fastapi.responses import JSONResponse
 
 from services.common.auth import EvaluatorDep, Principal, may_access
-from services.common.errors import ApiError, ErrorDetail, ErrorResponse
+from services.common.errors import ApiError, ErrorResponse
 from services.common.schemas.models import JobLogs, JobPage, JobRequest, JobStatus
 from services.model.api.deps import JobsDep, ServingDep
 from services.model.jobs.records import JobRecords
@@ -50,11 +50,9 @@ async def submit(
                 )
             base = serving.current.version
         elif not serving.store.exists(base):
-            raise ApiError(
-                404,
-                "unknown_model_version",
-                f"no model version {base!r} in the store",
-                [ErrorDetail(field="base_version", message="not in the store")],
+            raise ApiError.for_field(
+                404, "unknown_model_version", "base_version", f"no model version {base!r} in the store",
+                detail="not in the store",
             )
     job_id = body.job_id or uuid.uuid4().hex
     if not await records.create(job_id, principal.subject, body.model_copy(update={"job_id": job_id}), base):

@@ -7,7 +7,7 @@ from fastapi import APIRouter, Request, Response
 
 from services.common.adaptation import final_graph
 from services.common.auth import ParticipantDep
-from services.common.errors import ApiError, ErrorDetail, ErrorResponse
+from services.common.errors import ApiError, ErrorResponse
 from services.common.negotiation import BINARY_RESPONSE_DOC, body_doc, parse_body, respond
 from services.common.schemas.models import (
     Observation,
@@ -58,12 +58,9 @@ def observed_rows(observed: list[Observation], n: int) -> dict[int, np.ndarray]:
         if problem is not None:
             raise problem
         if obs.object_id in rows:
-            field = f"observed.{k}.object_id"
-            raise ApiError(
-                422,
-                "validation_error",
-                f"{field}: object {obs.object_id} is observed twice",
-                [ErrorDetail(field=field, message="observed twice")],
+            raise ApiError.for_field(
+                422, "validation_error", f"observed.{k}.object_id", f"object {obs.object_id} is observed twice",
+                detail="observed twice",
             )
         row = np.zeros(n, dtype=np.float32)
         row[obs.changed] = 1.0
