@@ -13,6 +13,7 @@ import typer
 
 from services.cli.context import environment, service_urls
 from services.common.auth import issue_token
+from services.common.budget import DEFAULT_BUDGET_FRACTION
 from services.common.clients.env import EnvClient
 from services.common.clients.model import ModelClient
 from services.common.errors import ApiError
@@ -25,7 +26,9 @@ def _line(name: str, s: Scores) -> str:
 
 def demo(
     scene_id: str | None = typer.Option(None, help="default: the first bedroom test scene"),
-    budget_fraction: float = typer.Option(0.2, help="interactions allowed, as a fraction of the objects"),
+    budget_fraction: float = typer.Option(
+        DEFAULT_BUDGET_FRACTION, help="interactions allowed, as a fraction of the objects"
+    ),
     out: Path = typer.Option(Path("var/demo"), help="where the scene picture goes"),
 ) -> None:
     env_vars = environment()

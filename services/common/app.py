@@ -13,7 +13,7 @@ from typing import Any
 from fastapi import APIRouter, FastAPI, Request, Response
 from pydantic import BaseModel
 
-from services.common.errors import ErrorDetail, ErrorResponse, error_response, install_error_handlers
+from services.common.errors import RETRY_AFTER_S, ErrorDetail, ErrorResponse, error_response, install_error_handlers
 from services.common.logs import configure_logging
 from services.common.metrics import render as render_metrics
 from services.common.middleware import BodyLimitMiddleware, RequestContextMiddleware
@@ -133,7 +133,7 @@ def _ops_router(
         if problems:
             details = [ErrorDetail(field=name, message=reason) for name, reason in problems.items()]
             message = "; ".join(f"{n}: {r}" for n, r in problems.items())
-            return error_response(503, "not_ready", message, details)
+            return error_response(503, "not_ready", message, details, headers={"Retry-After": str(RETRY_AFTER_S)})
         info = ready_info(app) if ready_info else {}
         return Readiness(status="ready", service=service, checks={n: "ok" for n in checks}, info=info)
 

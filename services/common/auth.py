@@ -74,7 +74,9 @@ def issue_token(secret: str, subject: str, scopes: list[str], ttl_seconds: float
 def verify_token(secret: str, token: str) -> Principal:
     """The token's principal, or ApiError 401 saying what is wrong with it."""
     parts = token.split(".")
-    if len(parts) != 3 or parts[0] != _PREFIX:
+    # a token is base64url text: anything else (a non-ASCII byte in a header) is malformed, and
+    # must not reach hmac.compare_digest, which refuses non-ASCII str
+    if len(parts) != 3 or parts[0] != _PREFIX or not token.isascii():
         raise ApiError(401, "invalid_token", "malformed access token")
     _, payload, signature = parts
     if not hmac.compare_digest(_sign(secret, payload), signature):

@@ -72,19 +72,48 @@ def _from_mapping(value: Mapping[str, Any]) -> np.ndarray:
     if missing:
         raise CodecError(f"array object lacks {sorted(missing)}")
     datatype, shape, data = value["datatype"], value["shape"], value["data"]
-    if datatype not in DATATYPES:
+    if not isinstance(datatype, str) or datatype not in DATATYPES:
         raise CodecError(f"unknown datatype {datatype!r}; use one of {sorted(DATATYPES)}")
-    if not isinstance(shape, list) or not all(isinstance(d, int) and d >= 0 for d in shape):
+    if not isinstance(shape, list) or not all(type(d) is int and d >= 0 for d in shape):
         raise CodecError("shape must be a list of non-negative integers")
     if not isinstance(data, list):
         raise CodecError("data must be a flat list")
     expected = math.prod(shape)
     if len(data) != expected:
         raise CodecError(f"data has {len(data)} values, shape {shape} needs {expected}")
+    return _typed(data, DATATYPES[datatype], datatype).reshape(shape)
+
+
+# which JSON value kinds each datatype takes, as numpy kinds of the list parsed without a dtype:
+# no silent coercion of strings or booleans into numbers, nor of numbers into booleans
+_ACCEPTED_KINDS = {"b": "b", "u": "iu", "i": "iu", "f": "iuf"}
+
+
+def _typed(data: list[Any], dtype: np.dtype, datatype: str) -> np.ndarray:
+    """The flat list as ``dtype``, or CodecError when a value is of the wrong kind or out of range."""
+    if not data:
+        return np.zeros(0, dtype)
     try:
-        return np.asarray(data, dtype=DATATYPES[datatype]).reshape(shape)
-    except (TypeError, ValueError) as exc:
-        raise CodecError(f"data does not fit datatype {datatype}: {exc}") from None
+        raw = np.asarray(data)
+    except (TypeError, ValueError, OverflowError, RecursionError):
+        raise CodecError(f"data of a {datatype} array must be a flat list of numbers") from None
+    if raw.ndim != 1 or raw.dtype.kind not in _ACCEPTED_KINDS[dtype.kind]:
+        if raw.dtype.kind == "O" and all(type(v) is int for v in data):
+            raise CodecError(f"data holds an integer out of the range of {datatype}")
+        raise CodecError(f"data of a {datatype} array must be a flat list of {_kind_name(dtype)}")
+    if dtype.kind in "iu":
+        info = np.iinfo(dtype)
+        if raw.min() < info.min or raw.max() > info.max:
+            raise CodecError(f"data holds a value outside [{info.min}, {info.max}], the range of {datatype}")
+    elif dtype.kind == "f":
+        top = float(np.abs(raw).max())
+        if math.isfinite(top) and top > float(np.finfo(dtype).max):
+            raise CodecError(f"data holds a value beyond the range of {datatype}")
+    return raw.astype(dtype)
+
+
+def _kind_name(dtype: np.dtype) -> str:
+    return {"b": "booleans", "f": "numbers"}.get(dtype.kind, "integers")
 
 
 _ARRAY_SCHEMA = {
@@ -154,14 +183,17 @@ def unpack(payload: bytes) -> dict[str, Any]:
             if set(node) == {"$array"}:
                 try:
                     return arrays[node["$array"]]
-                except KeyError:
+                except (KeyError, TypeError):
                     raise CodecError(f"document names missing array {node['$array']!r}") from None
             return {k: restore(v) for k, v in node.items()}
         if isinstance(node, list):
             return [restore(v) for v in node]
         return node
 
-    result = restore(skeleton)
+    try:
+        result = restore(skeleton)
+    except RecursionError:
+        raise CodecError("binary document is nested too deeply") from None
     if not isinstance(result, dict):
         raise CodecError("binary document must hold an object")
     return result

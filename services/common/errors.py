@@ -14,7 +14,10 @@ from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel
+from redis.exceptions import ConnectionError as RedisConnectionError
+from redis.exceptions import TimeoutError as RedisTimeoutError
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.routing import Match
 
 from services.common.logs import request_id_var
 
@@ -58,6 +61,9 @@ class ApiError(Exception):
         return cls(status, code, f"{field}: {message}", [ErrorDetail(field=field, message=detail or message)])
 
 
+RETRY_AFTER_S = 5
+"""What a 503 for an unavailable dependency tells the client to wait, in seconds."""
+
 _DEFAULT_CODES = {
     400: "bad_request",
     401: "unauthenticated",
@@ -91,7 +97,28 @@ def _field_name(loc: tuple[Any, ...] | list[Any]) -> str:
 
 
 def validation_details(errors: list[dict[str, Any]]) -> list[ErrorDetail]:
-    return [ErrorDetail(field=_field_name(e.get("loc", ())), message=str(e.get("msg", ""))) for e in errors]
+    """One detail per field named: a rule over several fields (``schemas.strict.fields_error``) names
+    each of them, prefixed by where the model sits in the body."""
+    details = []
+    for error in errors:
+        loc, message = tuple(error.get("loc", ())), str(error.get("msg", ""))
+        named = (error.get("ctx") or {}).get("fields")
+        if isinstance(named, str) and named:
+            details += [ErrorDetail(field=_field_name((*loc, name)), message=message) for name in named.split(",")]
+        else:
+            details.append(ErrorDetail(field=_field_name(loc), message=message))
+    return details
+
+
+def allowed_methods(request: Request) -> list[str]:
+    """Every method some route of the app takes on this path (Starlette names only the first route
+    matching the path, so a GET and a DELETE declared apart would answer ``Allow: GET``)."""
+    methods: set[str] = set()
+    for route in request.app.router.routes:
+        match, _ = route.matches({**request.scope, "method": "\x00"})
+        if match is Match.PARTIAL:
+            methods |= set(getattr(route, "methods", None) or ())
+    return sorted(methods)
 
 
 def install_error_handlers(app: FastAPI) -> None:
@@ -106,12 +133,26 @@ def install_error_handlers(app: FastAPI) -> None:
         return error_response(422, "validation_error", f"invalid input in: {fields}", details)
 
     @app.exception_handler(StarletteHTTPException)
-    async def _http(_: Request, exc: StarletteHTTPException) -> JSONResponse:
+    async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
         code = _DEFAULT_CODES.get(exc.status_code, "http_error")
         message = exc.detail if isinstance(exc.detail, str) else code
+        headers = dict(getattr(exc, "headers", None) or {})
         if exc.status_code == 404 and message == "Not Found":
             message = "no such route"
-        return error_response(exc.status_code, code, message, headers=getattr(exc, "headers", None))
+        if exc.status_code == 405:
+            headers["Allow"] = ", ".join(allowed_methods(request))
+            message = f"{request.method} is not allowed here; use {headers['Allow']}"
+        return error_response(exc.status_code, code, message, headers=headers)
+
+    @app.exception_handler(RedisConnectionError)
+    @app.exception_handler(RedisTimeoutError)
+    async def _redis_down(_: Request, exc: Exception) -> JSONResponse:
+        # an outage of a dependency, not a bug: one line in the log, and a 503 the client may retry
+        log.warning("redis unavailable: %s: %s", exc.__class__.__name__, exc)
+        return error_response(
+            503, "redis_unavailable", "the service's Redis does not answer; retry later",
+            headers={"Retry-After": str(RETRY_AFTER_S)},
+        )
 
     @app.exception_handler(Exception)
     async def _unhandled(_: Request, exc: Exception) -> JSONResponse:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 from typing import Any, Generic, Self, TypeVar
+from urllib.parse import quote
 
 import httpx
 from pydantic import BaseModel
@@ -37,6 +38,14 @@ class Call(Generic[R]):
 
     def parse(self, document: Any) -> Any:
         return None if self.result is None else self.result.model_validate(document)
+
+
+def segment(value: str) -> str:
+    """``value`` as one URL path segment: a slash, a dot-dot, a '?' or a control character in an id
+    stays inside the segment instead of changing which route (or query) the call reaches."""
+    if value in {"", ".", ".."}:
+        raise ValueError(f"{value!r} cannot be a path segment")
+    return quote(value, safe="")
 
 
 def _headers(token: str | None, binary: bool) -> dict[str, str]:

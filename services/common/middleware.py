@@ -9,6 +9,7 @@ import time
 import uuid
 from typing import Any
 
+from starlette.exceptions import HTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from services.common.errors import error_response
@@ -97,7 +98,7 @@ class BodyLimitMiddleware:
             if message["type"] == "http.request":
                 seen += len(message.get("body", b""))
                 if seen > self.max_bytes:
-                    raise _TooLarge
+                    raise _TooLarge(self.max_bytes)
             return message
 
         try:
@@ -106,11 +107,17 @@ class BodyLimitMiddleware:
             await self._refuse(scope, receive, send)
 
     async def _refuse(self, scope: Scope, receive: Receive, send: Send) -> None:
-        response = error_response(
-            413, "payload_too_large", f"request body exceeds the limit of {self.max_bytes} bytes"
-        )
+        response = error_response(413, "payload_too_large", _too_large_message(self.max_bytes))
         await response(scope, receive, send)
 
 
-class _TooLarge(Exception):
-    pass
+def _too_large_message(max_bytes: int) -> str:
+    return f"request body exceeds the limit of {max_bytes} bytes"
+
+
+class _TooLarge(HTTPException):
+    """Raised from ``receive``: an HTTPException, so FastAPI's body parser passes it on as the 413 it
+    is (it turns any other exception while reading the body into a 400)."""
+
+    def __init__(self, max_bytes: int) -> None:
+        super().__init__(413, _too_large_message(max_bytes))

@@ -58,12 +58,20 @@ async def parse_body(request: Request, model: type[M]) -> M:
                 415, "unsupported_media_type", f"send application/json or {BINARY_MEDIA_TYPE}"
             )
     except (CodecError, ValueError) as exc:
-        raise RequestValidationError([{"loc": ("body",), "msg": str(exc), "type": "value_error"}]) from None
+        raise _invalid_body(str(exc)) from None
+    except RecursionError:
+        raise _invalid_body("body is nested too deeply") from None
     try:
         return model.model_validate(document)
+    except RecursionError:
+        raise _invalid_body("body is nested too deeply") from None
     except ValidationError as exc:
         errors = [{**e, "loc": ("body", *e["loc"])} for e in exc.errors(include_url=False)]
         raise RequestValidationError(errors) from None
+
+
+def _invalid_body(message: str) -> RequestValidationError:
+    return RequestValidationError([{"loc": ("body",), "msg": message, "type": "value_error"}])
 
 
 class BodyDoc(dict[str, Any]):

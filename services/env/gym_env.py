@@ -30,7 +30,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from services.common.budget import interaction_budget
+from services.common.budget import DEFAULT_BUDGET_FRACTION, interaction_budget
 from services.common.clients.env import EnvClient
 from services.common.errors import ApiError
 from services.common.schemas.episodes import InteractionResult, StateChange
@@ -338,5 +338,5 @@ def _padded(values: np.ndarray, size: int) -> np.ndarray:
 
 def _budget_spec(budget: int | None, budget_fraction: float | None) -> tuple[int | None, float | None]:
     if budget is None and budget_fraction is None:
-        return None, 0.1
+        return None, DEFAULT_BUDGET_FRACTION
     return budget, budget_fraction

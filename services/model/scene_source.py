@@ -35,7 +35,7 @@ class EnvScenes:
         except ApiError as exc:
             if exc.status == 404:
                 message = f"the env service has no scene {scene_id!r}"
-                raise ApiError.for_field(404, "unknown_scene", field, message) from None
+                raise ApiError.for_field(404, "scene_not_found", field, message) from None
             raise ApiError(503, "env_unavailable", f"env service answered {exc.status}: {exc.message}") from None
         except Exception as exc:  # httpx transport errors: the env service is down or unreachable
             raise ApiError(503, "env_unavailable", f"env service unreachable: {exc.__class__.__name__}") from None

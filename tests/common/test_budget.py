@@ -1,6 +1,6 @@
 import pytest
 
-from services.common.budget import interaction_budget
+from services.common.budget import DEFAULT_BUDGET_FRACTION, interaction_budget
 
 
 @pytest.mark.parametrize(
@@ -17,8 +17,13 @@ def test_count_is_capped_at_the_scene_size() -> None:
     assert interaction_budget(12, count=0) == 0
 
 
-@pytest.mark.parametrize("kwargs", [{}, {"count": 2, "fraction": 0.1}, {"fraction": 0.0}, {"fraction": 1.5},
+@pytest.mark.parametrize("kwargs", [{"count": 2, "fraction": 0.1}, {"fraction": 0.0}, {"fraction": 1.5},
                                     {"count": -1}])
 def test_invalid_budgets_are_refused(kwargs: dict) -> None:
     with pytest.raises(ValueError):
         interaction_budget(10, **kwargs)
+
+
+def test_no_budget_named_is_the_one_default() -> None:
+    assert DEFAULT_BUDGET_FRACTION == 0.1
+    assert interaction_budget(30) == interaction_budget(30, fraction=0.1) == 3

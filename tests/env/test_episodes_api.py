@@ -42,18 +42,26 @@ def test_create_with_a_count_or_a_fraction(api: TestClient, auth: dict, store: B
 @pytest.mark.parametrize(
     "body",
     [
-        {},
         {"budget": 2, "budget_fraction": 0.5},
         {"budget": -1},
         {"budget_fraction": 0.0},
         {"budget_fraction": 1.5},
         {"budget": "two"},
+        {"budget": "5"},
+        {"budget": True},
+        {"budget": 2.0},
+        {"budjet": 5},
     ],
 )
 def test_bad_budget_is_422(api: TestClient, auth: dict, scene_id: str, body: dict) -> None:
     response = api.post("/v1/episodes", json={"scene_id": scene_id, **body}, headers=auth["participant"])
     assert response.status_code == 422
     assert _code(response) == "validation_error"
+
+
+def test_no_budget_named_is_the_default_of_ten_percent(api: TestClient, auth: dict, scene_id: str) -> None:
+    episode = _create(api, auth["participant"], scene_id)
+    assert episode.budget == interaction_budget(episode.num_objects, fraction=0.1)
 
 
 def test_nan_budget_fraction_is_422(api: TestClient, auth: dict, scene_id: str) -> None:

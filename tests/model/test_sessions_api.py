@@ -37,7 +37,7 @@ def observe(client: TestClient, token: str, session_id: str, object_id: int, cha
 def test_session_played_to_the_end(client, tokens) -> None:
     token = tokens["participant"]
     scene, truth = learnable_scene(8, 128, seed=2)
-    state = start(client, token, scene)
+    state = start(client, token, scene, budget_fraction=1.0)
     assert state["steps"] == 0 and state["owner"] == "alice" and state["belief"].shape == (8, 8)
     # the first pick is the paper's rule on the prior
     assert state["next_object"] == decide(state["belief"], []).next_object

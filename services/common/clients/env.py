@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from collections.abc import AsyncIterator, Iterator
 
-from services.common.http_client import AsyncServiceClient, Call, ServiceClient
+from services.common.http_client import AsyncServiceClient, Call, ServiceClient, segment
 from services.common.schemas.episodes import (
     Episode,
     EpisodeCreate,
@@ -32,11 +32,11 @@ class _Calls:
 
     @staticmethod
     def get_scene(scene_id: str) -> Call[SceneView]:
-        return Call("GET", f"/v1/scenes/{scene_id}", SceneView, arrays=True)
+        return Call("GET", f"/v1/scenes/{segment(scene_id)}", SceneView, arrays=True)
 
     @staticmethod
     def ground_truth(scene_id: str) -> Call[GroundTruth]:
-        return Call("GET", f"/v1/scenes/{scene_id}/ground-truth", GroundTruth, arrays=True)
+        return Call("GET", f"/v1/scenes/{segment(scene_id)}/ground-truth", GroundTruth, arrays=True)
 
     @staticmethod
     def create_episode(
@@ -51,15 +51,15 @@ class _Calls:
     @staticmethod
     def interact(episode_id: str, object_id: int) -> Call[InteractionResult]:
         body = InteractionRequest.model_construct(object_id=object_id)
-        return Call("POST", f"/v1/episodes/{episode_id}/interactions", InteractionResult, body)
+        return Call("POST", f"/v1/episodes/{segment(episode_id)}/interactions", InteractionResult, body)
 
     @staticmethod
     def get_episode(episode_id: str) -> Call[EpisodeHistory]:
-        return Call("GET", f"/v1/episodes/{episode_id}", EpisodeHistory)
+        return Call("GET", f"/v1/episodes/{segment(episode_id)}", EpisodeHistory)
 
     @staticmethod
     def close_episode(episode_id: str) -> Call[Episode]:
-        return Call("DELETE", f"/v1/episodes/{episode_id}", Episode)
+        return Call("DELETE", f"/v1/episodes/{segment(episode_id)}", Episode)
 
 
 class EnvClient(ServiceClient):

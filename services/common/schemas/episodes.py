@@ -12,18 +12,21 @@ from typing import Literal
 from pydantic import BaseModel, Field, model_validator
 
 from services.common.budget import interaction_budget
+from services.common.schemas.scenes import SceneId
+from services.common.schemas.strict import StrictModel, fields_error
 
 EpisodeStatus = Literal["open", "closed"]
 
 
-class EpisodeCreate(BaseModel):
-    """Give exactly one of ``budget`` (a count) or ``budget_fraction`` (of the scene's objects).
+class EpisodeCreate(StrictModel):
+    """Give at most one of ``budget`` (a count) or ``budget_fraction`` (of the scene's objects); with
+    neither, the system's default of 10% of the objects (``budget.DEFAULT_BUDGET_FRACTION``).
 
     The budget rule is ``services.common.budget.interaction_budget``: a count is capped at the number
     of objects; a fraction rounds down with a floor of one, ``max(1, floor(fraction * N))``.
     """
 
-    scene_id: str
+    scene_id: SceneId
     budget: int | None = Field(default=None, ge=0, description="interactions allowed (capped at N)")
     budget_fraction: float | None = Field(
         default=None, gt=0.0, le=1.0, allow_inf_nan=False, description="fraction of the scene's objects"
@@ -36,8 +39,8 @@ class EpisodeCreate(BaseModel):
 
     @model_validator(mode="after")
     def _one_budget(self) -> EpisodeCreate:
-        if (self.budget is None) == (self.budget_fraction is None):
-            raise ValueError("give exactly one of budget (a count) or budget_fraction")
+        if self.budget is not None and self.budget_fraction is not None:
+            raise fields_error(("budget", "budget_fraction"), "give at most one of budget (a count) or budget_fraction")
         return self
 
     def resolve_budget(self, num_objects: int) -> int:
@@ -62,7 +65,7 @@ class StateChange(BaseModel):
     states: dict[str, bool] = Field(description="the responder's new states, AI2-THOR names")
 
 
-class InteractionRequest(BaseModel):
+class InteractionRequest(StrictModel):
     object_id: int = Field(ge=0, description="id of the object to act on (< num_objects)")
 
 

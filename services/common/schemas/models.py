@@ -11,32 +11,37 @@ from typing import Any, Literal
 from pydantic import BaseModel, Field, model_validator
 
 from services.common.adaptation import DECISION_THRESHOLD, STOP_THRESHOLD
+from services.common.budget import DEFAULT_BUDGET_FRACTION
 from services.common.codec import Array
+from services.common.schemas.frame import ObjectScales, RoomCentres, UnitClouds
+from services.common.schemas.scenes import SceneId
+from services.common.schemas.strict import StrictModel, fields_error
 
 JobState = Literal["PENDING", "RUNNING", "SUCCEEDED", "FAILED", "STOPPED"]
 TERMINAL_JOB_STATES: frozenset[str] = frozenset({"SUCCEEDED", "FAILED", "STOPPED"})
 StopReason = Literal["confident", "budget_spent", "all_touched"]
 
 
-class InlineScene(BaseModel):
-    """A scene carried in the request: N objects, P points each (P as the model's config says)."""
+class InlineScene(StrictModel):
+    """A scene carried in the request: N objects, P points each (P as the model's config says), in the
+    env service's frame (``schemas.frame``): unit clouds placed by centres and sized by scales."""
 
-    points: Array = Field(description="FP32 [N, P, 3]: zero-centred, unit-sized clouds (P = 2048 by default)")
-    centres: Array = Field(description="FP32 [N, 3]: object centres, metres")
-    scales: Array = Field(description="FP32 [N]: isotropic scales, metres")
+    points: UnitClouds = Field(description="FP32 [N, P, 3]: zero-centred, unit-sized clouds (P = 2048 by default)")
+    centres: RoomCentres = Field(description="FP32 [N, 3]: object centres, metres")
+    scales: ObjectScales = Field(description="FP32 [N]: isotropic scales, metres")
 
 
-class SceneInput(BaseModel):
+class SceneInput(StrictModel):
     """Exactly one of ``scene_id`` (an env-service scene, fetched and cached) or ``scene`` (inline)."""
 
-    scene_id: str | None = Field(None, min_length=1, max_length=200)
+    scene_id: SceneId | None = Field(None, description="an env-service scene id, e.g. kitchen-test-0003")
     scene: InlineScene | None = None
     model_version: str | None = Field(None, description="pin a version; default: the promoted one")
 
     @model_validator(mode="after")
     def _one_scene(self) -> SceneInput:
         if (self.scene_id is None) == (self.scene is None):
-            raise ValueError("give exactly one of scene_id or scene")
+            raise fields_error(("scene_id", "scene"), "give exactly one of scene_id or scene")
         return self
 
 
@@ -53,11 +58,11 @@ class PriorResponse(BaseModel):
     reused_features: bool = Field(description="true when the scene's encodings came from the cache")
 
 
-class Observation(BaseModel):
+class Observation(StrictModel):
     """One interaction: acting on ``object_id`` changed exactly the objects in ``changed`` (row i)."""
 
     object_id: int = Field(ge=0)
-    changed: list[int] = Field(default_factory=list, description="ids j with e_ij = 1")
+    changed: list[int] = Field(description="ids j with e_ij = 1 (required: [] when nothing changed)")
 
 
 class PosteriorRequest(SceneInput):
@@ -75,16 +80,22 @@ class PosteriorResponse(BaseModel):
 
 
 class SessionCreate(SceneInput):
-    budget: int | None = Field(None, ge=0, description="interactions allowed (capped at N)")
-    budget_fraction: float | None = Field(None, gt=0.0, le=1.0, description="or a fraction of N")
+    budget: int | None = Field(None, ge=0, description="interactions allowed (capped at N); default 10% of N")
+    budget_fraction: float | None = Field(None, gt=0.0, le=1.0, description="or a fraction of N (1.0: no limit)")
     stop_threshold: float = Field(STOP_THRESHOLD, gt=0.0, lt=0.5)
     tau: float = Field(DECISION_THRESHOLD, gt=0.0, lt=1.0)
 
     @model_validator(mode="after")
     def _one_budget(self) -> SessionCreate:
         if self.budget is not None and self.budget_fraction is not None:
-            raise ValueError("give at most one of budget or budget_fraction")
+            raise fields_error(("budget", "budget_fraction"), "give at most one of budget or budget_fraction")
         return self
+
+    def budget_spec(self) -> tuple[int | None, float | None]:
+        """(count, fraction) for ``interaction_budget``; neither given: the system's default."""
+        if self.budget is None and self.budget_fraction is None:
+            return None, DEFAULT_BUDGET_FRACTION
+        return self.budget, self.budget_fraction
 
 
 class SessionState(BaseModel):
@@ -110,7 +121,7 @@ class SessionState(BaseModel):
     expires_at: float = Field(description="unix time after which an idle session is gone")
 
 
-class JobRequest(BaseModel):
+class JobRequest(StrictModel):
     """A training job on a replay stream (reference notes §3)."""
 
     job_id: str | None = Field(
@@ -135,7 +146,7 @@ class JobRequest(BaseModel):
     @model_validator(mode="after")
     def _one_start(self) -> JobRequest:
         if self.base_version is not None and self.net_config is not None:
-            raise ValueError("give at most one of base_version or net_config")
+            raise fields_error(("base_version", "net_config"), "give at most one of base_version or net_config")
         return self
 
 

@@ -6,11 +6,17 @@ only with an evaluator or admin token (api-conventions: ground truth is never re
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Annotated, Literal
 
-from pydantic import BaseModel, Field
+from pydantic import BaseModel, Field, StringConstraints
 
 from services.common.codec import Array
+
+SCENE_ID_PATTERN = r"^[a-z0-9_]+(?:-[a-z0-9_]+){0,7}$"
+"""What a scene id may look like (``kitchen-train-0007``, ``bedroom-ood-0003-s1``): lowercase words
+joined by hyphens. No slash, dot, query or control character can reach a URL that embeds one."""
+
+SceneId = Annotated[str, StringConstraints(pattern=SCENE_ID_PATTERN, min_length=1, max_length=128)]
 
 RoomType = Literal["kitchen", "bathroom", "bedroom", "living_room"]
 Split = Literal["train", "test", "ood"]

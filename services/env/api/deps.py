@@ -41,4 +41,4 @@ async def load_scene(scenes: SceneCache, scene_id: str) -> LoadedScene:
     try:
         return await run_in_threadpool(scenes.load, scene_id)
     except KeyError:
-        raise ApiError(404, "scene_not_found", f"no scene {scene_id!r}") from None
+        raise ApiError.for_field(404, "scene_not_found", "scene_id", f"no scene {scene_id!r}") from None

@@ -40,7 +40,7 @@ async def create_session(
         model,
         scene,
         prior,
-        budget_spec=(body.budget, body.budget_fraction),
+        budget_spec=body.budget_spec(),
         stop_threshold=body.stop_threshold,
         tau=body.tau,
     )
