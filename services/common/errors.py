@@ -110,15 +110,19 @@ def validation_details(errors: list[dict[str, Any]]) -> list[ErrorDetail]:
     return details
 
 
+_METHODS = ("GET", "HEAD", "POST", "PUT", "PATCH", "DELETE", "OPTIONS")
+
+
 def allowed_methods(request: Request) -> list[str]:
     """Every method some route of the app takes on this path (Starlette names only the first route
-    matching the path, so a GET and a DELETE declared apart would answer ``Allow: GET``)."""
-    methods: set[str] = set()
-    for route in request.app.router.routes:
-        match, _ = route.matches({**request.scope, "method": "\x00"})
-        if match is Match.PARTIAL:
-            methods |= set(getattr(route, "methods", None) or ())
-    return sorted(methods)
+    matching the path, so a GET and a DELETE declared apart would answer ``Allow: GET``). Probed per
+    method, since routers nest routes in their own wrappers."""
+    routes = request.app.router.routes
+    return [
+        method
+        for method in _METHODS
+        if any(route.matches({**request.scope, "method": method})[0] is Match.FULL for route in routes)
+    ]
 
 
 def install_error_handlers(app: FastAPI) -> None:

@@ -64,6 +64,13 @@ def test_no_budget_named_is_the_default_of_ten_percent(api: TestClient, auth: di
     assert episode.budget == interaction_budget(episode.num_objects, fraction=0.1)
 
 
+@pytest.mark.parametrize("scene_id", ["../episodes", "kitchen-train-0000?x=1", "Kitchen/0", "a\u00e9"])
+def test_scene_ids_outside_the_pattern_are_422(api: TestClient, auth: dict, scene_id: str) -> None:
+    response = api.post("/v1/episodes", json={"scene_id": scene_id, "budget": 1}, headers=auth["participant"])
+    assert response.status_code == 422
+    assert [d["field"] for d in response.json()["error"]["details"]] == ["scene_id"]
+
+
 def test_nan_budget_fraction_is_422(api: TestClient, auth: dict, scene_id: str) -> None:
     body = '{"scene_id": "' + scene_id + '", "budget_fraction": NaN}'  # json.dumps would refuse NaN
     response = api.post(

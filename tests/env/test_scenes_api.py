@@ -107,6 +107,7 @@ def test_unknown_scene_is_404(api: TestClient, auth: dict) -> None:
         response = api.get(path, headers=auth["admin"])
         assert response.status_code == 404
         assert _error_code(response) == "scene_not_found"
+        assert [d["field"] for d in response.json()["error"]["details"]] == ["scene_id"]
 
 
 def test_bad_format_is_422(api: TestClient, auth: dict, scene_id: str) -> None:

@@ -128,3 +128,93 @@ def test_session_observations_naming_unknown_objects(client, tokens, monkeypatch
     # the refused observation left the session as it was
     state = client.get(f"/v1/sessions/{created['session_id']}", headers=bearer(token)).json()
     assert state["steps"] == 0
+
+
+# -- issue 11: input that used to reach the network or answer 5xx ------------------------------------
+
+
+@pytest.mark.parametrize(
+    "scene_id",
+    ["bathroom-test-0000/ground-truth", "../episodes", "bathroom-test-0000?format=json", "kitchen\x00", "a b"],
+)
+def test_scene_ids_outside_the_pattern_are_422_and_never_reach_env(guarded, tokens, scene_id) -> None:
+    scenes = guarded.app.state.env_scenes
+    original = scenes.fetch
+
+    async def forbidden(*_: object, **__: object) -> None:
+        raise AssertionError("a malformed scene id reached the env service")
+
+    scenes.fetch = forbidden
+    try:
+        for path in ("/v1/priors", "/v1/posteriors", "/v1/sessions"):
+            answer = guarded.post(path, json={"scene_id": scene_id}, headers=bearer(tokens["participant"]))
+            assert answer.status_code == 422 and fields_of(answer) == ["scene_id"], answer.text
+    finally:
+        scenes.fetch = original
+
+
+@pytest.mark.parametrize(
+    ("change", "field", "says"),
+    [
+        ({"centres": np.full((3, 3), 1e300)}, "scene.centres", "metres"),  # FP64: inf once in FP32
+        ({"scales": np.full(3, 1e300)}, "scene.scales", "metres"),
+        ({"centres": np.full((3, 3), 3e38, np.float32)}, "scene.centres", "metres"),  # made the net NaN
+        ({"points": make_scene(3)["points"] * 3.0}, "scene.points", "unit-sized"),  # clouds in metres
+        ({"points": make_scene(3)["points"] * 0.05}, "scene.points", "unit-sized"),
+        ({"points": make_scene(3)["points"] + 1.0}, "scene.points", "zero-centred"),
+    ],
+)
+def test_clouds_and_placement_outside_the_frame_are_422(guarded, tokens, change, field, says) -> None:
+    scene = {**make_scene(3), **change}
+    for path in ("/v1/priors", "/v1/posteriors", "/v1/sessions"):
+        answer = post_binary(guarded, path, {"scene": scene}, tokens["participant"])
+        assert answer.status_code == 422 and fields_of(answer) == [field], answer.text
+        assert says in answer.json()["error"]["details"][0]["message"]
+
+
+@pytest.mark.parametrize(
+    ("extra", "field"),
+    [
+        ({"budjet": 5}, "budjet"),  # a typo no longer creates a session without a budget
+        ({"budget": "5"}, "budget"),
+        ({"budget": True}, "budget"),
+        ({"budget": 2.0}, "budget"),
+        ({"tau": "0.5"}, "tau"),
+    ],
+)
+def test_unknown_fields_and_coercion_are_refused(guarded, tokens, extra, field) -> None:
+    body = {"scene": {k: array_to_wire(v) for k, v in make_scene(3).items()}, **extra}
+    answer = guarded.post("/v1/sessions", json=body, headers=bearer(tokens["participant"]))
+    assert answer.status_code == 422 and fields_of(answer) == [field], answer.text
+
+
+def test_rules_over_several_fields_name_each_field(guarded, tokens) -> None:
+    token = tokens["participant"]
+    both = post_binary(guarded, "/v1/priors", {"scene": make_scene(2), "scene_id": "kitchen-test-0001"}, token)
+    assert both.status_code == 422 and fields_of(both) == ["scene_id", "scene"]
+    budgets = post_binary(guarded, "/v1/sessions", {"scene": make_scene(2), "budget": 1, "budget_fraction": 0.5}, token)
+    assert budgets.status_code == 422 and fields_of(budgets) == ["budget", "budget_fraction"]
+
+
+@pytest.mark.parametrize(
+    ("observation", "field"),
+    [({"object_id": 1}, "changed"), ({"object_id": "1", "changed": []}, "object_id"),
+     ({"object_id": 1, "changed": [], "chnged": [2]}, "chnged")],
+)
+def test_observations_are_strict(client, tokens, observation, field) -> None:
+    token = tokens["participant"]
+    created = post_binary(client, "/v1/sessions", {"scene": make_scene(4)}, token).json()
+    answer = client.post(f"/v1/sessions/{created['session_id']}/observations", json=observation, headers=bearer(token))
+    assert answer.status_code == 422 and fields_of(answer) == [field], answer.text
+
+
+def test_a_session_without_a_budget_gets_the_default_of_ten_percent(client, tokens) -> None:
+    created = post_binary(client, "/v1/sessions", {"scene": make_scene(20)}, tokens["participant"]).json()
+    assert created["budget"] == 2
+
+
+def test_json_nested_5000_deep_is_422(guarded, tokens) -> None:
+    deep = '{"scene_id": ' + "[" * 5000 + "]" * 5000 + "}"
+    headers = {**bearer(tokens["participant"]), "content-type": "application/json"}
+    answer = guarded.post("/v1/priors", content=deep, headers=headers)
+    assert answer.status_code == 422 and "error" in answer.json()

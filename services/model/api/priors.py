@@ -37,6 +37,7 @@ async def scene_prior(
     model = await serving.model(body.model_version)
     scene, reused = await encoded_scene(body, model, serving, env, settings.max_objects)
     prior = await serving.scene_prior(model, scene)
+    finite_output(scene.binary_prior, prior)
     return respond(
         request,
         PriorResponse(
@@ -48,6 +49,16 @@ async def scene_prior(
             reused_features=reused,
         ),
     )
+
+
+def finite_output(*arrays: np.ndarray) -> None:
+    """422 naming the scene when the network's answer is not finite: the input bounds of
+    ``schemas.frame`` should make this unreachable, and an answer that fails the response model
+    would otherwise be a 500."""
+    if not all(np.isfinite(a).all() for a in arrays):
+        raise ApiError.for_field(
+            422, "non_finite_output", "scene", "the network's answer for this scene is not finite; check its units"
+        )
 
 
 def observed_rows(observed: list[Observation], n: int) -> dict[int, np.ndarray]:
@@ -83,6 +94,7 @@ async def posterior(
     scene, _reused = await encoded_scene(body, model, serving, env, settings.max_objects)
     rows = observed_rows(body.observed, scene.num_objects)
     belief = await serving.posterior(model, scene, rows)
+    finite_output(belief)
     return respond(
         request,
         PosteriorResponse(
