@@ -13,12 +13,14 @@ from typing import Any
 from fastapi import APIRouter, FastAPI, Request, Response
 from pydantic import BaseModel
 
+from services.common.codec import BINARY_MEDIA_TYPE
 from services.common.errors import RETRY_AFTER_S, ErrorDetail, ErrorResponse, error_response, install_error_handlers
 from services.common.logs import configure_logging
 from services.common.metrics import render as render_metrics
 from services.common.middleware import BodyLimitMiddleware, RequestContextMiddleware
-from services.common.negotiation import BodyDoc, register_body_schemas
+from services.common.negotiation import BINARY_LAYOUT, BodyDoc, register_body_schemas
 from services.common.redis_client import open_redis, redis_problem
+from services.common.schemas.frame import FRAME_DESCRIPTION
 from services.common.settings import ServiceSettings
 
 log = logging.getLogger("ifr.app")
@@ -28,6 +30,15 @@ ReadyCheck = Callable[[FastAPI], Awaitable[str | None]]
 ServiceLifespan = Callable[[FastAPI], AbstractAsyncContextManager[None]]
 
 _CHECK_TIMEOUT_S = 2.5
+
+CONVENTIONS = f"""## Conventions
+- **Coordinate frame.** {FRAME_DESCRIPTION}
+- **Arrays** travel as `{{datatype, shape, data}}` (row-major, flat). {BINARY_LAYOUT}
+- **Errors** are `{{"error": {{"code", "message", "request_id", "details": [{{field, message}}]}}}}`: 401/403 for
+  tokens, 404 for an unknown id, 409 for a state conflict, 413 for a body over the limit, 422 for invalid
+  input naming each field, 429 with `Retry-After` over a rate limit, 503 with `Retry-After` while a
+  dependency is down.
+- **Bodies are strict**: unknown fields are refused, and no value is coerced (`"5"` is not 5)."""
 
 
 class Health(BaseModel):
@@ -79,7 +90,7 @@ def create_service_app(
     app = FastAPI(
         title=f"IFR-Explore {service} service",
         version=version,
-        description=description,
+        description=f"{description}\n\n{CONVENTIONS}",
         lifespan=_lifespan,
         responses={422: {"model": ErrorResponse}, 500: {"model": ErrorResponse}},
     )
@@ -104,10 +115,22 @@ def _document_parsed_bodies(app: FastAPI, routers: Sequence[APIRouter]) -> None:
             spec = build()
             extras = [getattr(route, "openapi_extra", None) for router in routers for route in router.routes]
             register_body_schemas(spec, [extra.model for extra in extras if isinstance(extra, BodyDoc)])
+            binary_answers_under_their_status(spec)
             app.openapi_schema = spec
         return app.openapi_schema
 
     app.openapi = openapi  # type: ignore[method-assign]
+
+
+def binary_answers_under_their_status(spec: dict[str, Any]) -> None:
+    """Routes that answer 201 document their binary form under 201, not under a 200 they never send."""
+    for operations in spec.get("paths", {}).values():
+        for operation in operations.values():
+            responses = operation.get("responses", {})
+            success = [code for code in responses if code.startswith("2") and code != "200"]
+            binary_only = responses.get("200", {}).get("content", {}).keys() == {BINARY_MEDIA_TYPE}
+            if success and binary_only:
+                responses[success[0]].setdefault("content", {}).update(responses.pop("200")["content"])
 
 
 def _ops_router(

@@ -74,17 +74,56 @@ def _invalid_body(message: str) -> RequestValidationError:
     return RequestValidationError([{"loc": ("body",), "msg": message, "type": "value_error"}])
 
 
+BINARY_LAYOUT = (
+    f"The binary form ({BINARY_MEDIA_TYPE}) is a safetensors file: every array of the document is one "
+    "tensor (any tensor names; dtype and shape as the JSON form's datatype and shape), and the metadata "
+    "key 'ifr.json' holds the rest of the document as JSON text, each array replaced by "
+    '{"$array": "<tensor name>"}. No pickle; any safetensors writer can make one, e.g. '
+    "safetensors.numpy.save({'points': P, 'centres': C, 'scales': S}, metadata={'ifr.json': "
+    'json.dumps({"scene": {"points": {"$array": "points"}, "centres": {"$array": "centres"}, '
+    '"scales": {"$array": "scales"}}})}). services.common.codec.pack builds it from a dict of ndarrays.'
+)
+
+
+def array_fields(model: type[BaseModel]) -> list[str]:
+    """Dotted paths of the array fields of ``model`` and of the models it nests (the tensors of its
+    binary form)."""
+    schema = model.model_json_schema()
+    definitions = schema.get("$defs", {})
+
+    def walk(node: dict[str, Any], prefix: str, depth: int) -> list[str]:
+        found: list[str] = []
+        for name, prop in node.get("properties", {}).items():
+            options = [prop, *prop.get("anyOf", [])]
+            for option in options:
+                ref = option.get("$ref", "")
+                if "datatype" in option.get("properties", {}):
+                    found.append(prefix + name)
+                elif ref and depth < 4:
+                    found += walk(definitions[ref.rsplit("/", 1)[-1]], f"{prefix}{name}.", depth + 1)
+        return found
+
+    return walk(schema, "", 0)
+
+
 class BodyDoc(dict[str, Any]):
     """``openapi_extra`` that remembers its model, so the app factory can put the model (and what it
     nests) into the OpenAPI components that the ``$ref`` names: FastAPI registers only declared bodies."""
 
     def __init__(self, model: type[BaseModel]) -> None:
+        tensors = array_fields(model)
+        binary = {
+            "schema": {"type": "string", "format": "binary", "description": BINARY_LAYOUT},
+            "x-ifr-tensors": tensors,
+        }
+        description = f"JSON, or the binary form with the arrays {', '.join(tensors)} as tensors. {BINARY_LAYOUT}"
         super().__init__(
             requestBody={
                 "required": True,
+                "description": description if tensors else "JSON, or the same document in the binary form.",
                 "content": {
                     "application/json": {"schema": {"$ref": f"#/components/schemas/{model.__name__}"}},
-                    BINARY_MEDIA_TYPE: {"schema": {"type": "string", "format": "binary"}},
+                    BINARY_MEDIA_TYPE: binary,
                 },
             }
         )
