@@ -10,7 +10,15 @@ from services.stack.local import SERVICES, URL_VARS, LocalStack, address, load_e
 
 
 def stack_root() -> Path:
-    return Path(os.environ.get("IFR_VAR_DIR", "var"))
+    """``IFR_VAR_DIR``, else ``./var`` if it holds a stack, else the ``var/`` of the checkout this
+    package runs from: so `ifr token issue` works from any directory after `make up`."""
+    if "IFR_VAR_DIR" in os.environ:
+        return Path(os.environ["IFR_VAR_DIR"])
+    local = Path("var")
+    if (local / "stack.env").exists():
+        return local
+    checkout = Path(__file__).resolve().parents[2] / "var"
+    return checkout if (checkout / "stack.env").exists() else local
 
 
 def environment() -> dict[str, str]:

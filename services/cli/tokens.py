@@ -1,27 +1,85 @@
-"""`ifr token issue`: mint an access token with the stack's secret (participant, evaluator, admin)."""
+"""`ifr token issue` mints an access token with the stack's secret; `ifr token revoke` refuses one
+before it expires. Both work from any directory given ``IFR_AUTH_SECRET`` or ``--secret-file``."""
 
 from __future__ import annotations
 
-import typer
+import asyncio
+import time
+from pathlib import Path
 
-from services.cli.context import environment
-from services.common.auth import issue_token
+import typer
+from redis.exceptions import RedisError
+
+from services.cli.context import environment, stack_root
+from services.common.auth import DEFAULT_TTL_S, RevokedTokens, issue_token, token_id
+from services.common.redis_client import open_redis
+from services.stack.local import LocalStack, load_env_file
 
 app = typer.Typer(help="Access tokens.", no_args_is_help=True)
+
+
+def _secret(secret_file: Path | None) -> str:
+    if secret_file is not None:
+        if not secret_file.exists():
+            _fail(f"no secret file {secret_file}")
+        values = load_env_file(secret_file)
+        return values.get("IFR_AUTH_SECRET") or secret_file.read_text().strip()
+    secret = environment().get("IFR_AUTH_SECRET")
+    if not secret:
+        _fail(f"no IFR_AUTH_SECRET in the environment or {stack_root() / 'stack.env'}: run `make up`, "
+              "or give --secret-file")
+    return secret
+
+
+def _fail(message: str) -> None:
+    typer.echo(message, err=True)
+    raise typer.Exit(2)
 
 
 @app.command("issue")
 def issue(
     subject: str = typer.Option(..., help="who the token is for (owner of its episodes and sessions)"),
     scope: list[str] = typer.Option(["participant"], help="participant, evaluator or admin; repeatable"),
-    ttl: float = typer.Option(0.0, help="lifetime in seconds; 0 = no expiry"),
+    ttl: float = typer.Option(
+        0.0, help="lifetime in seconds; 0 = the default of the scope "
+        f"(participant {DEFAULT_TTL_S['participant'] / 86400:g} d, evaluator {DEFAULT_TTL_S['evaluator'] / 86400:g} d, "
+        f"admin {DEFAULT_TTL_S['admin'] / 86400:g} d)"
+    ),
+    secret_file: Path | None = typer.Option(None, help="env file with IFR_AUTH_SECRET (or the bare secret)"),
 ) -> None:
-    secret = environment().get("IFR_AUTH_SECRET")
-    if not secret:
-        typer.echo("no IFR_AUTH_SECRET in the environment or var/stack.env (run `make up` first)", err=True)
-        raise typer.Exit(2)
+    """Print a token on stdout; its id (for `ifr token revoke`) and expiry go to stderr."""
+    secret = _secret(secret_file)
     try:
-        typer.echo(issue_token(secret, subject, scope, ttl or None))
+        token = issue_token(secret, subject, scope, ttl or None)
     except ValueError as exc:
-        typer.echo(str(exc), err=True)
-        raise typer.Exit(2) from None
+        _fail(str(exc))
+        return
+    typer.echo(token)
+    typer.echo(f"token id {token_id(token)}", err=True)
+
+
+@app.command("revoke")
+def revoke(token_or_id: str = typer.Argument(..., help="the token itself, or its id")) -> None:
+    """Refuse a token from now on (every service picks it up within a few seconds)."""
+    jti = token_id(token_or_id) if token_or_id.startswith("ifr1.") else token_or_id
+    if not jti:
+        _fail("that is not a token or a token id")
+        return
+    url = environment().get("IFR_REDIS_URL")
+    if url is None:
+        if not (stack_root() / "stack.env").exists():
+            _fail("no stack here: run `make up`, or set IFR_REDIS_URL to the services' Redis")
+        url = LocalStack(stack_root()).redis().url
+
+    async def write() -> None:
+        redis = open_redis(url)
+        try:
+            await RevokedTokens.revoke(redis, jti, time.time() + max(DEFAULT_TTL_S.values()))
+        finally:
+            await redis.aclose()
+
+    try:
+        asyncio.run(write())
+    except (OSError, RedisError) as exc:
+        _fail(f"cannot reach the stack's Redis ({exc.__class__.__name__}): run `make up`, or set IFR_REDIS_URL")
+    typer.echo(f"revoked {jti}")

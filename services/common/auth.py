@@ -1,8 +1,9 @@
 """Access tokens and their scopes, for every service and for remote evaluation later.
 
 A token is ``ifr1.<payload>.<signature>``: base64url JSON claims ``{sub, scp, iat, exp, jti}`` signed
-with HMAC-SHA256 under the shared ``IFR_AUTH_SECRET``. Services verify without a database; the
-subject is who owns an episode, a session or a submission.
+with HMAC-SHA256 under the shared ``IFR_AUTH_SECRET``. Services verify the signature without a
+database; every token expires (``DEFAULT_TTL_S``) and one can be revoked early by its id (``jti``),
+which services learn from Redis (``RevokedTokens``). The subject owns episodes and sessions.
 
 Scopes, each implying the ones below it:
 - ``admin``: model management (promote checkpoints), tokens, everything else;
@@ -16,10 +17,11 @@ import base64
 import hashlib
 import hmac
 import json
+import math
 import time
 import uuid
 from dataclasses import dataclass
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 from fastapi import Depends, Request
 
@@ -53,18 +55,37 @@ def _sign(secret: str, payload: str) -> str:
     return _b64(hmac.new(secret.encode(), payload.encode(), hashlib.sha256).digest())
 
 
+DEFAULT_TTL_S: dict[str, float] = {"participant": 30 * 86400, "evaluator": 7 * 86400, "admin": 86400}
+"""Every token expires: a leaked one is bounded in time; the more it may do, the sooner it goes."""
+
+
+def default_ttl(scopes: list[str]) -> float:
+    return min(DEFAULT_TTL_S[s] for s in scopes if s in DEFAULT_TTL_S)
+
+
+def token_id(token: str) -> str | None:
+    """The ``jti`` claim of a token, read without verifying it (for revoking a token one holds)."""
+    try:
+        return str(json.loads(_unb64(token.split(".")[1]))["jti"])
+    except (IndexError, ValueError, KeyError, TypeError):
+        return None
+
+
 def issue_token(secret: str, subject: str, scopes: list[str], ttl_seconds: float | None = None) -> str:
+    """A signed token for ``subject``; it expires after ``ttl_seconds`` (default ``DEFAULT_TTL_S`` of
+    its most powerful scope)."""
     unknown = set(scopes) - set(_RANK)
     if unknown or not scopes:
         raise ValueError(f"scopes must be a non-empty subset of {sorted(_RANK)}, got {scopes}")
     if not subject:
         raise ValueError("subject must not be empty")
     now = time.time()
+    ttl = ttl_seconds if ttl_seconds else default_ttl(scopes)
     claims = {
         "sub": subject,
         "scp": sorted(set(scopes)),
         "iat": int(now),
-        "exp": int(now + ttl_seconds) if ttl_seconds else None,
+        "exp": int(now + ttl),
         "jti": uuid.uuid4().hex,
     }
     payload = _b64(json.dumps(claims, separators=(",", ":")).encode())
@@ -115,12 +136,51 @@ def require(scope: Scope):  # noqa: ANN201 - returns a FastAPI dependency
         if token is None:
             raise ApiError(401, "missing_token", "this endpoint needs 'Authorization: Bearer <token>'")
         principal = verify_token(request.app.state.auth_secret, token)
+        if await REVOKED.contains(request.app.state.redis, principal.token_id):
+            raise ApiError(401, "token_revoked", "access token has been revoked")
         if not principal.has(scope):
             raise ApiError(403, "insufficient_scope", f"this endpoint needs the '{scope}' scope")
         return principal
 
     return dependency
 
+
+class RevokedTokens:
+    """Token ids revoked before they expire, in the Redis hash ``ifr:auth:revoked`` (jti -> exp).
+    Each process re-reads it at most every ``refresh_s`` seconds, so a check costs no Redis call on
+    the hot path and a revocation takes effect everywhere within that time."""
+
+    KEY = "ifr:auth:revoked"
+
+    def __init__(self, refresh_s: float = 2.0) -> None:
+        self.refresh_s = refresh_s
+        self._ids: frozenset[str] = frozenset()
+        self._read_at = -math.inf
+
+    async def contains(self, redis: Any, jti: str) -> bool:
+        if time.monotonic() - self._read_at > self.refresh_s:
+            entries = await redis.hgetall(self.KEY)
+            now = time.time()
+            expired = [k for k, exp in entries.items() if float(exp) < now]
+            if expired:
+                await redis.hdel(self.KEY, *expired)  # an expired token is refused anyway
+            self._ids = frozenset(_text(k) for k in entries if k not in expired)
+            self._read_at = time.monotonic()
+        return jti in self._ids
+
+    @classmethod
+    async def revoke(cls, redis: Any, jti: str, expires_at: float | None = None) -> None:
+        """Refuse the token ``jti`` from now on (kept until it would have expired: ``expires_at``,
+        default the longest default lifetime)."""
+        until = expires_at if expires_at is not None else time.time() + max(DEFAULT_TTL_S.values())
+        await redis.hset(cls.KEY, jti, str(until))
+
+
+def _text(value: bytes | str) -> str:
+    return value.decode() if isinstance(value, bytes) else value
+
+
+REVOKED = RevokedTokens()
 
 ParticipantDep = Annotated[Principal, Depends(require("participant"))]
 EvaluatorDep = Annotated[Principal, Depends(require("evaluator"))]

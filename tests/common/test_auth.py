@@ -1,6 +1,6 @@
 import pytest
 
-from services.common.auth import issue_token, verify_token
+from services.common.auth import issue_token, token_id, verify_token
 from services.common.errors import ApiError
 
 SECRET = "s" * 32
@@ -32,3 +32,21 @@ def test_expired_token_is_refused() -> None:
 def test_unknown_scope_cannot_be_issued() -> None:
     with pytest.raises(ValueError):
         issue_token(SECRET, "alice", ["root"])
+
+
+def test_every_token_expires_by_default_admin_soonest() -> None:
+    import time
+
+    lifetimes = {}
+    for scope in ("participant", "evaluator", "admin"):
+        p = verify_token(SECRET, issue_token(SECRET, "alice", [scope]))
+        assert p.expires_at is not None
+        lifetimes[scope] = p.expires_at - time.time()
+    assert 29 * 86400 < lifetimes["participant"] <= 30 * 86400
+    assert lifetimes["admin"] < lifetimes["evaluator"] < lifetimes["participant"]
+
+
+def test_a_token_id_is_readable_from_the_token() -> None:
+    token = issue_token(SECRET, "alice", ["participant"])
+    assert token_id(token) == verify_token(SECRET, token).token_id
+    assert token_id("nonsense") is None

@@ -148,3 +148,25 @@ def test_a_redis_outage_is_503_with_retry_after(client: TestClient, redis_server
     finally:
         redis_server.start()
     assert client.get("/v1/notes/1", headers=headers).status_code == 200
+
+
+def test_a_revoked_token_is_refused(client: TestClient, tokens, monkeypatch: pytest.MonkeyPatch) -> None:
+    import asyncio
+
+    from services.common.auth import REVOKED, RevokedTokens, issue_token, token_id
+    from services.common.redis_client import open_redis
+
+    monkeypatch.setattr(REVOKED, "refresh_s", 0.0)  # services re-read the list every 2 s
+    secret = client.app.state.auth_secret
+    doomed, kept = issue_token(secret, "mallory", ["participant"]), issue_token(secret, "alice", ["participant"])
+    assert client.get("/v1/notes/1", headers={"authorization": f"Bearer {doomed}"}).status_code == 200
+
+    async def revoke() -> None:
+        redis = open_redis(client.app.state.settings.redis_url.get_secret_value())
+        await RevokedTokens.revoke(redis, token_id(doomed) or "")
+        await redis.aclose()
+
+    asyncio.run(revoke())
+    answer = client.get("/v1/notes/1", headers={"authorization": f"Bearer {doomed}"})
+    assert answer.status_code == 401 and _code(answer) == "token_revoked"
+    assert client.get("/v1/notes/1", headers={"authorization": f"Bearer {kept}"}).status_code == 200
