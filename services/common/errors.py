@@ -54,6 +54,11 @@ class ApiError(Exception):
         self.message = message
         self.details = details or []
 
+    @property
+    def headers(self) -> dict[str, str] | None:
+        """Extra response headers (``Retry-After`` of a 429)."""
+        return None
+
     @classmethod
     def for_field(cls, status: int, code: str, field: str, message: str, *, detail: str | None = None) -> ApiError:
         """An error about one input field: the message starts with the field, ``details`` names it
@@ -128,7 +133,7 @@ def allowed_methods(request: Request) -> list[str]:
 def install_error_handlers(app: FastAPI) -> None:
     @app.exception_handler(ApiError)
     async def _api_error(_: Request, exc: ApiError) -> JSONResponse:
-        return error_response(exc.status, exc.code, exc.message, exc.details)
+        return error_response(exc.status, exc.code, exc.message, exc.details, headers=exc.headers)
 
     @app.exception_handler(RequestValidationError)
     async def _invalid(_: Request, exc: RequestValidationError) -> JSONResponse:

@@ -23,4 +23,8 @@ class EnvSettings(ServiceSettings):
         default=None, ge=0, description="refuse episodes whose budget exceeds this (None: only N caps it)"
     )
     scene_cache_size: int = Field(default=32, ge=1, description="loaded scenes kept in process (LRU)")
+    scene_builds_per_hour: float = Field(
+        default=60.0, ge=0, description="scenes not built yet that requests may make this service build "
+        "(a burst of 10 at most); 0: serve only what `ifr data generate` built"
+    )
     max_page_size: int = Field(default=500, ge=1)

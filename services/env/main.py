@@ -14,6 +14,7 @@ from fastapi import FastAPI
 from starlette.concurrency import run_in_threadpool
 
 from services.common.app import create_service_app
+from services.common.limits import RateLimit
 from services.env.api import episodes, scenes
 from services.env.benchmark.store import BenchmarkStore
 from services.env.config import EnvSettings
@@ -47,7 +48,8 @@ def create_app(settings: EnvSettings | None = None) -> FastAPI:
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         store = await run_in_threadpool(BenchmarkStore, settings.data_dir, settings.benchmark_seed)
         app.state.episodes = EpisodeStore(app.state.redis, settings.episode_idle_ttl_s)
-        app.state.scenes = SceneCache(store, settings.scene_cache_size)
+        builds = RateLimit(settings.scene_builds_per_hour / 3600, burst=10, what="scene builds")
+        app.state.scenes = SceneCache(store, settings.scene_cache_size, build_limit=builds)
         try:
             yield
         finally:

@@ -13,6 +13,7 @@ from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Any
 
+from services.common.limits import RateLimit, TooManyRequests
 from services.common.schemas.scenes import GroundTruth, ObjectTruth, RelationTruth, SceneView
 from services.env.benchmark import dynamics
 from services.env.benchmark.scene import Scene
@@ -87,9 +88,10 @@ class SceneCache:
     generate a scene, so routes run it in a worker thread on a miss.
     """
 
-    def __init__(self, store: BenchmarkStore, capacity: int = 32) -> None:
+    def __init__(self, store: BenchmarkStore, capacity: int = 32, build_limit: RateLimit | None = None) -> None:
         self.store = store
         self.capacity = capacity
+        self.build_limit = build_limit  # None: build any missing scene of the benchmark on demand
         self._scenes: OrderedDict[str, LoadedScene] = OrderedDict()
         self._lock = threading.Lock()
         self._loading: dict[str, threading.Lock] = {}
@@ -124,11 +126,28 @@ class SceneCache:
             with scene_lock:
                 loaded = self.get(scene_id)
                 if loaded is None:
+                    self._may_build(scene_id)
                     loaded = self._insert(scene_id, LoadedScene(self.store.load(scene_id)))
         finally:
             with self._lock:
                 self._loading.pop(scene_id, None)
         return loaded
+
+    def _may_build(self, scene_id: str) -> None:
+        """KeyError for an id outside the benchmark; TooManyRequests (429) when the scene is not built
+        yet and the build limit is spent: a client walking the ids must not make the service build the
+        whole benchmark (seconds of CPU and megabytes of disk each). `ifr data generate` builds ahead."""
+        self.store.parse(scene_id)
+        if self.build_limit is None or self.store.scene_path(scene_id).exists():
+            return
+        with self._lock:
+            wait = self.build_limit.wait_s("builds")
+        if wait > 0:
+            raise TooManyRequests(
+                f"scene {scene_id} is not built yet and this service builds at most "
+                f"{self.build_limit.rate * 3600:g} scenes an hour on demand; run `ifr data generate` to build them",
+                wait,
+            )
 
     def _insert(self, scene_id: str, loaded: LoadedScene) -> LoadedScene:
         with self._lock:
