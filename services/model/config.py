@@ -26,6 +26,11 @@ class ModelSettings(ServiceSettings):
     max_objects: int = Field(128, ge=1, description="most objects a scene may have")
     threads: int | None = Field(None, ge=1, description="torch intra-op threads (None: torch's default)")
     inference_concurrency: int = Field(1, ge=1, description="encoder passes allowed at once")
+    inference_per_minute: float = Field(
+        120.0, ge=0, description="inference requests (priors, posteriors, session steps) a token may make per minute"
+    )
+    inference_burst: int = Field(20, ge=1, description="requests a token may make at once above that rate")
+    inference_in_flight: int = Field(2, ge=1, description="inference requests of one token running at a time")
     session_ttl_s: int = Field(3600, ge=1, description="idle time after which a robot session expires")
     feature_cache_entries: int = Field(512, ge=0, description="(version, scene) encodings kept in memory")
     loaded_versions: int = Field(3, ge=1, description="model versions kept in memory (sessions pin theirs)")

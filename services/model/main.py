@@ -20,6 +20,7 @@ from fastapi import FastAPI
 
 from services.common.app import ReadyCheck, ServiceLifespan, create_service_app
 from services.model.api import jobs, models, priors, sessions
+from services.model.api.limits import InferenceLimits
 from services.model.config import ModelSettings
 from services.model.jobs.records import JobRecords
 from services.model.jobs.runner import JobRunner
@@ -89,6 +90,9 @@ def _lifespan(settings: ModelSettings) -> ServiceLifespan:
             concurrency=settings.inference_concurrency,
         )
         app.state.serving = serving
+        app.state.inference_limits = InferenceLimits.per_minute(
+            settings.inference_per_minute, settings.inference_burst, settings.inference_in_flight
+        )
         app.state.model_problem = "loading the promoted model version"
         app.state.env_scenes = EnvScenes(settings.env_url, settings.auth_secret.get_secret_value())
         app.state.sessions = SessionStore(app.state.redis, serving, settings.session_ttl_s)

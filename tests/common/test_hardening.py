@@ -170,3 +170,23 @@ def test_a_revoked_token_is_refused(client: TestClient, tokens, monkeypatch: pyt
     answer = client.get("/v1/notes/1", headers={"authorization": f"Bearer {doomed}"})
     assert answer.status_code == 401 and _code(answer) == "token_revoked"
     assert client.get("/v1/notes/1", headers={"authorization": f"Bearer {kept}"}).status_code == 200
+
+
+def test_in_flight_limit_refuses_the_request_over_it() -> None:
+    import asyncio
+
+    from services.common.limits import InFlightLimit, TooManyRequests
+
+    async def scenario() -> None:
+        limit = InFlightLimit(1)
+        async with limit.hold("alice"):
+            with pytest.raises(TooManyRequests) as refused:
+                async with limit.hold("alice"):
+                    pass
+            assert refused.value.headers["Retry-After"] == "1"
+            async with limit.hold("bob"):
+                pass
+        async with limit.hold("alice"):  # released when the first request ended
+            pass
+
+    asyncio.run(scenario())

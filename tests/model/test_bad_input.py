@@ -218,3 +218,20 @@ def test_json_nested_5000_deep_is_422(guarded, tokens) -> None:
     headers = {**bearer(tokens["participant"]), "content-type": "application/json"}
     answer = guarded.post("/v1/priors", content=deep, headers=headers)
     assert answer.status_code == 422 and "error" in answer.json()
+
+
+def test_a_participant_over_the_rate_gets_429_with_retry_after(model_settings, tokens) -> None:
+    from services.model.main import create_app
+    from tests.model._api_data import wait_ready
+
+    settings = model_settings.model_copy(update={"inference_per_minute": 6.0, "inference_burst": 2})
+    with TestClient(create_app(settings)) as limited:
+        wait_ready(limited)
+        body = {"scene": make_scene(2)}
+        answers = [post_binary(limited, "/v1/priors", body, tokens["participant"]) for _ in range(3)]
+        assert [a.status_code for a in answers] == [200, 200, 429]
+        assert answers[2].json()["error"]["code"] == "too_many_requests"
+        assert 1 <= int(answers[2].headers["retry-after"]) <= 10
+        # limits are per token: another participant, and the system's own evaluator, still get answers
+        assert post_binary(limited, "/v1/priors", body, tokens["participant2"]).status_code == 200
+        assert all(post_binary(limited, "/v1/priors", body, tokens["evaluator"]).status_code == 200 for _ in range(3))

@@ -6,7 +6,6 @@ import numpy as np
 from fastapi import APIRouter, Request, Response
 
 from services.common.adaptation import final_graph
-from services.common.auth import ParticipantDep
 from services.common.errors import ApiError, ErrorResponse
 from services.common.negotiation import BINARY_RESPONSE_DOC, body_doc, parse_body, respond
 from services.common.schemas.models import (
@@ -17,10 +16,11 @@ from services.common.schemas.models import (
     PriorResponse,
 )
 from services.model.api.deps import EnvScenesDep, ServingDep, SettingsDep, encoded_scene
+from services.model.api.limits import InferenceDep
 from services.model.sessions import observation_problem
 
 router = APIRouter(prefix="/v1", tags=["inference"])
-_ERRORS: dict[int | str, dict] = {code: {"model": ErrorResponse} for code in (401, 404, 413, 422, 503)}
+_ERRORS: dict[int | str, dict] = {code: {"model": ErrorResponse} for code in (401, 404, 413, 422, 429, 503)}
 
 
 @router.post(
@@ -31,7 +31,7 @@ _ERRORS: dict[int | str, dict] = {code: {"model": ErrorResponse} for code in (40
     openapi_extra=body_doc(PriorRequest),
 )
 async def scene_prior(
-    request: Request, _: ParticipantDep, serving: ServingDep, env: EnvScenesDep, settings: SettingsDep
+    request: Request, _: InferenceDep, serving: ServingDep, env: EnvScenesDep, settings: SettingsDep
 ) -> Response:
     body = await parse_body(request, PriorRequest)
     model = await serving.model(body.model_version)
@@ -87,7 +87,7 @@ def observed_rows(observed: list[Observation], n: int) -> dict[int, np.ndarray]:
     openapi_extra=body_doc(PosteriorRequest),
 )
 async def posterior(
-    request: Request, _: ParticipantDep, serving: ServingDep, env: EnvScenesDep, settings: SettingsDep
+    request: Request, _: InferenceDep, serving: ServingDep, env: EnvScenesDep, settings: SettingsDep
 ) -> Response:
     body = await parse_body(request, PosteriorRequest)
     model = await serving.model(body.model_version)

@@ -9,9 +9,10 @@ from services.common.errors import ErrorResponse
 from services.common.negotiation import BINARY_RESPONSE_DOC, body_doc, parse_body, respond
 from services.common.schemas.models import Observation, SessionCreate, SessionState
 from services.model.api.deps import EnvScenesDep, ServingDep, SessionsDep, SettingsDep, encoded_scene
+from services.model.api.limits import InferenceDep
 
 router = APIRouter(prefix="/v1/sessions", tags=["sessions"])
-_ERRORS: dict[int | str, dict] = {code: {"model": ErrorResponse} for code in (401, 404, 409, 413, 422, 503)}
+_ERRORS: dict[int | str, dict] = {code: {"model": ErrorResponse} for code in (401, 404, 409, 413, 422, 429, 503)}
 _DOC = {**BINARY_RESPONSE_DOC, **_ERRORS}
 
 
@@ -25,7 +26,7 @@ _DOC = {**BINARY_RESPONSE_DOC, **_ERRORS}
 )
 async def create_session(
     request: Request,
-    principal: ParticipantDep,
+    principal: InferenceDep,
     serving: ServingDep,
     env: EnvScenesDep,
     sessions: SessionsDep,
@@ -54,7 +55,7 @@ async def create_session(
     openapi_extra=body_doc(Observation),
     summary="Report what acting on an object changed: the posterior, the next object, whether to stop",
 )
-async def observe(request: Request, session_id: str, principal: ParticipantDep, sessions: SessionsDep) -> Response:
+async def observe(request: Request, session_id: str, principal: InferenceDep, sessions: SessionsDep) -> Response:
     body = await parse_body(request, Observation)
     return respond(request, await sessions.observe(session_id, principal, body))
 
