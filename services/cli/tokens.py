@@ -6,6 +6,7 @@ from __future__ import annotations
 import asyncio
 import time
 from pathlib import Path
+from typing import NoReturn
 
 import typer
 from redis.exceptions import RedisError
@@ -31,7 +32,7 @@ def _secret(secret_file: Path | None) -> str:
     return secret
 
 
-def _fail(message: str) -> None:
+def _fail(message: str) -> NoReturn:
     typer.echo(message, err=True)
     raise typer.Exit(2)
 
@@ -53,7 +54,6 @@ def issue(
         token = issue_token(secret, subject, scope, ttl or None)
     except ValueError as exc:
         _fail(str(exc))
-        return
     typer.echo(token)
     typer.echo(f"token id {token_id(token)}", err=True)
 
@@ -64,7 +64,6 @@ def revoke(token_or_id: str = typer.Argument(..., help="the token itself, or its
     jti = token_id(token_or_id) if token_or_id.startswith("ifr1.") else token_or_id
     if not jti:
         _fail("that is not a token or a token id")
-        return
     url = environment().get("IFR_REDIS_URL")
     if url is None:
         if not (stack_root() / "stack.env").exists():

@@ -2,19 +2,39 @@
 
 The model service holds no scene data of its own: it asks the env service (as the service subject
 ``svc:model`` with a short-lived participant token minted from the shared secret) and caches the
-encoding, never the clouds.
+encoding, never the clouds. A scene read is idempotent, so a flaky env is retried with backoff
+(tenacity); an env that stays down is a 503 of this service, never a 500.
 """
 
 from __future__ import annotations
 
+import httpx
 import numpy as np
+from tenacity import AsyncRetrying, retry_if_exception, stop_after_attempt, wait_exponential_jitter
 
 from services.common.auth import issue_token
 from services.common.clients.env import AsyncEnvClient
-from services.common.errors import ApiError
+from services.common.errors import RETRY_AFTER_S, ApiError
+from services.common.schemas.scenes import SceneView
 from services.model.serving import SceneArrays
 
 SERVICE_SUBJECT = "svc:model"
+ENV_ATTEMPTS = 3
+
+
+def _transient(exc: BaseException) -> bool:
+    return isinstance(exc, httpx.TransportError) or (isinstance(exc, ApiError) and exc.status in {502, 503, 504})
+
+
+class EnvUnavailable(ApiError):
+    """The env service is down: a dependency failure, 503 with Retry-After (never the client's fault)."""
+
+    def __init__(self, message: str) -> None:
+        super().__init__(503, "env_unavailable", message)
+
+    @property
+    def headers(self) -> dict[str, str]:
+        return {"Retry-After": str(RETRY_AFTER_S)}
 
 
 def service_token(secret: str) -> str:
@@ -28,22 +48,36 @@ class EnvScenes:
 
     async def fetch(self, scene_id: str, field: str = "scene_id") -> SceneArrays:
         """The scene's clouds, centres and scales; 404 naming ``field`` for an unknown scene, 503
-        when the env service cannot answer."""
+        (with Retry-After) when the env service cannot answer after ``ENV_ATTEMPTS`` tries."""
         self.client.token = service_token(self._secret)
         try:
-            view = await self.client.get_scene(scene_id)
+            view = await self._get_scene(scene_id)
         except ApiError as exc:
             if exc.status == 404:
                 message = f"the env service has no scene {scene_id!r}"
                 raise ApiError.for_field(404, "scene_not_found", field, message) from None
-            raise ApiError(503, "env_unavailable", f"env service answered {exc.status}: {exc.message}") from None
-        except Exception as exc:  # httpx transport errors: the env service is down or unreachable
-            raise ApiError(503, "env_unavailable", f"env service unreachable: {exc.__class__.__name__}") from None
+            if exc.status == 429:
+                raise exc from None  # the env's build limit: the client may retry, as it says
+            raise EnvUnavailable(f"env service answered {exc.status}: {exc.message}") from None
+        except httpx.HTTPError as exc:  # transport errors: the env service is down or unreachable
+            raise EnvUnavailable(f"env service unreachable: {exc.__class__.__name__}") from None
         return SceneArrays(
             np.asarray(view.points, dtype=np.float32),
             np.asarray(view.centres, dtype=np.float32),
             np.asarray(view.scales, dtype=np.float32).reshape(-1),
         )
+
+    async def _get_scene(self, scene_id: str) -> SceneView:
+        # reading a scene is idempotent: transport errors and 502/503/504 are retried with backoff
+        async for attempt in AsyncRetrying(
+            stop=stop_after_attempt(ENV_ATTEMPTS),
+            wait=wait_exponential_jitter(multiplier=0.1, max=1.0),
+            retry=retry_if_exception(_transient),
+            reraise=True,
+        ):
+            with attempt:
+                return await self.client.get_scene(scene_id)
+        raise AssertionError("unreachable: tenacity reraises the last error")
 
     async def ready_problem(self) -> str | None:
         return await self.client.ready_problem()
