@@ -14,6 +14,7 @@ from fastapi import APIRouter, FastAPI, Request, Response
 from pydantic import BaseModel
 
 from services.common.codec import BINARY_MEDIA_TYPE
+from services.common.docs import install_offline_docs
 from services.common.errors import RETRY_AFTER_S, ErrorDetail, ErrorResponse, error_response, install_error_handlers
 from services.common.logs import configure_logging
 from services.common.metrics import render as render_metrics
@@ -93,7 +94,10 @@ def create_service_app(
         description=f"{description}\n\n{CONVENTIONS}",
         lifespan=_lifespan,
         responses={422: {"model": ErrorResponse}, 500: {"model": ErrorResponse}},
+        docs_url=None,
+        redoc_url=None,
     )
+    install_offline_docs(app)
     app.state.settings = settings
     app.state.auth_secret = settings.auth_secret.get_secret_value()
     app.state.service = service
