@@ -12,13 +12,33 @@ from pathlib import Path
 
 import httpx
 
+LOG_ROTATE_BYTES = 16 * 1024 * 1024
+LOG_KEEP = 3
+
+
+def rotate(log_path: Path, max_bytes: int = LOG_ROTATE_BYTES, keep: int = LOG_KEEP) -> None:
+    """``x.log`` -> ``x.log.1`` -> ... -> ``x.log.<keep>`` (dropped) once it exceeds ``max_bytes``."""
+    if not log_path.exists() or log_path.stat().st_size <= max_bytes:
+        return
+    for index in range(keep - 1, 0, -1):
+        older = log_path.with_name(f"{log_path.name}.{index}")
+        if older.exists():
+            older.replace(log_path.with_name(f"{log_path.name}.{index + 1}"))
+    log_path.replace(log_path.with_name(f"{log_path.name}.1"))
+
 
 def spawn(argv: Sequence[str], *, env: Mapping[str, str], log_path: Path, pid_path: Path | None) -> int:
-    log_path.parent.mkdir(parents=True, exist_ok=True)
-    with open(log_path, "ab") as log:
+    """Start ``argv`` detached, output appended to ``log_path`` (rotated when large). The log and every
+    file the process creates (Redis' AOF, model checkpoints) are private to the user: mode 600."""
+    log_path.parent.mkdir(parents=True, exist_ok=True, mode=0o700)
+    rotate(log_path)
+    fd = os.open(log_path, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o600)
+    os.chmod(log_path, 0o600)
+    with os.fdopen(fd, "ab") as log:
         proc = subprocess.Popen(
             list(argv), env=dict(env), stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
             start_new_session=True,  # a Ctrl-C in the terminal that ran `make up` must not kill the stack
+            umask=0o077,
         )
     if pid_path is not None:
         pid_path.parent.mkdir(parents=True, exist_ok=True)

@@ -52,7 +52,8 @@ class RedisServer:
         return f"redis://:{self.password}@127.0.0.1:{self.port}/0"
 
     def start(self, timeout: float = 10.0) -> None:
-        self.directory.mkdir(parents=True, exist_ok=True)
+        self.directory.mkdir(parents=True, exist_ok=True, mode=0o700)
+        self.directory.chmod(0o700)  # the AOF holds every episode and token revocation
         argv = [
             find_redis_server(), "--port", str(self.port), "--bind", "127.0.0.1", "--protected-mode", "yes",
             "--requirepass", self.password, "--appendonly", "yes", "--appendfsync", "everysec",
