@@ -55,8 +55,15 @@ def stream_key(name: str) -> str:
     return f"ifr:replay:{name}"
 
 
-async def append_replay(redis: Redis, name: str, record: ReplayRecord) -> str:
-    entry_id: Any = await redis.xadd(stream_key(name), {STREAM_FIELD: record.model_dump_json()})
+REPLAY_MAX_RECORDS = 500_000
+"""Retention of a replay stream: its newest records, about this many (~150 MB at ~300 bytes each);
+older ones are trimmed as new ones arrive (Redis' approximate MAXLEN, cheap)."""
+
+
+async def append_replay(redis: Redis, name: str, record: ReplayRecord, max_records: int = REPLAY_MAX_RECORDS) -> str:
+    entry_id: Any = await redis.xadd(
+        stream_key(name), {STREAM_FIELD: record.model_dump_json()}, maxlen=max_records, approximate=True
+    )
     return entry_id.decode() if isinstance(entry_id, bytes) else str(entry_id)
 
 

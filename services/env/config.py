@@ -8,6 +8,7 @@ from pathlib import Path
 from pydantic import Field
 from pydantic_settings import SettingsConfigDict
 
+from services.common.replay import REPLAY_MAX_RECORDS
 from services.common.settings import DEFAULT_PORTS, ServiceSettings
 from services.env.benchmark.store import default_data_dir
 
@@ -21,6 +22,9 @@ class EnvSettings(ServiceSettings):
     episode_idle_ttl_s: int = Field(default=3600, ge=1, description="an unused episode expires after this")
     max_budget: int | None = Field(
         default=None, ge=0, description="refuse episodes whose budget exceeds this (None: only N caps it)"
+    )
+    replay_max_records: int = Field(
+        default=REPLAY_MAX_RECORDS, ge=1, description="retention of each replay stream: about its newest N records"
     )
     scene_cache_size: int = Field(default=32, ge=1, description="loaded scenes kept in process (LRU)")
     scene_builds_per_hour: float = Field(

@@ -24,13 +24,14 @@ from redis.asyncio import Redis
 from redis.typing import EncodableT, FieldT
 
 from services.common.errors import ApiError
-from services.common.replay import ReplayRecord, stream_key
+from services.common.replay import REPLAY_MAX_RECORDS, ReplayRecord, stream_key
 
 _PREFIX = "ifr:env:episode:"
 # ids are str(uuid4()); anything else is unknown, and must never reach a key name (``<id>:obs``!)
 _ID = re.compile(r"^[0-9a-f]{8}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{12}$")
 
-# KEYS: meta, obs[, replay stream]. ARGV: object id, changed JSON, ttl[, record head, record tail].
+# KEYS: meta, obs[, replay stream]. ARGV: object id, changed JSON, ttl[, record head, record tail,
+# the stream's retention in records (approximate MAXLEN)].
 # The record's step is only known here, so the caller sends the JSON split around it.
 _INTERACT = """
 local meta = redis.call('HMGET', KEYS[1], 'status', 'budget', 'spent')
@@ -47,7 +48,7 @@ redis.call('HSET', KEYS[2], ARGV[1], spent .. ':' .. ARGV[2])
 redis.call('EXPIRE', KEYS[2], ARGV[3])
 redis.call('HSET', KEYS[1], 'spent', spent + 1)
 if KEYS[3] then
-  redis.call('XADD', KEYS[3], '*', 'record', ARGV[4] .. spent .. ARGV[5])
+  redis.call('XADD', KEYS[3], 'MAXLEN', '~', ARGV[6], '*', 'record', ARGV[4] .. spent .. ARGV[5])
 end
 return {'new', budget - spent - 1, spent .. ':' .. ARGV[2]}
 """
@@ -108,9 +109,16 @@ def _split_obs(value: bytes | str) -> tuple[int, str]:
 
 
 class EpisodeStore:
-    def __init__(self, redis: Redis, idle_ttl_s: int, facts_cache_size: int = 10_000) -> None:
+    def __init__(
+        self,
+        redis: Redis,
+        idle_ttl_s: int,
+        facts_cache_size: int = 10_000,
+        replay_max_records: int = REPLAY_MAX_RECORDS,
+    ) -> None:
         self.redis = redis
         self.idle_ttl_s = idle_ttl_s
+        self.replay_max_records = replay_max_records
         self._interact = redis.register_script(_INTERACT)
         self._close = redis.register_script(_CLOSE)
         self._facts: OrderedDict[str, EpisodeFacts] = OrderedDict()
@@ -158,7 +166,7 @@ class EpisodeStore:
         if facts.replay_stream is not None and record is not None:
             keys.append(stream_key(facts.replay_stream))
             text = record.model_dump_json(exclude={"step"})
-            args += [text[:-1] + ',"step":', "}"]
+            args += [text[:-1] + ',"step":', "}", self.replay_max_records]
         reply = await self._interact(keys=keys, args=args)
         kind = reply[0].decode()
         if kind in {"new", "repeat"}:

@@ -47,7 +47,9 @@ def create_app(settings: EnvSettings | None = None) -> FastAPI:
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         store = await run_in_threadpool(BenchmarkStore, settings.data_dir, settings.benchmark_seed)
-        app.state.episodes = EpisodeStore(app.state.redis, settings.episode_idle_ttl_s)
+        app.state.episodes = EpisodeStore(
+            app.state.redis, settings.episode_idle_ttl_s, replay_max_records=settings.replay_max_records
+        )
         builds = RateLimit(settings.scene_builds_per_hour / 3600, burst=10, what="scene builds")
         app.state.scenes = SceneCache(store, settings.scene_cache_size, build_limit=builds)
         try:

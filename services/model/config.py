@@ -41,4 +41,7 @@ class ModelSettings(ServiceSettings):
     job_heartbeat_ttl_s: float = Field(
         10.0, gt=0, description="a RUNNING job whose runner is silent this long is failed as orphaned"
     )
+    job_retention_s: float = Field(
+        30 * 86400, gt=0, description="a finished job's record and logs are kept this long, then expire"
+    )
     job_stop_grace_s: float = Field(20.0, gt=0, description="time a stopped worker gets before SIGKILL")

@@ -96,7 +96,7 @@ def _lifespan(settings: ModelSettings) -> ServiceLifespan:
         app.state.model_problem = "loading the promoted model version"
         app.state.env_scenes = EnvScenes(settings.env_url, settings.auth_secret.get_secret_value())
         app.state.sessions = SessionStore(app.state.redis, serving, settings.session_ttl_s)
-        app.state.jobs = JobRecords(app.state.redis)
+        app.state.jobs = JobRecords(app.state.redis, retention_s=settings.job_retention_s)
         runner = app.state.job_runner = JobRunner(app.state.jobs, settings)
         tasks = [
             asyncio.create_task(_load_promoted(app, serving, settings)),

@@ -39,3 +39,17 @@ def test_stream_names_are_checked() -> None:
 
     with pytest.raises(ValueError):
         stream_key("../etc")
+
+
+def test_a_replay_stream_keeps_about_its_newest_records(redis_url: str) -> None:
+    async def scenario() -> int:
+        redis = open_redis(redis_url)
+        for k in range(1000):
+            record = ReplayRecord(scene_id="s", episode_id="e", step=k, object_id=0, num_objects=2, changed=[1])
+            await append_replay(redis, "kept", record, max_records=100)
+        length = await redis.xlen("ifr:replay:kept")
+        await redis.aclose()
+        return length
+
+    length = asyncio.run(scenario())
+    assert 100 <= length < 300  # approximate trimming: whole stream nodes go, never below the retention

@@ -3,11 +3,14 @@
     ifr:model:job:<id>        hash: request, base, owner, status, message, created_at, started_at,
                               finished_at, stop_requested, progress, history, result_version, runner
     ifr:model:jobs            zset: job id -> created_at (listing, and the order jobs run in)
+    ifr:model:jobs:active     zset: the PENDING and RUNNING ones only, so the runner's once-a-second
+                              look for work costs one command however many jobs have finished
     ifr:model:job:<id>:logs   list of log lines (the last LOG_LINES)
     ifr:model:runner:<id>     a runner's heartbeat (expires when its process is gone)
 
 Status changes go through one compare-and-set script, so a stop racing a start (or a worker's end)
-can never resurrect a finished job or leave one RUNNING after it ended.
+can never resurrect a finished job or leave one RUNNING after it ended. A job that ends expires
+(record and logs) after ``retention_s``; the indexes drop it when they next meet it.
 """
 
 from __future__ import annotations
@@ -21,22 +24,32 @@ from redis.asyncio import Redis
 from services.common.schemas.models import EpochProgress, JobRequest, JobStatus
 
 INDEX = "ifr:model:jobs"
+ACTIVE = "ifr:model:jobs:active"
 LOG_LINES = 5000
+JOB_RETENTION_S = 30 * 86400
+ACTIVE_STATES = ("PENDING", "RUNNING")
 
 _CREATE = """
 if redis.call('EXISTS', KEYS[1]) == 1 then return 0 end
 redis.call('HSET', KEYS[1], unpack(ARGV, 3))
 redis.call('ZADD', KEYS[2], ARGV[1], ARGV[2])
+redis.call('ZADD', KEYS[3], ARGV[1], ARGV[2])
 return 1
 """
 
-# ARGV[1]: JSON list of states allowed to change; ARGV[2]: the new state; ARGV[3..]: field, value pairs
+# KEYS: job hash, logs, active index. ARGV[1]: JSON list of states allowed to change; ARGV[2]: the new
+# state; ARGV[3]: job id; ARGV[4]: retention (s) once terminal; ARGV[5..]: field, value pairs
 _TRANSITION = """
 local cur = redis.call('HGET', KEYS[1], 'status')
 if not cur then return 0 end
 for _, s in ipairs(cjson.decode(ARGV[1])) do
   if s == cur then
-    redis.call('HSET', KEYS[1], 'status', ARGV[2], unpack(ARGV, 3))
+    redis.call('HSET', KEYS[1], 'status', ARGV[2], unpack(ARGV, 5))
+    if ARGV[2] ~= 'PENDING' and ARGV[2] ~= 'RUNNING' then
+      redis.call('ZREM', KEYS[3], ARGV[3])
+      redis.call('EXPIRE', KEYS[1], ARGV[4])
+      redis.call('EXPIRE', KEYS[2], ARGV[4])
+    end
     return 1
   end
 end
@@ -53,8 +66,10 @@ def _text(value: Any) -> str | None:
 
 
 class JobRecords:
-    def __init__(self, redis: Redis) -> None:
+    def __init__(self, redis: Redis, retention_s: float = JOB_RETENTION_S) -> None:
         self.redis = redis
+        self.retention_s = retention_s
+        self._active_checked = False
 
     async def create(self, job_id: str, owner: str, request: JobRequest, base: str | None) -> bool:
         """Record a PENDING job; False if the id is taken (the caller decides idempotent or 409)."""
@@ -69,7 +84,7 @@ class JobRecords:
             "history": "[]",
         }
         flat = [x for kv in fields.items() for x in kv]
-        created = await self.redis.eval(_CREATE, 2, job_key(job_id), INDEX, repr(now), job_id, *flat)
+        created = await self.redis.eval(_CREATE, 3, job_key(job_id), INDEX, ACTIVE, repr(now), job_id, *flat)
         return bool(created)
 
     async def raw(self, job_id: str) -> dict[str, str] | None:
@@ -102,7 +117,9 @@ class JobRecords:
 
     async def transition(self, job_id: str, allowed: list[str], status: str, **fields: str) -> bool:
         flat = [x for kv in fields.items() for x in kv]
-        done = await self.redis.eval(_TRANSITION, 1, job_key(job_id), json.dumps(allowed), status, *flat)
+        keys = (job_key(job_id), job_key(job_id) + ":logs", ACTIVE)
+        args = (json.dumps(allowed), status, job_id, int(self.retention_s))
+        done = await self.redis.eval(_TRANSITION, 3, *keys, *args, *flat)
         return bool(done)
 
     async def finish(self, job_id: str, status: str, message: str = "", **fields: str) -> bool:
@@ -141,15 +158,43 @@ class JobRecords:
         lines = await self.redis.lrange(job_key(job_id) + ":logs", 0, -1)
         return "".join(f"{_text(line)}\n" for line in lines)
 
-    async def ids(self, start: int = 0, count: int = -1) -> list[str]:
-        """Job ids oldest first."""
+    async def ids(self, start: int = 0, count: int = -1, index: str = INDEX) -> list[str]:
+        """Job ids oldest first; ids of expired records are dropped from the index as they are met."""
         stop = -1 if count < 0 else start + count - 1
-        return [_text(x) or "" for x in await self.redis.zrange(INDEX, start, stop)]
+        ids = [_text(x) or "" for x in await self.redis.zrange(index, start, stop)]
+        if not ids:
+            return ids
+        async with self.redis.pipeline(transaction=False) as pipe:
+            for job_id in ids:
+                pipe.exists(job_key(job_id))
+            present = await pipe.execute()
+        gone = [job_id for job_id, there in zip(ids, present, strict=True) if not there]
+        if gone:
+            await self.redis.zrem(index, *gone)
+        return [job_id for job_id, there in zip(ids, present, strict=True) if there]
 
     async def with_status(self, status: str) -> list[str]:
-        """Ids of jobs in ``status``, oldest first (a scan of the index; job counts are small)."""
-        out = []
+        """Ids of jobs in ``status``, oldest first. PENDING and RUNNING read the active index (a few
+        ids, whatever the history); terminal states scan every record (listing only)."""
+        if status in ACTIVE_STATES:
+            await self._index_active_once()
+        candidates = await self.ids(index=ACTIVE if status in ACTIVE_STATES else INDEX)
+        if not candidates:
+            return []
+        async with self.redis.pipeline(transaction=False) as pipe:
+            for job_id in candidates:
+                pipe.hget(job_key(job_id), "status")
+            statuses = await pipe.execute()
+        return [job_id for job_id, s in zip(candidates, statuses, strict=True) if _text(s) == status]
+
+    async def _index_active_once(self) -> None:
+        # records written before the active index existed: index them once, on the first look
+        if self._active_checked:
+            return
+        self._active_checked = True
+        if await self.redis.exists(ACTIVE) or not await self.redis.exists(INDEX):
+            return
         for job_id in await self.ids():
-            if _text(await self.redis.hget(job_key(job_id), "status")) == status:
-                out.append(job_id)
-        return out
+            data = await self.raw(job_id) or {}
+            if data.get("status") in ACTIVE_STATES:
+                await self.redis.zadd(ACTIVE, {job_id: float(data.get("created_at") or 0)})
