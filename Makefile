@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: setup up down logs status demo test test-fast lint compose-check bench clean
+.PHONY: setup up down logs status demo test test-fast lint compose-check images bench clean
 
 $(STAMP): pyproject.toml
 	@command -v $(PY) >/dev/null || { echo "need $(PY) (Python 3.11) on PATH"; exit 1; }
@@ -27,8 +27,9 @@ down:
 logs:
 	$(BIN)/ifr logs
 
+# works on a fresh clone too: nothing is installed just to say nothing runs
 status:
-	$(BIN)/ifr status
+	@if [ -x $(BIN)/ifr ]; then $(BIN)/ifr status; else echo "not set up yet (no $(VENV)): run \`make up\`"; exit 1; fi
 
 # The main job: the stack, its status, then one test scene played end to end like a robot would.
 demo: up
@@ -44,9 +45,19 @@ lint: setup
 	@$(BIN)/python -c "from services.stack.local import LocalStack as S; s=S().secrets(); \
 	open('.env','w').write(''.join(f'{k}={v}\n' for k,v in s.items()))" && chmod 600 .env
 
+# docker-compose is installed when missing, as redis-server is for `make up` (Debian's package, as root)
 compose-check: setup .env
-	@command -v docker-compose >/dev/null || { echo "need docker-compose (apt-get install docker-compose)"; exit 1; }
+	@command -v docker-compose >/dev/null || { \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	    echo "docker-compose missing: installing Debian's package (apt-get install docker-compose)..."; \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq docker-compose; \
+	  else echo "need docker-compose: sudo apt-get install docker-compose"; exit 1; fi; }
 	docker-compose config -q && echo "docker-compose.yml: valid"
+
+# The three service images on their one shared base image (built first).
+images: .env
+	docker-compose build base
+	docker-compose build env model orchestrator
 
 # The README's test command: lint, the compose file, then every suite (slow ones included).
 test: setup lint compose-check

@@ -1,5 +1,7 @@
 # The same system as `make up`: same variables, same ports. Secrets come from .env
-# (`make .env` writes one; never commit it). Redis is reachable only inside the compose network.
+# (`make .env` writes one; never commit it). Redis is reachable only inside the compose network, and
+# the services' ports are published on 127.0.0.1 unless IFR_BIND_ADDRESS says otherwise.
+# The three images share one base image (service `base`): `make images` builds it first.
 # Compose file format 2.4: the newest that both Debian's docker-compose 1.29 (used by CI to validate)
 # and Docker Compose v2 accept with `depends_on: condition: service_healthy`.
 version: "2.4"
@@ -22,6 +24,13 @@ x-readyz: &readyz
   start_period: 30s
 
 services:
+  # not a running service: the image the three below start FROM (built by `make images`)
+  base:
+    image: &base-image ifr-explore-base:0.1.0
+    build: {context: ., dockerfile: services/stack/base.Dockerfile}
+    command: ["python", "-c", "print('the base image of env, model and orchestrator')"]
+    restart: "no"
+
   redis:
     image: redis:7.2-bookworm
     command: ["redis-server", "--appendonly", "yes", "--appendfsync", "everysec",
@@ -38,12 +47,12 @@ services:
     restart: unless-stopped
 
   env:
-    build: {context: ., dockerfile: services/env/Dockerfile}
+    build: {context: ., dockerfile: services/env/Dockerfile, args: {BASE_IMAGE: *base-image}}
     environment:
       <<: *service-env
       IFR_ENV_HOST: 0.0.0.0
       IFR_ENV_PORT: "8001"
-    ports: ["8001:8001"]
+    ports: ["${IFR_BIND_ADDRESS:-127.0.0.1}:8001:8001"]
     volumes:
       - benchmark:/data/benchmark
     depends_on:
@@ -54,12 +63,12 @@ services:
     restart: unless-stopped
 
   model:
-    build: {context: ., dockerfile: services/model/Dockerfile}
+    build: {context: ., dockerfile: services/model/Dockerfile, args: {BASE_IMAGE: *base-image}}
     environment:
       <<: *service-env
       IFR_MODEL_HOST: 0.0.0.0
       IFR_MODEL_PORT: "8002"
-    ports: ["8002:8002"]
+    ports: ["${IFR_BIND_ADDRESS:-127.0.0.1}:8002:8002"]
     volumes:
       - models:/data/models
     depends_on:
@@ -71,12 +80,12 @@ services:
     restart: unless-stopped
 
   orchestrator:
-    build: {context: ., dockerfile: services/orchestrator/Dockerfile}
+    build: {context: ., dockerfile: services/orchestrator/Dockerfile, args: {BASE_IMAGE: *base-image}}
     environment:
       <<: *service-env
       IFR_ORCH_HOST: 0.0.0.0
       IFR_ORCH_PORT: "8003"
-    ports: ["8003:8003"]
+    ports: ["${IFR_BIND_ADDRESS:-127.0.0.1}:8003:8003"]
     depends_on:
       redis: {condition: service_healthy}
       env: {condition: service_healthy}

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import httpx
 import numpy as np
 import typer
 
@@ -44,6 +45,10 @@ def demo(
             _play(env, model, scene_id, budget_fraction)
     except ApiError as exc:
         typer.echo(f"demo failed: {exc}", err=True)
+        raise typer.Exit(1) from None
+    except httpx.TransportError as exc:
+        typer.echo(f"the stack does not answer at {urls['env']} and {urls['model']} ({exc.__class__.__name__}): "
+                   "start it with `make up`", err=True)
         raise typer.Exit(1) from None
     _picture(scene_id, out, env_vars)
 

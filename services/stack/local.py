@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 import secrets
+import socket
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -95,15 +96,43 @@ class LocalStack:
 
     # --- lifecycle -----------------------------------------------------------------------------
     def up(self, timeout: float = 60.0) -> dict[str, str]:
-        """Start what is not already running, wait until every service is ready; name -> URL."""
-        if "IFR_REDIS_URL" not in self.base_env and not self._running("redis"):
-            self.redis().start()
+        """Start what is not already running, wait until every service is ready; name -> URL.
+
+        RuntimeError, with nothing left half-started, when a port is taken by something else (naming
+        the port and its variable) or a service does not come up: what this call started is stopped."""
+        start_redis = "IFR_REDIS_URL" not in self.base_env and not self._running("redis")
         env = self.environment()
-        pids = {name: self.start_service(name, env) for name in SERVICES}
-        urls = {name: address(name, env).url for name in SERVICES}
-        for name in SERVICES:
-            wait_ready(urls[name], timeout=timeout, pid=pids[name], log_path=self.log_path(name))
+        self._check_ports(env, start_redis)
+        before = set(self.running())
+        try:
+            if start_redis:
+                self.redis().start()
+            pids = {name: self.start_service(name, env) for name in SERVICES}
+            urls = {name: address(name, env).url for name in SERVICES}
+            for name in SERVICES:
+                wait_ready(urls[name], timeout=timeout, pid=pids[name], log_path=self.log_path(name))
+        except BaseException:
+            self._stop_all_but(before)
+            raise
         return urls
+
+    def _check_ports(self, env: Mapping[str, str], start_redis: bool) -> None:
+        wanted = [(f"{PREFIXES[n]}PORT", address(n, env)) for n in SERVICES if not self._running(n)]
+        if start_redis:
+            wanted.append(("IFR_REDIS_PORT", Address("127.0.0.1", self.redis().port)))
+        for variable, where in wanted:
+            if port_taken(where.host, where.port):
+                raise RuntimeError(
+                    f"port {where.port} ({variable}) is already in use by another program: stop it, or "
+                    f"choose another port, e.g. {variable}={where.port + 100} make up"
+                )
+
+    def _stop_all_but(self, keep: set[str]) -> None:
+        for name in (*SERVICES, "redis"):
+            pid = self._running(name)
+            if pid and name not in keep:
+                stop(pid, expect="redis-server" if name == "redis" else f"services.{name}")
+                self._pid_path(name).unlink(missing_ok=True)
 
     def start_service(self, name: str, env: Mapping[str, str], label: str | None = None) -> int:
         """Start service ``name`` unless its pid file names a live one; ``label`` (default: the name)
@@ -141,6 +170,18 @@ class LocalStack:
 
     def running(self) -> dict[str, int]:
         return {name: pid for name in (*SERVICES, "redis") if (pid := self._running(name))}
+
+
+def port_taken(host: str, port: int) -> bool:
+    """True when something already listens on ``host:port`` (so binding it would fail)."""
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    with socket.socket(family) as probe:
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            probe.bind((host, port))
+        except OSError:
+            return True
+    return False
 
 
 def _python() -> str:

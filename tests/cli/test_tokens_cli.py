@@ -51,3 +51,15 @@ def test_without_a_secret_one_line_says_what_to_do(tmp_path: Path) -> None:
         done = _ifr(args, tmp_path, env)
         assert done.returncode == 2 and "Traceback" not in done.stderr
         assert len(done.stderr.strip().splitlines()) == 1 and "make up" in done.stderr
+
+
+def test_every_command_with_the_stack_down_says_what_to_run_in_one_line(tmp_path: Path) -> None:
+    from services.stack.redis_server import free_port
+
+    env = {**_clean_env(), "IFR_VAR_DIR": str(tmp_path / "var"), "IFR_AUTH_SECRET": "d" * 32}
+    env.update({var: str(free_port()) for var in ("IFR_ENV_PORT", "IFR_MODEL_PORT", "IFR_ORCH_PORT")})
+    for args in (["demo"], ["status"], ["logs"], ["token", "revoke", "0123abcd"]):
+        done = _ifr(args, tmp_path, env)
+        assert done.returncode != 0 and "Traceback" not in done.stderr, (args, done.stderr)
+        assert "make up" in done.stderr, (args, done.stderr)
+        assert len(done.stderr.strip().splitlines()) == 1, (args, done.stderr)

@@ -77,3 +77,15 @@ def test_status_against_a_stopped_stack_says_so_and_fails(stack_env) -> None:
     result = _cli(stack_env, "status")
     assert result.exit_code == 1
     assert "DOWN" in result.output and "make up" in result.output
+
+
+def test_a_taken_port_is_named_with_its_variable_and_nothing_is_started(stack: LocalStack, stack_env) -> None:
+    import socket
+
+    with socket.socket() as squatter:
+        squatter.bind(("127.0.0.1", int(stack_env["IFR_MODEL_PORT"])))
+        squatter.listen()
+        result = _cli(stack_env, "up", "--timeout", "30")
+    assert result.exit_code == 1
+    assert f"port {stack_env['IFR_MODEL_PORT']} (IFR_MODEL_PORT)" in result.output
+    assert stack.running() == {}

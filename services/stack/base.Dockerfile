@@ -1,0 +1,15 @@
+# The one base image of the three services: Python, CPU torch, the dependencies and the code.
+# Build it first (make images does): docker-compose build base
+FROM python:3.11-slim-bookworm
+
+# CPU-only torch: the default wheel index serves a multi-GB CUDA build.
+ARG TORCH_INDEX_URL=https://download.pytorch.org/whl/cpu
+ENV PYTHONUNBUFFERED=1 PIP_NO_CACHE_DIR=1 PIP_DISABLE_PIP_VERSION_CHECK=1
+
+RUN useradd --create-home --uid 10001 app
+WORKDIR /app
+COPY pyproject.toml README.md ./
+COPY services ./services
+RUN pip install --extra-index-url "${TORCH_INDEX_URL}" torch==2.13.0 && pip install .
+RUN mkdir -p /data/benchmark /data/models && chown app:app /data/benchmark /data/models
+USER app
