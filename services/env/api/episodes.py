@@ -47,7 +47,7 @@ async def _owned(episodes: EpisodeStore, principal: Principal, episode_id: str) 
     status_code=201,
     response_model=Episode,
     summary="Start an episode on a scene with a budget",
-    responses=_errors(403, 404),
+    responses=_errors(403, 404, 422, 429),
 )
 async def create_episode(
     body: EpisodeCreate,

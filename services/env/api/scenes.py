@@ -17,7 +17,7 @@ from services.env.scenes import ground_truth
 
 router = APIRouter(prefix="/v1/scenes", tags=["scenes"])
 
-_ERRORS: dict[int | str, dict] = {401: {"model": ErrorResponse}, 404: {"model": ErrorResponse}}
+_ERRORS: dict[int | str, dict] = {code: {"model": ErrorResponse} for code in (401, 404, 429)}  # 429: build limit
 _FORMAT = Query(
     default="json",
     pattern="^(json|binary)$",
