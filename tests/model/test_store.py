@@ -72,7 +72,11 @@ def test_promotion_needs_an_admin_and_a_known_version(client, tokens) -> None:
 
 def test_hot_swap_under_concurrent_requests_fails_none(start_service, service_env, env, tokens) -> None:
     # deployed as it runs: after the real env service (IFR_ENV_URL), counted in /readyz
-    model = start_service("model", extra_env={"IFR_MODEL_INIT_PRESET": "tiny"})
+    # four threads of one participant, as fast as they can: above the per-token limits, which are not
+    # what this test is about
+    unlimited = {"IFR_MODEL_INFERENCE_PER_MINUTE": "1000000", "IFR_MODEL_INFERENCE_BURST": "1000",
+                 "IFR_MODEL_INFERENCE_IN_FLIGHT": "8"}
+    model = start_service("model", extra_env={"IFR_MODEL_INIT_PRESET": "tiny", **unlimited})
     store = ModelStore(Path(service_env["IFR_MODEL_STORE"]))
     store.add(ModelBundle.random_init(NetConfig.tiny(), seed=1), meta("v-hot"))
     old = ModelClient(model.url, tokens["admin"]).models().serving

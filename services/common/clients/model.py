@@ -41,7 +41,7 @@ def _observations(observed: list[Observation] | dict[int, list[int]] | None) -> 
     if observed is None:
         return []
     if isinstance(observed, dict):
-        return [Observation(object_id=i, changed=list(c)) for i, c in observed.items()]
+        return [Observation(object_id=int(i), changed=[int(j) for j in c]) for i, c in observed.items()]
     return list(observed)
 
 
@@ -73,7 +73,8 @@ class Calls:
 
     @staticmethod
     def observe(session_id: str, object_id: int, changed: list[int]) -> Call[SessionState]:
-        body = Observation(object_id=object_id, changed=list(changed))
+        # the request models are strict: numpy integers become Python ints here, at the edge
+        body = Observation(object_id=int(object_id), changed=[int(j) for j in changed])
         return Call("POST", f"/v1/sessions/{session_id}/observations", SessionState, body, arrays=True)
 
 
