@@ -73,7 +73,7 @@ def create_service_app(
     """Build a service app. ``app.state`` gets ``settings``, ``auth_secret`` and ``redis`` (opened in
     the lifespan); ``ready_checks`` run in addition to the Redis check; ``ready_info`` adds facts to
     a ready answer (e.g. the loaded model version)."""
-    configure_logging(service, settings.log_level)
+    configure_logging(service, settings.log_level, settings.log_file)
     checks: dict[str, ReadyCheck] = {"redis": check_redis, **(ready_checks or {})}
 
     @asynccontextmanager

@@ -8,8 +8,11 @@ from __future__ import annotations
 import contextvars
 import json
 import logging
+import os
 import sys
 import time
+from logging.handlers import RotatingFileHandler
+from pathlib import Path
 
 request_id_var: contextvars.ContextVar[str] = contextvars.ContextVar("request_id", default="-")
 
@@ -44,8 +47,35 @@ class JsonLines(logging.Formatter):
         return json.dumps(line, ensure_ascii=False)
 
 
-def configure_logging(service: str, level: str = "INFO") -> None:
-    """JSON lines on stderr (the stack writes them to ``var/log/<service>.log``). Idempotent."""
+LOG_ROTATE_BYTES = 16 * 1024 * 1024
+LOG_BACKUPS = 3
+
+
+class _PrivateRotatingFile(RotatingFileHandler):
+    """Every file it opens, first or after a rotation, is mode 600 whatever the umask."""
+
+    def _open(self):  # noqa: ANN202 - logging's own signature
+        stream = super()._open()
+        os.chmod(self.baseFilename, 0o600)
+        return stream
+
+
+def log_handler(service: str, log_file: Path | None, max_bytes: int = LOG_ROTATE_BYTES) -> logging.Handler:
+    """JSON lines to ``log_file``, rotated at ``max_bytes`` (``LOG_BACKUPS`` kept), or to stderr."""
+    handler: logging.Handler
+    if log_file is None:
+        handler = logging.StreamHandler(sys.stderr)
+    else:
+        log_file.parent.mkdir(parents=True, exist_ok=True)
+        handler = _PrivateRotatingFile(log_file, maxBytes=max_bytes, backupCount=LOG_BACKUPS, encoding="utf-8")
+    handler.addFilter(_RequestIdFilter())
+    handler.setFormatter(JsonLines(service))
+    return handler
+
+
+def configure_logging(service: str, level: str = "INFO", log_file: Path | None = None) -> None:
+    """JSON lines on stderr, or into ``log_file`` with rotation (the local stack names
+    ``var/log/<service>.log``). Idempotent."""
     root = logging.getLogger()
     quiet = logging.DEBUG if level.upper() == "DEBUG" else logging.WARNING
     for name in QUIET_LOGGERS:
@@ -53,9 +83,7 @@ def configure_logging(service: str, level: str = "INFO") -> None:
     if any(getattr(h, "_ifr", False) for h in root.handlers):
         root.setLevel(level.upper())
         return
-    handler = logging.StreamHandler(sys.stderr)
+    handler = log_handler(service, log_file)
     handler._ifr = True  # type: ignore[attr-defined]
-    handler.addFilter(_RequestIdFilter())
-    handler.setFormatter(JsonLines(service))
     root.addHandler(handler)
     root.setLevel(level.upper())

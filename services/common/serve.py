@@ -21,6 +21,7 @@ def serve(create_app: Callable[[S], FastAPI], settings: S) -> None:
         host=settings.host,
         port=settings.port,
         log_level=settings.log_level.lower(),
+        log_config=None,  # uvicorn's own lines go through the service's JSON handler too
         access_log=False,  # the request-id middleware already logs errors; metrics count the rest
         timeout_graceful_shutdown=10,
     )

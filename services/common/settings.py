@@ -5,6 +5,8 @@ Secrets (Redis password in the URL, the token secret) have no defaults."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from pydantic import Field, SecretStr
 from pydantic_settings import BaseSettings, EnvSettingsSource, PydanticBaseSettingsSource, SettingsConfigDict
 
@@ -19,6 +21,7 @@ class ServiceSettings(BaseSettings):
     redis_url: SecretStr = Field(description="redis://:PASSWORD@HOST:PORT/DB; required, no default")
     auth_secret: SecretStr = Field(min_length=16, description="HMAC key of the access tokens; required")
     log_level: str = "INFO"
+    log_file: Path | None = Field(None, description="JSON log lines go here, rotated at 16 MB (None: stderr)")
     max_body_bytes: int = 64 * 1024 * 1024
 
     @classmethod

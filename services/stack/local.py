@@ -142,6 +142,8 @@ class LocalStack:
         if existing:
             return existing
         argv = [env.get("IFR_PYTHON", _python()), "-m", f"services.{name}"]
+        # the service writes (and rotates) its own log; the same file takes what escapes logging
+        env = {**env, "IFR_LOG_FILE": str(self.log_path(label))}
         return spawn(argv, env=env, log_path=self.log_path(label), pid_path=self._pid_path(label))
 
     def _running(self, label: str, name: str | None = None) -> int | None:
