@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from typing import Annotated, Any, Literal
 
 from fastapi import Depends, Request
+from redis.exceptions import RedisError
 
 from services.common.errors import ApiError
 
@@ -158,15 +159,23 @@ class RevokedTokens:
         self._read_at = -math.inf
 
     async def contains(self, redis: Any, jti: str) -> bool:
+        """Whether ``jti`` is revoked. While Redis is down the last list read stands (routes that need
+        Redis answer 503 anyway; the ones that do not keep working for tokens valid before)."""
         if time.monotonic() - self._read_at > self.refresh_s:
-            entries = await redis.hgetall(self.KEY)
-            now = time.time()
-            expired = [k for k, exp in entries.items() if float(exp) < now]
-            if expired:
-                await redis.hdel(self.KEY, *expired)  # an expired token is refused anyway
-            self._ids = frozenset(_text(k) for k in entries if k not in expired)
-            self._read_at = time.monotonic()
+            try:
+                await self._refresh(redis)
+            except RedisError:
+                self._read_at = time.monotonic()
         return jti in self._ids
+
+    async def _refresh(self, redis: Any) -> None:
+        entries = await redis.hgetall(self.KEY)
+        now = time.time()
+        expired = [k for k, exp in entries.items() if float(exp) < now]
+        if expired:
+            await redis.hdel(self.KEY, *expired)  # an expired token is refused anyway
+        self._ids = frozenset(_text(k) for k in entries if k not in expired)
+        self._read_at = time.monotonic()
 
     @classmethod
     async def revoke(cls, redis: Any, jti: str, expires_at: float | None = None) -> None:
