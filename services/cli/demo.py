@@ -8,11 +8,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import httpx
 import numpy as np
 import typer
 
 from services.cli.context import environment, service_urls
 from services.common.auth import issue_token
+from services.common.budget import DEFAULT_BUDGET_FRACTION
 from services.common.clients.env import EnvClient
 from services.common.clients.model import ModelClient
 from services.common.errors import ApiError
@@ -25,7 +27,9 @@ def _line(name: str, s: Scores) -> str:
 
 def demo(
     scene_id: str | None = typer.Option(None, help="default: the first bedroom test scene"),
-    budget_fraction: float = typer.Option(0.2, help="interactions allowed, as a fraction of the objects"),
+    budget_fraction: float = typer.Option(
+        DEFAULT_BUDGET_FRACTION, help="interactions allowed, as a fraction of the objects"
+    ),
     out: Path = typer.Option(Path("var/demo"), help="where the scene picture goes"),
 ) -> None:
     env_vars = environment()
@@ -41,6 +45,10 @@ def demo(
             _play(env, model, scene_id, budget_fraction)
     except ApiError as exc:
         typer.echo(f"demo failed: {exc}", err=True)
+        raise typer.Exit(1) from None
+    except httpx.TransportError as exc:
+        typer.echo(f"the stack does not answer at {urls['env']} and {urls['model']} ({exc.__class__.__name__}): "
+                   "start it with `make up`", err=True)
         raise typer.Exit(1) from None
     _picture(scene_id, out, env_vars)
 

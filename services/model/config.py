@@ -26,6 +26,11 @@ class ModelSettings(ServiceSettings):
     max_objects: int = Field(128, ge=1, description="most objects a scene may have")
     threads: int | None = Field(None, ge=1, description="torch intra-op threads (None: torch's default)")
     inference_concurrency: int = Field(1, ge=1, description="encoder passes allowed at once")
+    inference_per_minute: float = Field(
+        120.0, ge=0, description="inference requests (priors, posteriors, session steps) a token may make per minute"
+    )
+    inference_burst: int = Field(20, ge=1, description="requests a token may make at once above that rate")
+    inference_in_flight: int = Field(2, ge=1, description="inference requests of one token running at a time")
     session_ttl_s: int = Field(3600, ge=1, description="idle time after which a robot session expires")
     feature_cache_entries: int = Field(512, ge=0, description="(version, scene) encodings kept in memory")
     loaded_versions: int = Field(3, ge=1, description="model versions kept in memory (sessions pin theirs)")
@@ -35,5 +40,8 @@ class ModelSettings(ServiceSettings):
     job_threads: int | None = Field(None, ge=1, description="torch threads of a training worker")
     job_heartbeat_ttl_s: float = Field(
         10.0, gt=0, description="a RUNNING job whose runner is silent this long is failed as orphaned"
+    )
+    job_retention_s: float = Field(
+        30 * 86400, gt=0, description="a finished job's record and logs are kept this long, then expire"
     )
     job_stop_grace_s: float = Field(20.0, gt=0, description="time a stopped worker gets before SIGKILL")

@@ -42,18 +42,33 @@ def test_create_with_a_count_or_a_fraction(api: TestClient, auth: dict, store: B
 @pytest.mark.parametrize(
     "body",
     [
-        {},
         {"budget": 2, "budget_fraction": 0.5},
         {"budget": -1},
         {"budget_fraction": 0.0},
         {"budget_fraction": 1.5},
         {"budget": "two"},
+        {"budget": "5"},
+        {"budget": True},
+        {"budget": 2.0},
+        {"budjet": 5},
     ],
 )
 def test_bad_budget_is_422(api: TestClient, auth: dict, scene_id: str, body: dict) -> None:
     response = api.post("/v1/episodes", json={"scene_id": scene_id, **body}, headers=auth["participant"])
     assert response.status_code == 422
     assert _code(response) == "validation_error"
+
+
+def test_no_budget_named_is_the_default_of_ten_percent(api: TestClient, auth: dict, scene_id: str) -> None:
+    episode = _create(api, auth["participant"], scene_id)
+    assert episode.budget == interaction_budget(episode.num_objects, fraction=0.1)
+
+
+@pytest.mark.parametrize("scene_id", ["../episodes", "kitchen-train-0000?x=1", "Kitchen/0", "a\u00e9"])
+def test_scene_ids_outside_the_pattern_are_422(api: TestClient, auth: dict, scene_id: str) -> None:
+    response = api.post("/v1/episodes", json={"scene_id": scene_id, "budget": 1}, headers=auth["participant"])
+    assert response.status_code == 422
+    assert [d["field"] for d in response.json()["error"]["details"]] == ["scene_id"]
 
 
 def test_nan_budget_fraction_is_422(api: TestClient, auth: dict, scene_id: str) -> None:
@@ -191,3 +206,10 @@ def test_replay_stream_needs_an_evaluator_and_records_new_interactions(
     assert records[0].changed == sorted(dynamics.observe(scene, 1))
 
 
+
+
+def test_a_rule_over_two_fields_names_both(api: TestClient, auth: dict, scene_id: str) -> None:
+    body = {"scene_id": scene_id, "budget": 2, "budget_fraction": 0.5}
+    response = api.post("/v1/episodes", json=body, headers=auth["participant"])
+    assert response.status_code == 422
+    assert [d["field"] for d in response.json()["error"]["details"]] == ["budget", "budget_fraction"]
