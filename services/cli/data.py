@@ -16,6 +16,7 @@ import typer
 from services.env.benchmark.scene import ROOM_TYPES, SPLITS
 
 if TYPE_CHECKING:  # the store pulls in trimesh; keep `ifr --help` fast
+    from services.env.benchmark.stats import SceneFigures
     from services.env.benchmark.store import BenchmarkStore
 
 app = typer.Typer(help="Build, inspect and picture the procedural IFR benchmark (scenes, relations, statistics).")
@@ -68,21 +69,43 @@ def stats(
     ] = False,
     seed: Seed = 0,
     data_dir: DataDir = None,
+    workers: Annotated[int, typer.Option("--workers", help="Worker processes when building.")] = 2,
 ) -> None:
-    """Per room type and split, the benchmark's figures next to the paper's table (builds missing scenes
-    unless --layout-only)."""
-    from services.env.benchmark.stats import format_table, layout_figures, summarise
+    """Per room type and split, the benchmark's figures next to the paper's table; per room type, what
+    its test split takes (unseen geometry, relation kinds, the category and 20%-interaction oracles);
+    the shortcuts measured in leaks.py. Builds missing scenes first unless --layout-only."""
+    from services.env.benchmark.leaks import height_separability, scale_identifies_variant
+    from services.env.benchmark.stats import format_held_out_table, format_table, held_out_figures, summarise
+    from services.env.benchmark.store import BENCHMARK_VERSION
 
     store = _store(data_dir, seed)
     scenes = [s for s in store.list_scenes() if sample is None or store.parse(s.scene_id)[2] < sample]
-    figures = [
-        layout_figures(*store.parse(s.scene_id), seed) if layout_only else store.figures(s.scene_id) for s in scenes
-    ]
+    missing = [] if layout_only else store.missing(s.scene_id for s in scenes)
+    if missing:
+        typer.echo(
+            f"building {len(missing)} missing scenes of benchmark {BENCHMARK_VERSION} under {store.data_dir} "
+            f"(once; the whole benchmark takes a few minutes on 2 cores)",
+            err=True,
+        )
+        store.generate(progress=True, workers=workers, only=set(missing))
+    figures = [_figures(store, s.scene_id, layout_only) for s in scenes]
     result = summarise(figures)
+    result["test_split"] = held_out_figures(figures)
+    accuracy, chance = scale_identifies_variant(figures)
+    result["leaks"] = {
+        "switch_vs_outlet_height_balanced_accuracy": height_separability(figures),
+        "variant_from_scale_accuracy": accuracy,
+        "variant_from_scale_chance": chance,
+    }
     if as_json:
         typer.echo(json.dumps(result, indent=2, sort_keys=True))
         return
     typer.echo(format_table(result))
+    typer.echo("")
+    typer.echo(format_held_out_table(result["test_split"]))  # type: ignore[arg-type]
+    typer.echo("\nshortcuts (leaks.py):")
+    for key, value in result["leaks"].items():  # type: ignore[attr-defined]
+        typer.echo(f"  {key:<44} {value:.3f}")
     typer.echo("\nby split (objects / interactive / relations per scene):")
     for room_type in ROOM_TYPES:
         for split in SPLITS:
@@ -95,6 +118,12 @@ def stats(
                     f"  {room_type:<12} {split:<6} {g['scenes']:>4} scenes  {g['objects_per_scene']:6.1f} "
                     f"{g['interactive_per_scene']:6.1f} {g['relations_per_scene']:6.1f}"
                 )
+
+
+def _figures(store: BenchmarkStore, scene_id: str, layout_only: bool) -> SceneFigures:
+    from services.env.benchmark.stats import layout_figures
+
+    return layout_figures(*store.parse(scene_id), store.seed) if layout_only else store.figures(scene_id)
 
 
 @app.command()

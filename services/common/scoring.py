@@ -22,9 +22,9 @@ class Scores:
 
 
 def score_graph(predicted: np.ndarray, truth: np.ndarray) -> Scores:
-    """predicted, truth: bool [N, N]. A ratio with a zero denominator counts as 0 (a scene with no
-    relation and no prediction scores precision = recall = 0 but MCC = 0 too; benchmark scenes always
-    have relations)."""
+    """predicted, truth: bool [N, N]. A prediction equal to the truth scores 1 on every metric (an
+    empty prediction on a scene without relations included, and a full one on a full truth, whose
+    MCC is otherwise 0/0); any other ratio with a zero denominator counts as 0."""
     if predicted.shape != truth.shape or predicted.ndim != 2:
         raise ValueError(f"graphs must be the same [N, N] shape, got {predicted.shape} and {truth.shape}")
     p, t = predicted.astype(bool), truth.astype(bool)
@@ -32,6 +32,8 @@ def score_graph(predicted: np.ndarray, truth: np.ndarray) -> Scores:
     fp = int((p & ~t).sum())
     fn = int((~p & t).sum())
     tn = int(p.size - tp - fp - fn)
+    if fp == fn == 0:
+        return Scores(1.0, 1.0, 1.0, 1.0, tp, tp, tp)
     precision = tp / (tp + fp) if tp + fp else 0.0
     recall = tp / (tp + fn) if tp + fn else 0.0
     f1 = 2 * precision * recall / (precision + recall) if precision + recall else 0.0

@@ -10,6 +10,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from functools import cache
 
+import numpy as np
+
 from services.env.benchmark.grammar import category_states
 
 Range = tuple[float, float]
@@ -17,6 +19,7 @@ Size = tuple[Range, Range, Range]  # width (x), depth (y), height (z) in metres
 
 VARIANTS_PER_CATEGORY = 16
 IN_DISTRIBUTION_VARIANTS = 12  # variants 12..15 appear only in the out-of-distribution split
+TRAIN_VARIANTS = 8  # variants 0..7 in train scenes; 8..11 only in test scenes (held-out geometry)
 
 
 @dataclass(frozen=True)
@@ -235,6 +238,20 @@ def variant_ids(category: str, ood: bool = False) -> list[str]:
     """Geometry variants a split may draw from: in-distribution ones, or all for the OOD split."""
     count = VARIANTS_PER_CATEGORY if ood else IN_DISTRIBUTION_VARIANTS
     return [f"{category}/{k:02d}" for k in range(count)]
+
+
+def size_jitter_range(category: str, extents: np.ndarray, spread: float = 0.15) -> tuple[float, float]:
+    """Isotropic size factors that keep an instance of a variant within its category's real span
+    (and within +-`spread`); a variant at the edge of the span still varies a little."""
+    size = by_name()[category].size
+    lo = max([1.0 - spread] + [r[0] / float(e) for r, e in zip(size, extents, strict=True) if e > 0])
+    hi = min([1.0 + spread] + [r[1] / float(e) for r, e in zip(size, extents, strict=True) if e > 0])
+    return (lo, hi) if hi - lo > 0.04 else (0.98, 1.02)
+
+
+def variant_seen_in_training(variant: str) -> bool:
+    """Whether a variant occurs in train scenes (variants 0..7; 8..11 are test-only, 12..15 OOD)."""
+    return int(variant.split("/")[1]) < TRAIN_VARIANTS
 
 
 def all_variant_ids() -> list[str]:

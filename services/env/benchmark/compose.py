@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from services.env.benchmark import controls
+from services.env.benchmark import containment, controls
 from services.env.benchmark.categories import by_name
 from services.env.benchmark.grammar import GRAMMAR, responder_categories, trigger_categories
 from services.env.benchmark.layout import Item, Layout, keep_out
@@ -50,6 +50,8 @@ MANY = {c for row in GRAMMAR if row.kind == "many_to_many" for c in (row.trigger
 }
 COVERS = ("Rug", "BathMat", "DogBed")
 WINDOW_COVERS = ("Blinds", "Curtains")
+# categories that always bring a relation: a self row, a ceiling lamp (always switched), a TV (its remote)
+SURE_RELATION = {row.trigger for row in GRAMMAR if row.is_self} | {"CeilingLamp", "Television"}
 SINK_SUPPORTS = {"kitchen": ("CounterTop", "KitchenIsland"), "bathroom": ("Vanity",)}
 
 
@@ -85,7 +87,10 @@ def compose(room_type: str, split: str, index: int, seed: int) -> tuple[Layout, 
     names = draw_counts(spec.pool, rng, OOD_CATEGORIES, OOD_BOOSTS) if ood else draw_counts(spec.pool, rng)
     if ood:
         names += draw_counts(OOD_ONLY_POOL, rng, None)
-    lay = Layout(rng, Room(1.0, 1.0, 1.0), ood)
+    if not any(n in SURE_RELATION for n in names):  # every real room has at least a switched light
+        names.append("CeilingLamp")
+    lay = Layout(rng, Room(1.0, 1.0, 1.0), ood, split)
+    lay.switch_z, lay.outlet_high = float(rng.uniform(0.9, 1.35)), spec.outlet_high  # the building's style
     door = _shell(lay, room_type, ood)
     cats = by_name()
     # big furniture first; floor covers last so they never crowd out furniture
@@ -107,8 +112,15 @@ def compose(room_type: str, split: str, index: int, seed: int) -> tuple[Layout, 
         controls.add_sink(lay, SINK_SUPPORTS.get(room_type, ("CounterTop", "Vanity")))
     anchors: dict[str, np.ndarray] = {}
     surface = [n for n in names if cats[n].mount == "surface"]
+    held = []
     for name in sorted(surface, key=lambda n: n in FOLLOWERS):
-        _place_clustered(lay, name, anchors)
+        if containment.want_held(lay, name):
+            held.append(name)
+        else:
+            _place_clustered(lay, name, anchors)
+    for name in containment.held_order(held):  # in the fridge, on a burner, on its towel bar...
+        if containment.place_held(lay, name) is None:
+            _place_clustered(lay, name, anchors)
     controls.add_switches(lay, door, spec)
     controls.add_remotes_and_mice(lay, spec.mouse_p)
     controls.add_wall_controls(lay, door)
@@ -149,7 +161,7 @@ def _shell(lay: Layout, room_type: str, ood: bool) -> Item:
         door_i = lay.place_wall("Door", wall=int(rng.integers(0, 4)), z=1.05)
     door = lay.items[door_i]
     door.centre[2] = door.ext[2] / 2  # doors stand on the floor
-    keep_out(lay.room, door.wall, lay.wall_t(door), float(door.geom.extents[0]), 1.0)
+    keep_out(lay.room, door.wall, lay.wall_t(door), float(door.size[0]), 1.0)
     for _ in range(int(rng.integers(spec.windows[0], spec.windows[1] + 1))):
         lay.place_wall("Window", z=float(rng.uniform(1.35, 1.55)))
     return door
@@ -174,7 +186,7 @@ def _place_anchored(lay: Layout, name: str) -> None:
 def _cover_windows(lay: Layout, covers: list[str]) -> None:
     windows = [it for it in lay.items if it.category == "Window"]
     for window, name in zip(windows, covers, strict=False):
-        n0 = float(window.geom.extents[1]) + 0.01
+        n0 = float(window.size[1]) + 0.01
         lay.place_wall(
             name, wall=window.wall, t=lay.wall_t(window), z=float(window.centre[2]) + 0.05, n0=n0, check=False
         )

@@ -14,7 +14,7 @@ from services.env.benchmark.layout import Item, Layout
 from services.env.benchmark.pointcloud import stable_seed
 from services.env.benchmark.rooms import RoomSpec
 
-KNOB_STOVE_SHARE = 0.4  # the other stove models are glass hobs with no separate knobs or burners
+KNOB_STOVE_SHARE = 0.35  # the other stove models are glass hobs with no separate knobs or burners
 REMOTE_SUPPORTS = (
     "CoffeeTable",
     "SideTable",
@@ -42,8 +42,8 @@ def add_stove_parts(lay: Layout, s: int) -> None:
     n, perm = stove_model(stove.variant)
     if n == 0:
         return
-    w, d, h = stove.geom.extents.astype(np.float64)
-    cooktop = float(stove.geom.levels[0]) if len(stove.geom.levels) else h
+    w, d, h = stove.size
+    cooktop = float(stove.geom.levels[0]) * stove.jitter if len(stove.geom.levels) else h
     rows = 2 if n >= 4 else 1
     cols = int(np.ceil(n / rows))
     burner_variant, knob_variant = lay.pick_variant("StoveBurner"), lay.pick_variant("StoveKnob")
@@ -51,7 +51,7 @@ def add_stove_parts(lay: Layout, s: int) -> None:
     for k in range(n):
         r, c = divmod(k, cols)
         b = lay.make("StoveBurner", "part", burner_variant, turns=stove.turns)
-        bh = float(b.geom.extents[2])
+        bh = float(b.size[2])
         x = (c + 0.5) / cols * w * 0.8 - w * 0.4
         y = 0.0 if rows == 1 else (r - 0.5) * d * 0.45
         b.centre = stove.local_to_room(np.array([x, y, -h / 2 + cooktop + bh / 2]))
@@ -60,7 +60,7 @@ def add_stove_parts(lay: Layout, s: int) -> None:
         lay.room.take_surface((s, 0), b.footprint())
     for k in range(n):
         knob = lay.make("StoveKnob", "part", knob_variant, turns=stove.turns)
-        kd = float(knob.geom.extents[1])
+        kd = float(knob.size[1])
         x = (k + 0.5) / n * w * 0.8 - w * 0.4
         knob.centre = stove.local_to_room(np.array([x, d / 2 - 0.05 + kd / 2, -h / 2 + cooktop - 0.07]))
         knob.support = s
@@ -72,20 +72,26 @@ def add_sink(lay: Layout, support_names: tuple[str, ...]) -> None:
     candidates = lay.supports(support_names)
     if not candidates:
         return
-    s = candidates[int(lay.rng.integers(0, len(candidates)))]
-    counter = lay.items[s]
-    sink = lay.make("Sink", "part", turns=counter.turns)
-    sw, sd, sh = sink.geom.extents.astype(np.float64)
-    cw, cd, chh = counter.geom.extents.astype(np.float64)
-    if sw > cw - 0.04:
+    sink = lay.make("Sink", "part")
+    for _ in range(12):  # a second sink goes beside the first when the counter is wide enough
+        s = candidates[int(lay.rng.integers(0, len(candidates)))]
+        counter = lay.items[s]
+        sink.turns = counter.turns
+        sw, sd, sh = sink.size
+        cw, cd, chh = counter.size
+        if sw > cw - 0.04:
+            continue
+        x = float(lay.rng.uniform(-(cw - sw) / 2 + 0.02, (cw - sw) / 2 - 0.02))
+        sink.centre = counter.local_to_room(np.array([x, 0.03, chh / 2 + sh / 2]))
+        if lay.room.surface_free((s, 0), sink.footprint(), counter.footprint()):
+            break
+    else:
         return
-    x = float(lay.rng.uniform(-(cw - sw) / 2 + 0.02, (cw - sw) / 2 - 0.02))
-    sink.centre = counter.local_to_room(np.array([x, 0.03, chh / 2 + sh / 2]))
     sink.support = s
     i = lay.add(sink)
     lay.room.take_surface((s, 0), sink.footprint())
     faucet = lay.make("Faucet", "part", turns=counter.turns)
-    fw, fd, fh = faucet.geom.extents * faucet.jitter
+    fw, fd, fh = faucet.size
     faucet.centre = counter.local_to_room(np.array([x, 0.03 - sd / 2 + fd / 2 - 0.02, chh / 2 + sh + fh / 2]))
     faucet.support = i
     lay.add(faucet)
@@ -110,9 +116,9 @@ def add_switches(lay: Layout, door: Item, spec: RoomSpec) -> None:
     panel, overflow = in_panel[: spec.panel_max], in_panel[spec.panel_max :]
     order = lay.rng.permutation(len(panel))  # which rocker drives which light is not visible
     first = 1 if lay.rng.random() < 0.5 else -1
-    door_w = float(door.geom.extents[0])
+    door_w = float(door.size[0])
     gap = float(lay.rng.uniform(0.12, 0.3))
-    z = float(lay.rng.uniform(1.05, 1.25))
+    z = lay.switch_z + float(lay.rng.normal(0.0, 0.02))
     variant = lay.pick_variant("LightSwitch")
     for slot, k in enumerate(order):
         for side in (first, -first):  # beside the door frame, on the other side if this one is taken
@@ -126,7 +132,7 @@ def add_switches(lay: Layout, door: Item, spec: RoomSpec) -> None:
     for target in overflow + by_target:
         wall, t = nearest_wall(lay, lay.items[target])
         offset = float(lay.rng.uniform(0.4, 1.2)) * (1 if lay.rng.random() < 0.5 else -1)
-        sw = lay.place_wall("LightSwitch", wall=wall, t=t + offset, z=float(lay.rng.uniform(1.05, 1.25)))
+        sw = lay.place_wall("LightSwitch", wall=wall, t=t + offset, z=lay.switch_z + float(lay.rng.normal(0.0, 0.02)))
         if sw is not None:
             lay.bindings.append((sw, target))
 

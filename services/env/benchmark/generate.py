@@ -1,28 +1,19 @@
-"""Turn a composed layout into a Scene: shuffled ids, initial states, turned unit point clouds.
+"""Turn a composed layout into a Scene: shuffled ids, initial states, per-instance point clouds.
 
-Ids are shuffled so that the order of objects says nothing about which control drives what.
+Ids are shuffled so that the order of objects says nothing about which control drives what. Every
+object samples its own cloud (seeded by scene and object id), in room axes at its own angle.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
-
 import numpy as np
 
-from services.env.benchmark.categories import by_name
+from services.env.benchmark.categories import by_name, variant_seen_in_training
 from services.env.benchmark.compose import compose
 from services.env.benchmark.layout import Item
-from services.env.benchmark.pointcloud import stable_seed
+from services.env.benchmark.pointcloud import instance_points, stable_seed
 from services.env.benchmark.relations import instantiate
 from services.env.benchmark.scene import Relation, Scene, SceneObject, scene_id_for
-
-
-def turn_points(points: np.ndarray, quarter_turns: int) -> np.ndarray:
-    """Turn [..., 3] points by quarter turns about z (exact: axis swaps and sign flips)."""
-    out = points.copy()
-    for _ in range(quarter_turns % 4):
-        out = np.stack([-out[..., 1], out[..., 0], out[..., 2]], axis=-1)
-    return out
 
 
 def initial_state(category: str, rng: np.random.Generator) -> dict[str, bool]:
@@ -33,11 +24,8 @@ def initial_state(category: str, rng: np.random.Generator) -> dict[str, bool]:
     }
 
 
-PointsFn = Callable[[str], np.ndarray]
-
-
-def generate_scene(room_type: str, split: str, index: int, seed: int, points: PointsFn) -> Scene:
-    """The scene, with each variant's unit cloud from `points` (the store's per-variant cache)."""
+def generate_scene(room_type: str, split: str, index: int, seed: int) -> Scene:
+    """The scene of (room_type, split, index, seed), deterministic."""
     lay, _ = compose(room_type, split, index, seed)
     items = lay.items
     rng = np.random.default_rng(stable_seed("ids", room_type, split, index, seed))
@@ -47,11 +35,19 @@ def generate_scene(room_type: str, split: str, index: int, seed: int, points: Po
     for k, old in enumerate(order):
         it: Item = items[int(old)]
         support = new_id[it.support] if it.support >= 0 else -1
-        objects.append(SceneObject(k, it.category, it.variant, initial_state(it.category, rng), it.mount, support))
+        state = initial_state(it.category, rng)
+        seen = variant_seen_in_training(it.variant)
+        objects.append(SceneObject(k, it.category, it.variant, state, it.mount, support, seen))
         cats.append(it.category)
     bindings = [(new_id[t], new_id[r]) for t, r in lay.bindings]
-    relations = tuple(Relation(t, r, name) for t, r, name in instantiate(cats, bindings))
+    contacts = [(new_id[t], new_id[r]) for t, r in lay.contacts]
+    relations = tuple(Relation(t, r, name) for t, r, name in instantiate(cats, bindings, contacts))
     ordered = [items[int(old)] for old in order]
+    points = [
+        instance_points(it.variant, it.angle, stable_seed("points", room_type, split, index, seed, k))
+        for k, it in enumerate(ordered)
+    ]
+    extents = np.stack([it.ext for it in ordered])
     return Scene(
         scene_id=scene_id_for(room_type, split, index, seed),
         room_type=room_type,
@@ -59,11 +55,11 @@ def generate_scene(room_type: str, split: str, index: int, seed: int, points: Po
         index=index,
         seed=seed,
         objects=tuple(objects),
-        points=np.stack([turn_points(points(it.variant), it.turns) for it in ordered]).astype(np.float32),
+        points=np.stack(points).astype(np.float32),
         centres=np.stack([it.centre for it in ordered]).astype(np.float32),
-        scales=np.array([it.geom.scale * it.jitter for it in ordered], dtype=np.float32),
+        scales=np.linalg.norm(extents, axis=1).astype(np.float32),
         relations=relations,
-        extents=np.stack([it.ext for it in ordered]).astype(np.float32),
+        extents=extents.astype(np.float32),
         room_size=(lay.room.width, lay.room.depth, lay.room.height),
         style="ood" if split == "ood" else "default",
     )

@@ -3,8 +3,10 @@
 Each row says which trigger category acts on which responder category, whether the binding is
 one-to-one (the layout binds each trigger instance to one responder by room logic) or
 many-to-many (every trigger instance of the scene acts on every responder instance), and the
-state effect. Layout, dynamics, statistics and tests all read this table; nothing else defines
-relations.
+state effect. Many-to-many rows marked `by_contact` hold only where the trigger holds the
+responder (food in the fridge, a pan on a burner, a dish in the sink under a faucet, a towel on
+its bar): there the layout, not the category, decides. Layout, dynamics, statistics and tests
+all read this table; nothing else defines relations.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from services.env.benchmark.states import (
     EMPTY,
     FILL,
     HANG,
+    HEAT,
     OPEN,
     SLICE,
     TOGGLE,
@@ -36,6 +39,7 @@ class RelationType:
     responder: str
     kind: Kind
     effect: Effect
+    by_contact: bool = False  # many-to-many only where the trigger holds the responder
 
     @property
     def name(self) -> str:
@@ -85,16 +89,19 @@ GRAMMAR: tuple[RelationType, ...] = (
     RelationType("Thermostat", "AirConditioner", O2O, TOGGLE),
     RelationType("ShowerHandle", "ShowerHead", O2O, TOGGLE),
     # many-to-many: every instance of the trigger acts on every instance of the responder
-    *(RelationType("Microwave", food, M2M, COOK) for food in _FOODS),
-    *(RelationType("Fridge", food, M2M, CHILL) for food in _FOODS),
+    *(RelationType("Microwave", food, M2M, COOK, True) for food in _FOODS),  # what is inside it
+    *(RelationType("Fridge", food, M2M, CHILL, True) for food in _FOODS),
     *(RelationType("Knife", food, M2M, SLICE) for food in ("Bread", "Potato", "Apple", "Tomato")),
     RelationType("ButterKnife", "Bread", M2M, SLICE),
     RelationType("ButterKnife", "Potato", M2M, SLICE),
     RelationType("Toaster", "Bread", M2M, COOK),
-    RelationType("Pan", "Egg", M2M, COOK),
-    RelationType("Pan", "Potato", M2M, COOK),
-    RelationType("Pot", "Potato", M2M, COOK),
-    RelationType("Pot", "Egg", M2M, COOK),
+    RelationType("Pan", "Egg", M2M, COOK, True),  # what lies in the pan
+    RelationType("Pan", "Potato", M2M, COOK, True),
+    RelationType("Pot", "Potato", M2M, COOK, True),
+    RelationType("Pot", "Egg", M2M, COOK, True),
+    RelationType("StoveBurner", "Pan", M2M, HEAT, True),  # the pan standing on the burner
+    RelationType("StoveBurner", "Pot", M2M, HEAT, True),
+    *(RelationType("Faucet", dish, M2M, FILL, True) for dish in ("Pot", "Bowl", "Cup", "Mug")),  # in its sink
     RelationType("CoffeeMachine", "Mug", M2M, FILL),
     RelationType("DishSponge", "Plate", M2M, CLEAN),
     RelationType("DishSponge", "Bowl", M2M, CLEAN),
@@ -106,9 +113,9 @@ GRAMMAR: tuple[RelationType, ...] = (
     RelationType("VacuumCleaner", "Floor", M2M, CLEAN),
     RelationType("ScrubBrush", "Toilet", M2M, CLEAN),
     RelationType("Plunger", "Toilet", M2M, EMPTY),
-    RelationType("ToiletPaperHanger", "ToiletPaper", M2M, HANG),
-    RelationType("HandTowelHolder", "HandTowel", M2M, HANG),
-    RelationType("TowelHolder", "Towel", M2M, HANG),
+    RelationType("ToiletPaperHanger", "ToiletPaper", M2M, HANG, True),  # what hangs on it
+    RelationType("HandTowelHolder", "HandTowel", M2M, HANG, True),
+    RelationType("TowelHolder", "Towel", M2M, HANG, True),
     RelationType("SprayBottle", "Mirror", M2M, CLEAN),
     RelationType("Cloth", "Mirror", M2M, CLEAN),
 )

@@ -11,16 +11,23 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from services.env.benchmark.categories import IN_DISTRIBUTION_VARIANTS, VARIANTS_PER_CATEGORY, by_name
+from services.env.benchmark.categories import (
+    IN_DISTRIBUTION_VARIANTS,
+    TRAIN_VARIANTS,
+    VARIANTS_PER_CATEGORY,
+    by_name,
+    size_jitter_range,
+)
 from services.env.benchmark.placement import GAP, Rect, Room, rect_at, turned
-from services.env.benchmark.pointcloud import VariantShape, variant_shape
+from services.env.benchmark.pointcloud import VariantShape, turned_box, variant_shape
 
 TRIES = 40
+UNSEEN_IN_TEST = 0.4  # probability that a test object draws a variant never seen in training
 
 # centre heights (m) of wall items; None = a category placed by a dedicated rule
 WALL_Z: dict[str, tuple[float, float]] = {
     "LightSwitch": (1.05, 1.25),
-    "Outlet": (0.25, 0.35),
+    "Outlet": (0.2, 0.5),
     "Thermostat": (1.4, 1.6),
     "Painting": (1.4, 1.7),
     "Poster": (1.4, 1.7),
@@ -31,14 +38,26 @@ WALL_Z: dict[str, tuple[float, float]] = {
     "WallShelf": (1.3, 1.7),
     "WallLamp": (1.7, 1.9),
     "AirConditioner": (2.05, 2.15),
-    "ToiletPaperHanger": (0.65, 0.8),
-    "HandTowelHolder": (0.95, 1.1),
-    "TowelHolder": (0.7, 0.9),
+    "ToiletPaperHanger": (0.6, 0.95),  # the three holders overlap in height, as in real bathrooms
+    "HandTowelHolder": (0.8, 1.15),
+    "TowelHolder": (0.75, 1.2),
     "ShowerHead": (1.85, 2.0),
     "ShowerHandle": (1.0, 1.2),
     "Television": (1.1, 1.4),
     "ShowerCurtain": (1.2, 1.3),
     "RangeHood": (1.75, 1.85),
+}
+# floor things that stand at any angle when they stand in the room (not against a wall)
+FREE_FLOOR = {
+    "Chair",
+    "Stool",
+    "BasketBall",
+    "Ottoman",
+    "Dumbbell",
+    "BaseballBat",
+    "TennisRacket",
+    "DogBed",
+    "ArtStand",
 }
 CENTRE_FLOOR = {
     "DiningTable",
@@ -70,10 +89,22 @@ class Item:
     support: int = -1
     centre: np.ndarray = field(default_factory=lambda: np.zeros(3))
     wall: int = -1  # the wall a wall item hangs on / a floor item stands against
+    yaw: float = 0.0  # radians on top of the quarter turns, for objects free to stand at any angle
+
+    @property
+    def angle(self) -> float:
+        return self.turns * np.pi / 2 + self.yaw
+
+    @property
+    def size(self) -> np.ndarray:
+        """Canonical-frame (unturned) box size of this instance, metres."""
+        return self.geom.extents.astype(np.float64) * self.jitter
 
     @property
     def ext(self) -> np.ndarray:
-        return turned(self.geom.extents.astype(np.float64), self.turns) * self.jitter
+        if self.yaw == 0.0:
+            return turned(self.geom.extents.astype(np.float64), self.turns) * self.jitter
+        return turned_box(self.variant, self.angle)[1] * self.jitter
 
     @property
     def bottom(self) -> float:
@@ -100,8 +131,12 @@ class Layout:
     rng: np.random.Generator
     room: Room
     ood: bool
+    split: str = "train"
+    switch_z: float = 1.15  # centre height of this room's switches (its building's style)
+    outlet_high: float = 0.2  # share of its outlets at switch height
     items: list[Item] = field(default_factory=list)
     bindings: list[tuple[int, int]] = field(default_factory=list)  # one-to-one (trigger, responder)
+    contacts: list[tuple[int, int]] = field(default_factory=list)  # (holder, held): containment.py
     dropped: list[str] = field(default_factory=list)  # categories that found no free place
 
     def _drop(self, category: str) -> None:
@@ -109,17 +144,23 @@ class Layout:
 
     # -- making items -----------------------------------------------------------------------
     def pick_variant(self, category: str) -> str:
+        """Train scenes draw only train variants; test scenes mix them with test-only ones."""
         if self.ood and self.rng.random() < 0.7:  # mostly held-out shapes in the OOD split
             k = int(self.rng.integers(IN_DISTRIBUTION_VARIANTS, VARIANTS_PER_CATEGORY))
+        elif self.ood:
+            k = int(self.rng.integers(0, VARIANTS_PER_CATEGORY))
+        elif self.split == "test" and self.rng.random() < UNSEEN_IN_TEST:
+            k = int(self.rng.integers(TRAIN_VARIANTS, IN_DISTRIBUTION_VARIANTS))
         else:
-            k = int(self.rng.integers(0, VARIANTS_PER_CATEGORY if self.ood else IN_DISTRIBUTION_VARIANTS))
+            k = int(self.rng.integers(0, TRAIN_VARIANTS))
         return f"{category}/{k:02d}"
 
     def make(self, category: str, mount: str, variant: str | None = None, turns: int = 0) -> Item:
+        """Each instance gets its own size within what its category spans (the shell keeps its own)."""
         variant = variant or self.pick_variant(category)
-        small = mount == "surface"  # parts and furniture keep their model size so they fit together
-        jitter = float(self.rng.uniform(0.92, 1.08)) if small else 1.0
-        return Item(category, variant, variant_shape(variant), turns, jitter, mount)
+        geom = variant_shape(variant)
+        lo, hi = size_jitter_range(category, geom.extents) if mount != "shell" else (1.0, 1.0)
+        return Item(category, variant, geom, turns, float(self.rng.uniform(lo, hi)), mount)
 
     def add(self, item: Item) -> int:
         self.items.append(item)
@@ -132,14 +173,15 @@ class Layout:
         for attempt in range(2 * TRIES):
             if in_centre or attempt >= TRIES:  # a crowded wall: stand it in the room instead
                 item.turns = int(self.rng.integers(0, 4))
+                item.yaw = float(self.rng.uniform(0, np.pi / 2)) if category in FREE_FLOOR else 0.0
                 e = item.ext
                 x = self.rng.uniform(e[0] / 2 + 0.3, max(e[0] / 2 + 0.31, self.room.width - e[0] / 2 - 0.3))
                 y = self.rng.uniform(e[1] / 2 + 0.3, max(e[1] / 2 + 0.31, self.room.depth - e[1] / 2 - 0.3))
                 item.wall = -1
             else:
                 wall = int(self.rng.integers(0, 4))
-                item.turns, item.wall = wall, wall
-                e = turned(item.geom.extents.astype(np.float64), 0)
+                item.turns, item.wall, item.yaw = wall, wall, 0.0
+                e = item.size
                 length = self.room.wall_length(wall)
                 if length < e[0] + 0.1:
                     continue
@@ -182,9 +224,11 @@ class Layout:
         fallback=False keeps the item within `spread` of t or drops it (a switch panel by the door)."""
         item = self.make(category, "wall", variant)
         zr = WALL_Z.get(category, (1.2, 1.6))
+        if category == "Outlet" and self.rng.random() < self.outlet_high:  # above a counter, or accessible
+            zr = (self.switch_z - 0.2, self.switch_z + 0.05)
         for attempt in range(TRIES):
             k = wall if wall is not None else int(self.rng.integers(0, 4))
-            w, d, h = item.geom.extents.astype(np.float64)
+            w, d, h = item.size
             length = self.room.wall_length(k)
             if length < w + 0.2:
                 continue
@@ -265,7 +309,7 @@ class Layout:
             li = int(self.rng.integers(0, len(levels)))
         z0 = sup.bottom + float(levels[li])
         headroom = float(levels[li + 1] - levels[li]) - 0.03 if li + 1 < len(levels) else self.room.height - z0 - 0.3
-        item.turns = int(self.rng.integers(0, 4))
+        item.turns, item.yaw = int(self.rng.integers(0, 4)), float(self.rng.uniform(0, np.pi / 2))  # any angle
         e = item.ext
         if e[2] > headroom:
             return False

@@ -11,7 +11,9 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from matplotlib.patches import FancyArrowPatch, Rectangle  # noqa: E402
+from matplotlib.artist import Artist  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
+from matplotlib.patches import FancyArrowPatch, Patch, Rectangle  # noqa: E402
 
 from services.env.benchmark.categories import IN_DISTRIBUTION_VARIANTS, by_name  # noqa: E402
 from services.env.benchmark.scene import Scene  # noqa: E402
@@ -23,14 +25,28 @@ MOUNT_COLOURS = {
     "wall": "#2a9d8f",
     "ceiling": "#b5838d",
     "part": "#e76f51",
+    "held": "#ffd166",
     "shell": "#ffffff",
 }
 
 
-def render_scene(scene: Scene, out: str | Path, dpi: int = 150) -> Path:
-    """Top-down view: boxes by mount, object ids, and one arrow per relation (loops for self)."""
+MOUNT_NAMES = {
+    "floor": "furniture / floor",
+    "cover": "rug, mat",
+    "surface": "on a surface",
+    "held": "in / on a holder",
+    "wall": "on a wall",
+    "ceiling": "on the ceiling",
+    "part": "part (sink, burner, knob)",
+}
+
+
+def render_scene(scene: Scene, out: str | Path, dpi: int = 110) -> Path:
+    """Top-down view: boxes by mount, interactive objects named ("12 LightSwitch"), others by id,
+    one arrow per relation (loops for self), and a legend beside the room."""
     width, depth, _ = scene.room_size
-    fig, ax = plt.subplots(figsize=(9, 9 * depth / max(width, 1e-6) + 0.6))
+    side = 10.0
+    fig, ax = plt.subplots(figsize=(side + 4.0, side * depth / max(width, 1e-6) + 1.0))
     ax.add_patch(Rectangle((0, 0), width, depth, fill=False, lw=3, ec="black"))
     interactive = set(scene.interactive_ids())
     _draw_objects(ax, scene, interactive)
@@ -40,12 +56,24 @@ def render_scene(scene: Scene, out: str | Path, dpi: int = 150) -> Path:
     ax.set_aspect("equal")
     ax.set_title(
         f"{scene.scene_id}: {scene.num_objects} objects, {len(interactive)} interactive, "
-        f"{len(scene.relations)} relations (arrows: trigger -> responder; circles: self)",
-        fontsize=9,
+        f"{len(scene.relations)} relations (ground truth)",
+        fontsize=12,
     )
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
+    _legend(ax, scene)
     return _save(fig, out, dpi)
+
+
+def _legend(ax: plt.Axes, scene: Scene) -> None:
+    mounts = sorted({o.mount for o in scene.objects} - {"shell"}, key=list(MOUNT_NAMES).index)
+    handles: list[Artist] = [Patch(fc=MOUNT_COLOURS[m], ec="grey", alpha=0.6, label=MOUNT_NAMES[m]) for m in mounts]
+    handles += [
+        Patch(fc="white", ec="black", lw=1.5, label="interactive (named)"),
+        Line2D([], [], color="crimson", marker=">", lw=1.2, label="relation: trigger -> responder"),
+        Line2D([], [], color="crimson", marker="o", mfc="none", lw=0, label="self relation"),
+    ]
+    ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=10, frameon=False)
 
 
 def _draw_objects(ax: plt.Axes, scene: Scene, interactive: set[int]) -> None:
@@ -64,17 +92,19 @@ def _draw_objects(ax: plt.Axes, scene: Scene, interactive: set[int]) -> None:
                 alpha=0.55,
                 fc=MOUNT_COLOURS.get(obj.mount, "grey"),
                 ec="black" if strong else "grey",
-                lw=1.2 if strong else 0.4,
+                lw=1.5 if strong else 0.4,
             )
         )
         ax.text(
             c[0],
             c[1],
-            str(obj.id),
-            fontsize=6 if strong else 4,
+            f"{obj.id} {obj.category}" if strong else str(obj.id),
+            fontsize=8 if strong else 6,
             ha="center",
             va="center",
             color="black" if strong else "dimgrey",
+            zorder=5 if strong else 3,
+            bbox={"fc": "white", "ec": "none", "alpha": 0.7, "pad": 0.5} if strong else None,
         )
 
 
@@ -92,7 +122,7 @@ def _draw_relations(ax: plt.Axes, scene: Scene) -> None:
                 arrowstyle="-|>",
                 mutation_scale=8,
                 color="crimson",
-                lw=0.7,
+                lw=1.0,
                 alpha=0.8,
                 connectionstyle="arc3,rad=0.15",
             )

@@ -30,8 +30,11 @@ class SceneObject:
     category: str  # AI2-THOR-style name, e.g. "LightSwitch"
     variant: str  # geometry variant id, e.g. "LightSwitch/07"
     initial_state: dict[str, bool]  # only the states this category has
-    mount: str = "floor"  # "floor" | "cover" (rugs) | "surface" | "wall" | "ceiling" | "part" | "shell"
-    support: int = -1  # id of the object it rests on or is part of; -1 for floor/wall/ceiling/shell
+    mount: str = "floor"  # "floor" | "cover" (rugs) | "surface" | "wall" | "ceiling" | "part" | "held" | "shell"
+    support: int = -1  # id of the object it rests on, is part of or is held by; -1 for floor/wall/ceiling/shell
+    # ground truth for evaluation only (seen / unseen breakdowns), never shown to a participant:
+    # whether this variant's geometry occurs in training scenes
+    variant_seen: bool = True
 
 
 @dataclass(frozen=True)
@@ -57,7 +60,7 @@ class Scene:
     index: int
     seed: int
     objects: tuple[SceneObject, ...]
-    points: np.ndarray  # float32 [N, 2048, 3], zero-centred, bounding-box diagonal 1
+    points: np.ndarray  # float32 [N, 2048, 3], room axes, zero-centred, bounding-box diagonal 1, one sample each
     centres: np.ndarray  # float32 [N, 3], metres, room frame (z up)
     scales: np.ndarray  # float32 [N], bounding-box diagonal in metres
     relations: tuple[Relation, ...]

@@ -10,7 +10,8 @@ from dataclasses import dataclass
 from typing import Literal
 
 # AI2-THOR's names, plus two this benchmark needs: isCold (AI2-THOR models it as a temperature)
-# and isHung (a roll or towel put on its holder), isWrittenOn (a page that a pen marks).
+# and isHung (a roll or towel on its holder), isWrittenOn (a page that a pen marks), isHot (a pan on a
+# lit burner).
 STATES: tuple[str, ...] = (
     "isToggled",
     "isOpen",
@@ -21,6 +22,7 @@ STATES: tuple[str, ...] = (
     "isCold",
     "isHung",
     "isWrittenOn",
+    "isHot",
 )
 
 EffectKind = Literal["flip", "set_true", "set_false"]
@@ -53,5 +55,6 @@ FILL = Effect("isFilled", "set_true")
 EMPTY = Effect("isFilled", "set_false")
 CLEAN = Effect("isDirty", "set_false")
 CHILL = Effect("isCold", "set_true")
-HANG = Effect("isHung", "set_true")
+HANG = Effect("isHung", "flip")  # the holder takes down / puts back what hangs on it
+HEAT = Effect("isHot", "set_true")
 WRITE = Effect("isWrittenOn", "set_true")

@@ -2,7 +2,8 @@
 
 Figures per group (each room type over train + test, and the out-of-distribution split as one
 group): scenes, mean objects / interactive objects (in any relation) / relations per scene, and the
-number of distinct categories; plus grammar counts and the share of relations under 0.5 m.
+number of distinct categories; plus grammar counts and the share of relations under 0.5 m; and per
+room type, what its test split takes: unseen geometry, relation kinds, the two oracles (oracles.py).
 """
 
 from __future__ import annotations
@@ -12,8 +13,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from services.env.benchmark.categories import CATEGORIES, VARIANTS_PER_CATEGORY
+from services.env.benchmark.categories import CATEGORIES, VARIANTS_PER_CATEGORY, variant_seen_in_training
 from services.env.benchmark.grammar import GRAMMAR
+from services.env.benchmark.grammar import by_name as rows_by_name
+from services.env.benchmark.oracles import oracle_f1
 from services.env.benchmark.scene import ROOM_TYPES, Scene
 
 # per scene means from the paper (reference notes, section 5): objects, interactive, relations
@@ -67,6 +70,10 @@ class SceneFigures:
     categories: tuple[str, ...]
     relations: tuple[tuple[int, int, str], ...]
     centres: np.ndarray  # [N, 3]
+    split: str = "train"
+    room_type: str = ""
+    variants: tuple[str, ...] = ()
+    scales: np.ndarray | None = None  # [N], metres
 
     @classmethod
     def of(cls, scene: Scene) -> SceneFigures:
@@ -75,6 +82,10 @@ class SceneFigures:
             tuple(o.category for o in scene.objects),
             tuple((r.trigger, r.responder, r.type) for r in scene.relations),
             scene.centres,
+            scene.split,
+            scene.room_type,
+            tuple(o.variant for o in scene.objects),
+            scene.scales,
         )
 
 
@@ -85,8 +96,17 @@ def layout_figures(room_type: str, split: str, index: int, seed: int = 0) -> Sce
 
     lay, _ = compose(room_type, split, index, seed)
     cats = [it.category for it in lay.items]
-    rels = instantiate(cats, lay.bindings)
-    return SceneFigures(group_of(split, room_type), tuple(cats), tuple(rels), np.array([it.centre for it in lay.items]))
+    rels = instantiate(cats, lay.bindings, lay.contacts)
+    return SceneFigures(
+        group_of(split, room_type),
+        tuple(cats),
+        tuple(rels),
+        np.array([it.centre for it in lay.items]),
+        split,
+        room_type,
+        tuple(it.variant for it in lay.items),
+        np.array([float(np.linalg.norm(it.ext)) for it in lay.items]),
+    )
 
 
 def group_of(split: str, room_type: str) -> str:
@@ -135,6 +155,52 @@ def summarise(scenes: Iterable[SceneFigures]) -> dict[str, object]:
     out["geometry_variants"] = len(CATEGORIES) * VARIANTS_PER_CATEGORY
     out["share_relations_within_0_5m"] = near / total if total else 0.0
     return out
+
+
+def held_out_figures(scenes: Iterable[SceneFigures]) -> dict[str, dict[str, float]]:
+    """Per room type: on its test split, the share of objects whose variant never occurs in training,
+    the one-to-one / many-to-many / self shares of relations and the two oracles' mean per-scene F1
+    (oracles.py); over all its scenes (OOD included), how many have no relation."""
+    per: dict[str, list[SceneFigures]] = {rt: [] for rt in ROOM_TYPES}
+    for s in scenes:
+        per[s.room_type].append(s)
+    rows = rows_by_name()
+    out: dict[str, dict[str, float]] = {}
+    for room_type, items in per.items():
+        test = [s for s in items if s.split == "test"]
+        if not test:
+            continue
+        variants = [v for s in test for v in s.variants]
+        kinds = [rows[ty] for s in test for _, _, ty in s.relations]
+        oracle = np.array([oracle_f1(s.categories, s.relations) for s in test])
+        out[room_type] = {
+            "test_scenes": len(test),
+            "unseen_variant_share": float(np.mean([not variant_seen_in_training(v) for v in variants])),
+            "one_to_one_share": float(np.mean([r.kind == "one_to_one" and not r.is_self for r in kinds])),
+            "many_to_many_share": float(np.mean([r.kind == "many_to_many" for r in kinds])),
+            "self_share": float(np.mean([r.is_self for r in kinds])),
+            "category_oracle_f1": float(oracle[:, 0].mean()),
+            "interaction_oracle_f1": float(oracle[:, 1].mean()),
+            "scenes_without_relation": sum(not s.relations for s in items),
+        }
+    return out
+
+
+def format_held_out_table(figures: dict[str, dict[str, float]]) -> str:
+    cols = (
+        ("unseen", "unseen_variant_share"),
+        ("1-to-1", "one_to_one_share"),
+        ("many", "many_to_many_share"),
+        ("self", "self_share"),
+        ("cat-oracle F1", "category_oracle_f1"),
+        ("20%-oracle F1", "interaction_oracle_f1"),
+        ("no-relation", "scenes_without_relation"),
+    )
+    lines = [f"{'test split':<12} " + " ".join(f"{name:>13}" for name, _ in cols)]
+    for room_type, fig in figures.items():
+        cells = [f"{fig[key]:>13.3f}" if key != "scenes_without_relation" else f"{fig[key]:>13d}" for _, key in cols]
+        lines.append(f"{room_type:<12} " + " ".join(cells))
+    return "\n".join(lines)
 
 
 def format_table(stats: dict[str, object]) -> str:

@@ -1,7 +1,7 @@
 """The on-disk benchmark: a catalogue of scene ids, per-variant point clouds, per-scene files.
 
 Layout under the data dir: `variants/<version>/<Category>/<NN>.safetensors` (one unit cloud per
-geometry variant, sampled once) and `scenes/<version>-seed<seed>/<scene_id>.safetensors` (arrays, with the
+geometry variant, for the gallery) and `scenes/<version>-seed<seed>/<scene_id>.safetensors` (arrays, with the
 rest of the scene as JSON in the file's metadata). No pickle, ever. Scenes keep named tensors rather
 than the wire codec's document form (``services.common.codec.pack``) so that statistics can read a
 scene's metadata and centres from the memory-mapped file without loading its point clouds. Every write
@@ -15,7 +15,7 @@ import json
 import os
 import re
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import cast
@@ -24,7 +24,6 @@ import numpy as np
 from safetensors.numpy import load_file, save
 
 from services.env.benchmark.catalogue import shipped_counts
-from services.env.benchmark.categories import all_variant_ids
 from services.env.benchmark.generate import generate_scene
 from services.env.benchmark.pointcloud import sample_variant
 from services.env.benchmark.scene import ROOM_TYPES, Relation, Scene, SceneObject, scene_id_for
@@ -32,7 +31,7 @@ from services.env.benchmark.stats import SceneFigures, group_of
 
 # Bump whenever generation changes (pools, layout, families, sampling): caches of other versions
 # live in other directories and are never mixed with this one.
-BENCHMARK_VERSION = "v1"
+BENCHMARK_VERSION = "v2"
 SPLIT_SIZES = {"train": 210, "test": 90}
 OOD_PER_ROOM = 15  # 60 out-of-distribution scenes spread over the four room types
 _META = "ifr.scene"
@@ -187,25 +186,33 @@ class BenchmarkStore:
         return scene_from_file(path)
 
     def build(self, room_type: str, split: str, index: int) -> Scene:
-        scene = generate_scene(room_type, split, index, self.seed, self.variant_points)
+        scene = generate_scene(room_type, split, index, self.seed)
         atomic_write(self.scene_path(scene.scene_id), scene_to_bytes(scene))
         return scene
 
+    def missing(self, scene_ids: Iterable[str] | None = None) -> list[str]:
+        """Ids of the selection (default: the whole benchmark) not in the cache yet."""
+        ids = scene_ids if scene_ids is not None else (s.scene_id for s in self.list_scenes())
+        return [sid for sid in ids if not self.scene_path(sid).exists()]
+
     def generate(
-        self, room_type: str | None = None, split: str | None = None, progress: bool = False, workers: int = 1
+        self,
+        room_type: str | None = None,
+        split: str | None = None,
+        progress: bool = False,
+        workers: int = 1,
+        only: set[str] | None = None,
     ) -> int:
-        """Build every missing scene of the selection; returns how many were built. With workers > 1
-        the variants' clouds are sampled first, then scenes are built, both in worker processes."""
+        """Build every missing scene of the selection; returns how many were built (with workers > 1,
+        in worker processes; each caches the variant meshes it meets)."""
         todo = [
             (rt, sp, i)
             for rt, sp, i in benchmark_definition()
             if (room_type is None or rt == room_type)
             and (split is None or sp == split)
+            and (only is None or scene_id_for(rt, sp, i, self.seed) in only)
             and not self.scene_path(scene_id_for(rt, sp, i, self.seed)).exists()
         ]
-        if workers > 1 and len(todo) > 50:
-            missing = [v for v in all_variant_ids() if not self._variant_path(v).exists()]
-            _run_parallel(self, "variant", missing, workers, progress, "variants")
         built = dict(_run_parallel(self, "scene", todo, workers, progress, "scenes"))
         if built:
             self._record(built)
@@ -220,17 +227,22 @@ class BenchmarkStore:
 
         with safe_open(str(path), framework="numpy") as f:
             meta = json.loads(f.metadata()[_META])
-            centres = f.get_tensor("centres")
+            centres, scales = f.get_tensor("centres"), f.get_tensor("scales")
         return SceneFigures(
             group_of(meta["split"], meta["room_type"]),
             tuple(o["category"] for o in meta["objects"]),
             tuple((t, r, ty) for t, r, ty in meta["relations"]),
             centres,
+            meta["split"],
+            meta["room_type"],
+            tuple(o["variant"] for o in meta["objects"]),
+            scales,
         )
 
     # -- variants ---------------------------------------------------------------------------
     def variant_points(self, variant: str) -> np.ndarray:
-        """A variant's unit cloud, sampled once and cached on disk (shared by every seed)."""
+        """A variant's FPS-refined unit cloud for the gallery, sampled once and cached on disk (scenes
+        sample their own cloud per object instead)."""
         if variant in self._points:
             return self._points[variant]
         path = self._variant_path(variant)

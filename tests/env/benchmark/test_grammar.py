@@ -46,6 +46,18 @@ def test_look_alikes_share_family_and_size() -> None:
     assert responders["Knife"] != responders["ButterKnife"]
 
 
+def _holds(scene: Scene, holder: int, held: int) -> bool:
+    obj, by = scene.objects[held], scene.objects[holder]
+    if obj.mount != "held":
+        return False
+    return obj.support == holder or (by.category == "Faucet" and obj.support == by.support)
+
+
+def test_contact_rows_exist_in_scenes(scenes: list[Scene]) -> None:
+    contact = [r for s in scenes for r in s.relations if rows()[r.type].by_contact]
+    assert contact  # the kitchen sample holds food in its fridge or a pan on a burner
+
+
 def test_scene_relations_are_grammar_instances(scenes: list[Scene]) -> None:
     table = rows()
     for scene in scenes:
@@ -61,6 +73,9 @@ def test_scene_relations_are_grammar_instances(scenes: list[Scene]) -> None:
             r_ids = [i for i, c in enumerate(cats) if c == row.responder]
             if row.is_self:
                 assert all((i, i, row.name) in seen for i in t_ids)
+            elif row.by_contact:  # exactly what the trigger holds (a faucet: what stands in its sink)
+                held = {(i, j) for i in t_ids for j in r_ids if _holds(scene, i, j)}
+                assert {(t, r) for t, r, ty in seen if ty == row.name} == held
             elif row.kind == "many_to_many":
                 assert all((i, j, row.name) in seen for i in t_ids for j in r_ids)
             else:
