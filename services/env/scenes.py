@@ -44,7 +44,13 @@ def ground_truth(scene: Scene) -> GroundTruth:
         scene_id=scene.scene_id,
         num_objects=scene.num_objects,
         objects=[
-            ObjectTruth(id=o.id, category=o.category, variant=o.variant, initial_state=dict(o.initial_state))
+            ObjectTruth(
+                id=o.id,
+                category=o.category,
+                variant=o.variant,
+                initial_state=dict(o.initial_state),
+                variant_seen=o.variant_seen,
+            )
             for o in scene.objects
         ],
         relations=[RelationTruth(trigger=r.trigger, responder=r.responder, type=r.type) for r in scene.relations],

@@ -49,6 +49,7 @@ class ObjectTruth(BaseModel):
     category: str = Field(examples=["LightSwitch"])
     variant: str
     initial_state: dict[str, bool] = Field(description="AI2-THOR state names, e.g. isToggled, isOpen")
+    variant_seen: bool = Field(True, description="whether this geometry variant occurs in training scenes")
 
 
 class RelationTruth(BaseModel):

@@ -29,7 +29,7 @@ IN_SINK = (("Pot", 0.3), ("Bowl", 0.25), ("Cup", 0.2), ("Mug", 0.2))
 ON_HOLDER = {
     "Towel": ("TowelHolder", 0.55),
     "HandTowel": ("HandTowelHolder", 0.8),
-    "ToiletPaper": ("ToiletPaperHanger", 0.7),
+    "ToiletPaper": ("ToiletPaperHanger", 0.55),
 }
 ON_BURNER = 0.6  # share of pans and pots standing on a free burner of the stove
 
@@ -150,6 +150,6 @@ def _hang(lay: Layout, name: str, holder: str) -> int | None:
     h = int(free[int(lay.rng.integers(0, len(free)))])
     bar, item = lay.items[h], lay.make(name, "held")
     item.turns = bar.turns
-    e = item.ext
-    item.centre = np.array([bar.centre[0], bar.centre[1], bar.centre[2] - e[2] / 2 + 0.02])
+    x, y = lay.room.wall_point(bar.wall, lay.wall_t(bar), float(item.size[1]) / 2 + 0.005)  # back on the wall
+    item.centre = np.array([x, y, bar.centre[2] - item.ext[2] / 2 + 0.02])
     return _commit(lay, item, h, h)

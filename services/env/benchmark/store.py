@@ -267,11 +267,8 @@ def _init_worker(data_dir: str, seed: int) -> None:
 
 
 def _work(job: tuple[str, object]) -> tuple[str, int]:
-    kind, arg = job
+    _, arg = job
     assert _WORKER is not None
-    if kind == "variant":
-        _WORKER.variant_points(str(arg))
-        return str(arg), 0
     rt, sp, i = cast(tuple[str, str, int], arg)
     scene = _WORKER.build(rt, sp, i)
     return scene.scene_id, scene.num_objects

@@ -35,6 +35,26 @@ def test_stats_json_keys(tmp_path: Path) -> None:
         "share_relations_within_0_5m",
     ):
         assert key in out
+    for room_type in ("kitchen", "bathroom", "bedroom", "living_room"):
+        assert set(out["test_split"][room_type]) == {
+            "test_scenes",
+            "unseen_variant_share",
+            "one_to_one_share",
+            "many_to_many_share",
+            "self_share",
+            "category_oracle_f1",
+            "interaction_oracle_f1",
+            "scenes_without_relation",
+        }
+        assert out["test_split"][room_type]["scenes_without_relation"] == 0
+    assert set(out["leaks"]) >= {"switch_vs_outlet_height_balanced_accuracy", "variant_from_scale_accuracy"}
+
+
+def test_stats_on_a_missing_cache_says_it_builds_it(tmp_path: Path) -> None:
+    res = runner.invoke(app, ["stats", "--sample", "1", "--workers", "1", "--data-dir", str(tmp_path)])
+    assert res.exit_code == 0, res.output
+    assert "building 12 missing scenes" in res.output and "cat-oracle F1" in res.output
+    assert len(BenchmarkStore(tmp_path).missing([s.scene_id for s in BenchmarkStore(tmp_path).list_scenes()])) == 1248
 
 
 def test_stats_table_shows_the_paper(tmp_path: Path) -> None:
