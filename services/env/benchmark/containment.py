@@ -41,7 +41,7 @@ def held_order(names: list[str]) -> list[str]:
 
 # share of instances that go into/onto a holder when the room has one
 WANT_HELD = {
-    **dict.fromkeys(FOODS, 0.45),
+    **dict.fromkeys(FOODS, 0.6),
     "Pan": 0.7,
     "Pot": 0.7,
     "Bowl": 0.15,

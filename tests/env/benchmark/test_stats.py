@@ -37,7 +37,7 @@ def _check(stats: dict[str, object], categories: bool) -> list[str]:
 
 
 def test_sample_statistics_match_the_paper() -> None:
-    stats = summarise(_sample(40))  # 40 train scenes per room type, all 60 OOD scenes
+    stats = summarise(_sample(80))  # 80 train scenes per room type (fewer are too noisy), all 60 OOD scenes
     assert not _check(stats, categories=False)
     assert 0.40 <= float(stats["share_relations_within_0_5m"]) <= 0.65  # type: ignore[arg-type]
 
