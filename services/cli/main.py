@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import typer
 
-from services.cli import demo, stack, status, tokens
+from services.cli import demo, reproduce, stack, status, tokens
 from services.cli.data import app as data_app
 
 app = typer.Typer(help="IFR-Explore: environment, model and orchestrator services.", no_args_is_help=True)
@@ -13,6 +13,7 @@ app.command("up")(stack.up)
 app.command("down")(stack.down)
 app.command("logs")(stack.logs)
 app.command("demo")(demo.demo)
+app.command("reproduce")(reproduce.reproduce)
 app.add_typer(tokens.app, name="token")
 
 app.add_typer(data_app, name="data")

@@ -9,6 +9,7 @@ mixes versions in a request in flight. Network calls run in fixed worker threads
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import hashlib
 import threading
 from collections import OrderedDict
@@ -20,6 +21,7 @@ import anyio
 import numpy as np
 
 from services.common.errors import ApiError
+from services.common.schemas.models import EdgeInit
 from services.model.nets.config import NetConfig
 from services.model.nets.predictor import Predictor
 from services.model.store import ModelStore, UnknownVersion
@@ -89,6 +91,13 @@ def check_scene(scene: SceneArrays, config: NetConfig, max_objects: int, where: 
     if np.abs(points).max() > 10.0:
         raise _bad(f"{where}.points", "clouds must be zero-centred and unit-sized (|x| <= 10)")
     return SceneArrays(points.astype(np.float32), centres.astype(np.float32), scales.astype(np.float32))
+
+
+def edge_config(config: NetConfig, edge_init: EdgeInit | None) -> NetConfig | None:
+    """The version's config with a request's edge initialisation (None: the version's own)."""
+    if edge_init is None:
+        return None
+    return dataclasses.replace(config, edge_init=edge_init.mode, gamma=edge_init.gamma or config.gamma)
 
 
 def warm_up(predictor: Predictor) -> None:
@@ -211,16 +220,29 @@ class ModelServing:
         self.cache.put(key, encoded)
         return encoded, False
 
-    async def scene_prior(self, model: LoadedModel, scene: EncodedScene) -> np.ndarray:
+    async def scene_prior(
+        self, model: LoadedModel, scene: EncodedScene, edge_init: EdgeInit | None = None
+    ) -> np.ndarray:
+        config = edge_config(model.config, edge_init)
         return await asyncio.get_running_loop().run_in_executor(
-            self._graphs, model.predictor.scene_prior, scene.feats, scene.centres, scene.scales, scene.binary_prior
+            self._graphs,
+            model.predictor.scene_prior, scene.feats, scene.centres, scene.scales, scene.binary_prior, config,
         )
 
-    async def posterior(self, model: LoadedModel, scene: EncodedScene, observed: dict[int, np.ndarray]) -> np.ndarray:
+    async def posterior(
+        self,
+        model: LoadedModel,
+        scene: EncodedScene,
+        observed: dict[int, np.ndarray],
+        edge_init: EdgeInit | None = None,
+    ) -> np.ndarray:
+        config = edge_config(model.config, edge_init)
+
         def run() -> np.ndarray:
+            args = (scene.feats, scene.centres, scene.scales, scene.binary_prior)
             if not observed:
-                return model.predictor.scene_prior(scene.feats, scene.centres, scene.scales, scene.binary_prior)
-            return model.predictor.posterior(scene.feats, scene.centres, scene.scales, scene.binary_prior, observed)
+                return model.predictor.scene_prior(*args, config)
+            return model.predictor.posterior(*args, observed, config)
 
         return await asyncio.get_running_loop().run_in_executor(self._graphs, run)
 

@@ -40,8 +40,16 @@ class SceneInput(BaseModel):
         return self
 
 
+class EdgeInit(BaseModel):
+    """This request's GCN edge initialisation instead of the version's own (notes §2; evaluation only:
+    the edge-initialisation ablation and Abla-NoBinaryPrior). ``gamma`` defaults to the version's."""
+
+    mode: Literal["br_prior", "all_ones", "distance_only", "prior_only"]
+    gamma: float | None = Field(None, gt=0.0, le=1.0)
+
+
 class PriorRequest(SceneInput):
-    pass
+    edge_init: EdgeInit | None = None
 
 
 class PriorResponse(BaseModel):
@@ -63,6 +71,7 @@ class Observation(BaseModel):
 class PosteriorRequest(SceneInput):
     observed: list[Observation] = Field(default_factory=list, description="rows observed so far")
     tau: float = Field(DECISION_THRESHOLD, gt=0.0, lt=1.0, description="final graph is R > tau")
+    edge_init: EdgeInit | None = None
 
 
 class PosteriorResponse(BaseModel):

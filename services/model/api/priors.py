@@ -36,7 +36,7 @@ async def scene_prior(
     body = await parse_body(request, PriorRequest)
     model = await serving.model(body.model_version)
     scene, reused = await encoded_scene(body, model, serving, env, settings.max_objects)
-    prior = await serving.scene_prior(model, scene)
+    prior = await serving.scene_prior(model, scene, body.edge_init)
     return respond(
         request,
         PriorResponse(
@@ -82,7 +82,7 @@ async def posterior(
     model = await serving.model(body.model_version)
     scene, _reused = await encoded_scene(body, model, serving, env, settings.max_objects)
     rows = observed_rows(body.observed, scene.num_objects)
-    belief = await serving.posterior(model, scene, rows)
+    belief = await serving.posterior(model, scene, rows, body.edge_init)
     return respond(
         request,
         PosteriorResponse(

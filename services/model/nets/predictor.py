@@ -158,16 +158,19 @@ class Predictor:
         """feats [N, F] -> R^b float32 [N, N], entry (i, j): does acting on i change j."""
         return self._small(self._binary_prior, feats)
 
-    def scene_prior(self, feats, centres, scales, rb) -> np.ndarray:
-        """feats [N, F], centres [N, 3], scales [N], rb [N, N] -> R^s float32 [N, N]."""
-        return self._small(self._scene_prior, feats, centres, scales, rb)
+    def scene_prior(self, feats, centres, scales, rb, edges: NetConfig | None = None) -> np.ndarray:
+        """feats [N, F], centres [N, 3], scales [N], rb [N, N] -> R^s float32 [N, N].
+        edges: a config whose edge fields replace the version's (the edge-initialisation ablation)."""
+        return self._small(self._scene_prior, feats, centres, scales, rb, edges or self.config)
 
-    def posterior(self, feats, centres, scales, rb, observed: dict[int, np.ndarray]) -> np.ndarray:
+    def posterior(
+        self, feats, centres, scales, rb, observed: dict[int, np.ndarray], edges: NetConfig | None = None
+    ) -> np.ndarray:
         """As scene_prior, with observed rows {i: e_i [N] (0/1 or bool)} written into the edges.
 
         Returns R^(t) float32 [N, N] whose observed rows equal the observations exactly.
         """
-        return self._small(self._posterior, feats, centres, scales, rb, observed)
+        return self._small(self._posterior, feats, centres, scales, rb, observed, edges or self.config)
 
     def _binary_prior(self, feats: np.ndarray) -> np.ndarray:
         f = self._feats(feats)
@@ -181,12 +184,14 @@ class Predictor:
         r = _array("rb", rb, (n, n))
         return f, c, s, r
 
-    def _scene_prior(self, feats, centres, scales, rb) -> np.ndarray:
+    def _scene_prior(self, feats, centres, scales, rb, edge_config: NetConfig) -> np.ndarray:
         f, c, s, r = self._scene(feats, centres, scales, rb)
-        edges = edges_from_config(r, c, self.config)
+        edges = edges_from_config(r, c, edge_config)
         return torch.sigmoid(self.bundle.sr(f[None], c[None], s[None], edges[None]))[0].numpy()
 
-    def _posterior(self, feats, centres, scales, rb, observed: dict[int, np.ndarray]) -> np.ndarray:
+    def _posterior(
+        self, feats, centres, scales, rb, observed: dict[int, np.ndarray], edge_config: NetConfig
+    ) -> np.ndarray:
         f, c, s, r = self._scene(feats, centres, scales, rb)
         n = f.shape[0]
         mask = torch.zeros(n, dtype=torch.bool)
@@ -199,6 +204,6 @@ class Predictor:
                 raise ValueError(f"observed[{i}]: entries must be 0 or 1")
             mask[int(i)] = True
             rows[int(i)] = e
-        edges = write_observed_rows(edges_from_config(r, c, self.config), mask, rows)
+        edges = write_observed_rows(edges_from_config(r, c, edge_config), mask, rows)
         out = torch.sigmoid(self.bundle.sr(f[None], c[None], s[None], edges[None]))[0]
         return write_observed_rows(out, mask, rows).numpy()

@@ -1,0 +1,153 @@
+"""`ifr reproduce`: the evaluation schedule of the paper's tables on the running stack. Trains what the
+methods need through the orchestrator's runs API, plays every cell through real env episodes, writes
+the tables and plots with their provenance. Resumable: rerun the same command after an interruption and
+finished trainings and cells are reused (``<out>/state``, ``<out>/cells``)."""
+
+from __future__ import annotations
+
+import os
+import shlex
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import typer
+
+from services.cli.context import environment, service_urls, stack_root
+from services.common.auth import issue_token
+from services.common.clients.env import EnvClient
+from services.common.clients.model import ModelClient
+from services.env.benchmark.store import BENCHMARK_VERSION
+from services.orchestrator.evaluation.config import PRESETS, ROOM_TYPES, ReproduceConfig
+from services.orchestrator.evaluation.methods import METHODS
+from services.orchestrator.evaluation.report import write_all
+from services.orchestrator.evaluation.schedule import Schedule
+from services.orchestrator.evaluation.training import Trainer
+
+ALL_METHODS = ",".join(m.name for m in METHODS)
+
+
+def code_version() -> str:
+    """The git commit of the code, with "-dirty" when tracked files differ from it."""
+    try:
+        head = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True, text=True, check=True
+        ).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown (not a git checkout)"
+    return head + ("-dirty" if dirty else "")
+
+
+def _redis_url(env_vars: dict[str, str]) -> str | None:
+    if env_vars.get("IFR_REDIS_URL"):
+        return env_vars["IFR_REDIS_URL"]
+    if (stack_root() / "stack.env").exists():
+        from services.cli.context import local_stack
+
+        return local_stack().environment().get("IFR_REDIS_URL")
+    return None
+
+
+def _versions(pairs: list[str]) -> dict[str, str]:
+    out = {}
+    for pair in pairs:
+        role, sep, version = pair.partition("=")
+        if not sep or role not in ("final", "random_explore", "no_binary_prior"):
+            raise typer.BadParameter(
+                f"{pair!r}: expected ROLE=VERSION, ROLE one of final, random_explore, no_binary_prior"
+            )
+        out[role] = version
+    return out
+
+
+def reproduce(
+    room_type: list[str] = typer.Option(
+        None, "--room-type", help=f"repeatable; default all of {', '.join(ROOM_TYPES)}"
+    ),
+    preset: str = typer.Option("cpu", help=f"training preset of the runs: {' | '.join(PRESETS)}"),
+    seeds: int = typer.Option(1, help="training seeds 0..K-1 of the --seeded-methods (others: seed 0)"),
+    out: Path = typer.Option(Path("results"), help="where tables, plots, cells and state go"),
+    methods: str = typer.Option(ALL_METHODS, help="comma-separated methods"),
+    seeded_methods: str = typer.Option("Ours-Final,Abla-RandomExplore", help="methods played with every seed"),
+    budgets: str = typer.Option("0.1,0.2,stop", help="fractions of the objects, and/or 'stop' (uncertainty stop)"),
+    max_scenes: int = typer.Option(0, help="test scenes per set (0: all)"),
+    max_train_scenes: int = typer.Option(0, help="training scenes for the Interaction-Exploration replay (0: all)"),
+    loops: int = typer.Option(0, help="explore-train loops per run (0: the preset's)"),
+    interactions_per_loop: int = typer.Option(0, help="interactions per loop (0: the preset's)"),
+    version: list[str] = typer.Option(None, "--version", help="ROLE=VERSION: use this model version, do not train"),
+    train: bool = typer.Option(
+        True, "--train/--no-train", help="--no-train: roles without --version use the served one"
+    ),
+    transfer: bool = typer.Option(True, "--transfer/--no-transfer"),
+    edge_ablation: bool = typer.Option(True, "--edge-ablation/--no-edge-ablation"),
+    calibration: bool = typer.Option(True, "--calibration/--no-calibration"),
+    bootstrap: int = typer.Option(2000, help="bootstrap resamples of the 95% intervals"),
+) -> None:
+    try:
+        config = ReproduceConfig(
+            out=out,
+            room_types=tuple(room_type or ROOM_TYPES),
+            preset=preset,
+            seeds=seeds,
+            seeded_methods=tuple(m for m in seeded_methods.split(",") if m),
+            methods=tuple(m for m in methods.split(",") if m),
+            budgets=tuple(b.strip() for b in budgets.split(",") if b.strip()),
+            max_scenes=max_scenes or None,
+            max_train_scenes=max_train_scenes or None,
+            loops=loops or None,
+            interactions_per_loop=interactions_per_loop or None,
+            train=train,
+            versions=_versions(version or []),
+            transfer=transfer,
+            edge_ablation=edge_ablation,
+            calibration=calibration,
+            bootstrap_resamples=bootstrap,
+        )
+    except ValueError as exc:
+        raise typer.BadParameter(str(exc)) from None
+    env_vars = environment()
+    secret = env_vars.get("IFR_AUTH_SECRET")
+    if not secret:
+        typer.echo("no IFR_AUTH_SECRET (environment or var/stack.env): run `make up` first", err=True)
+        raise typer.Exit(2)
+    started = time.time()
+    meta = {
+        "command": "ifr " + shlex.join(sys.argv[1:]),
+        "cwd": os.getcwd(),
+        "config": config.to_dict(),
+        "benchmark_version": BENCHMARK_VERSION,
+        "code_version": code_version(),
+        "started_at": started,
+    }
+    token = issue_token(secret, "reproduce", ["admin"], ttl_seconds=7 * 24 * 3600)
+    urls = service_urls()
+    with EnvClient(urls["env"], token, timeout=120) as env, ModelClient(urls["model"], token, timeout=300) as model:
+        trainer = Trainer(
+            config,
+            env,
+            model,
+            orchestrator_url=urls["orchestrator"],
+            token=token,
+            redis_url=_redis_url(env_vars),
+            progress=typer.echo,
+        )
+        schedule = Schedule(config, env, model, trainer, progress=typer.echo)
+        schedule.run()
+    records = schedule.store.records()
+    meta.update(
+        finished_at=time.time(),
+        elapsed_s=round(time.time() - started, 1),
+        failures=schedule.failures,
+        trainings=trainer.state.data,
+    )
+    written = write_all(config.out, records, meta, config.bootstrap_resamples)
+    typer.echo(
+        f"wrote {len(written)} files under {config.out} in {meta['elapsed_s']} s: main table {config.out / 'main.md'}"
+    )
+    if schedule.failures:
+        typer.echo(f"{len(schedule.failures)} failures (rerun the same command to retry them):", err=True)
+        for line in schedule.failures:
+            typer.echo(f"  {line}", err=True)
+        raise typer.Exit(1)

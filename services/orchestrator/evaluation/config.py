@@ -1,0 +1,81 @@
+"""Everything one ``ifr reproduce`` run is configured by, in one dataclass written next to its outputs."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, get_args
+
+from services.common.schemas.scenes import RoomType
+from services.orchestrator.evaluation.methods import METHODS
+
+ROOM_TYPES: tuple[str, ...] = get_args(RoomType)
+PRESETS = {
+    # loops x interactions per loop of each explore-train run (notes §3: the paper runs 5 x 1000)
+    "cpu": {"loops": 3, "interactions_per_loop": 300, "ie_epochs": 6},
+    "paper": {"loops": 5, "interactions_per_loop": 1000, "ie_epochs": 20},
+}
+EDGE_VARIANTS: dict[str, dict[str, Any]] = {
+    "prior only": {"mode": "prior_only"},
+    "distance only": {"mode": "distance_only"},
+    "gamma 1.0": {"mode": "br_prior", "gamma": 1.0},
+    "gamma 0.4": {"mode": "br_prior", "gamma": 0.4},
+    "gamma 0.6": {"mode": "br_prior", "gamma": 0.6},
+    "gamma 0.8": {"mode": "br_prior", "gamma": 0.8},
+}
+
+
+@dataclass
+class ReproduceConfig:
+    """room_types: where to train and test. seeds: seeds 0..K-1 for ``seeded_methods``; every other
+    method is played with seed 0. versions: model versions given per training role ("final",
+    "random_explore", "no_binary_prior"), which are then not trained; with ``train`` off every role
+    without one uses the version the model service serves. max_scenes: test scenes per set (None: all).
+    """
+
+    out: Path = Path("results")
+    room_types: tuple[str, ...] = ROOM_TYPES
+    preset: str = "cpu"
+    seeds: int = 1
+    seeded_methods: tuple[str, ...] = ("Ours-Final", "Abla-RandomExplore")
+    methods: tuple[str, ...] = tuple(m.name for m in METHODS)
+    budgets: tuple[str, ...] = ("0.1", "0.2", "stop")
+    max_scenes: int | None = None
+    max_train_scenes: int | None = None
+    loops: int | None = None
+    interactions_per_loop: int | None = None
+    ie_epochs: int | None = None
+    train: bool = True
+    versions: dict[str, str] = field(default_factory=dict)
+    transfer: bool = True
+    edge_ablation: bool = True
+    calibration: bool = True
+    validation_fraction: float = 0.2
+    bootstrap_resamples: int = 2000
+
+    def __post_init__(self) -> None:
+        if self.preset not in PRESETS:
+            raise ValueError(f"preset must be one of {sorted(PRESETS)}")
+        unknown = [r for r in self.room_types if r not in ROOM_TYPES]
+        if unknown:
+            raise ValueError(f"unknown room types {unknown}; known: {ROOM_TYPES}")
+        names = {m.name for m in METHODS}
+        bad = [m for m in (*self.methods, *self.seeded_methods) if m not in names]
+        if bad:
+            raise ValueError(f"unknown methods {bad}; known: {sorted(names)}")
+        if self.seeds < 1:
+            raise ValueError("seeds must be >= 1")
+
+    def preset_value(self, name: str) -> int:
+        given = getattr(self, name)
+        return int(given if given is not None else PRESETS[self.preset][name])
+
+    def seeds_of(self, method: str) -> range:
+        return range(self.seeds if method in self.seeded_methods else 1)
+
+    def to_dict(self) -> dict[str, Any]:
+        data = asdict(self)
+        data["out"] = str(self.out)
+        for name in ("loops", "interactions_per_loop", "ie_epochs"):
+            data[name] = self.preset_value(name)
+        return data

@@ -1,0 +1,149 @@
+"""One test scene played by one method through a real env-service episode: the env enforces the
+budget and reveals rows, the method's beliefs update, the graph is scored after every interaction.
+
+The result keeps everything the tables and plots need (per-step scores, kind and geometry counts,
+reliability bins, touched categories), so a saved cell never has to be replayed.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+from pydantic import BaseModel, Field
+
+from services.common.clients.env import EnvClient
+from services.common.scoring import score_graph
+from services.orchestrator.evaluation.beliefs import Beliefs, Observed
+from services.orchestrator.evaluation.methods import Method, pick
+from services.orchestrator.evaluation.metrics import apply_temperature, kind_masks, masked_counts, reliability_counts
+from services.orchestrator.evaluation.truth import SceneTruth
+
+BudgetMode = Literal["0.1", "0.2", "stop"]
+BUDGET_MODES: tuple[BudgetMode, ...] = ("0.1", "0.2", "stop")
+MAX_SAVED_EDGES = 2000
+
+
+class StepScore(BaseModel):
+    interactions: int
+    precision: float
+    recall: float
+    f1: float
+    mcc: float
+
+
+class SceneResult(BaseModel):
+    scene_id: str
+    num_objects: int
+    budget: int = Field(description="interactions the episode allowed (env service's count)")
+    touched: list[int]
+    touched_categories: list[str]
+    stop_reason: str
+    steps: list[StepScore] = Field(description="scores after 0, 1, ... interactions (0 = the prior)")
+    kinds: dict[str, dict[str, int]]
+    geometry: dict[str, dict[str, int]]
+    reliability: dict[str, dict[str, list]] = Field(description="prior / posterior bins (unobserved rows)")
+    edges: dict[str, list[list[int]]] = Field(default_factory=dict, description="prior / final graph, ground truth")
+    centres: list[list[float]] = Field(default_factory=list, description="object centres (kept with edges)")
+    categories: list[str] = Field(default_factory=list, description="every object's category (kept with edges)")
+
+    @property
+    def final(self) -> StepScore:
+        return self.steps[-1]
+
+
+def graph_of(method: Method, belief: np.ndarray) -> np.ndarray:
+    return np.asarray(belief) > method.tau
+
+
+def _decision_view(method: Method, belief: np.ndarray) -> np.ndarray:
+    return belief if method.temperature is None else apply_temperature(belief, method.temperature)
+
+
+def _step(method: Method, belief: np.ndarray, truth: SceneTruth, t: int) -> StepScore:
+    s = score_graph(graph_of(method, belief), truth.adjacency)
+    return StepScore(interactions=t, precision=s.precision, recall=s.recall, f1=s.f1, mcc=s.mcc)
+
+
+def _edges(graph: np.ndarray) -> list[list[int]]:
+    return [[int(i), int(j)] for i, j in np.argwhere(graph)[:MAX_SAVED_EDGES]]
+
+
+def play_scene(
+    method: Method,
+    beliefs: Beliefs,
+    env: EnvClient,
+    truth: SceneTruth,
+    mode: BudgetMode,
+    rng: np.random.Generator,
+    *,
+    keep_edges: bool = False,
+) -> SceneResult:
+    n = truth.num_objects
+    fraction = 1.0 if mode == "stop" else float(mode)
+    episode = env.create_episode(truth.scene_id, budget_fraction=fraction)
+    try:
+        prior = _decision_view(method, beliefs.prior(truth.scene_id, n))
+        belief = prior
+        observed: Observed = {}
+        steps = [_step(method, belief, truth, 0)]
+        reason = "no_interaction" if method.picker == "none" else "budget_spent"
+        while len(observed) < episode.budget:
+            i = pick(method, belief, observed.keys(), rng, stop_when_confident=mode == "stop")
+            if i is None:
+                reason = "confident" if method.picker != "none" else reason
+                break
+            answer = env.interact(episode.episode_id, i)
+            observed[i] = sorted({c.object_id for c in answer.changed})
+            belief = _decision_view(method, beliefs.update(truth.scene_id, observed, n))
+            steps.append(_step(method, belief, truth, len(observed)))
+            if answer.truncated:
+                break
+        if len(observed) == n:
+            reason = "all_touched"
+    finally:
+        env.close_episode(episode.episode_id)
+    result = _result(method, truth, episode.budget, observed, prior, belief, steps, reason, keep_edges)
+    if keep_edges:
+        centres = np.asarray(env.get_scene(truth.scene_id).centres, dtype=float)
+        result = result.model_copy(update={"centres": centres.round(3).tolist(), "categories": truth.categories})
+    return result
+
+
+def _result(
+    method: Method,
+    truth: SceneTruth,
+    budget: int,
+    observed: Observed,
+    prior: np.ndarray,
+    belief: np.ndarray,
+    steps: list[StepScore],
+    reason: str,
+    keep_edges: bool,
+) -> SceneResult:
+    n = truth.num_objects
+    final = graph_of(method, belief)
+    unobserved = np.ones((n, n), dtype=bool)
+    unobserved[list(observed)] = False
+    kinds = {k: masked_counts(final, truth.adjacency, m) for k, m in kind_masks(truth.kinds, n).items()}
+    geometry = {g: masked_counts(final, truth.adjacency, m) for g, m in truth.geometry_masks().items()}
+    reliability = {
+        "prior": reliability_counts(prior, truth.adjacency),
+        "posterior": reliability_counts(belief, truth.adjacency, unobserved),
+    }
+    edges = {}
+    if keep_edges:
+        edges = {"prior": _edges(graph_of(method, prior)), "final": _edges(final), "truth": _edges(truth.adjacency)}
+    return SceneResult(
+        scene_id=truth.scene_id,
+        num_objects=n,
+        budget=budget,
+        touched=list(observed),
+        touched_categories=[truth.categories[i] for i in observed],
+        stop_reason=reason,
+        steps=steps,
+        kinds=kinds,
+        geometry=geometry,
+        reliability=reliability,
+        edges=edges,
+    )

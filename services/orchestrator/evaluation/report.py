@@ -1,0 +1,263 @@
+"""Writes every output of ``ifr reproduce`` under the results directory: the tables (Markdown + JSON),
+the plots and ``reproduce.json`` (exact command, configuration, seeds, benchmark and code versions,
+model versions, failures). Every Markdown file opens with the provenance block, so a table is never
+separated from how it was made."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from services.orchestrator.evaluation import plots, tables
+from services.orchestrator.evaluation.cells import CellRecord
+from services.orchestrator.evaluation.tables import markdown_table, write_json
+
+OUTPUT_FILES = (
+    "main.md",
+    "main.json",
+    "seeds.md",
+    "seeds.json",
+    "breakdown.md",
+    "breakdown.json",
+    "transfer.md",
+    "transfer.json",
+    "edge_ablation.md",
+    "edge_ablation.json",
+    "calibration.md",
+    "calibration.json",
+    "reproduce.json",
+    "f1_vs_interactions.png",
+    "touched_categories.png",
+)
+
+
+def provenance(meta: dict[str, Any]) -> str:
+    lines = [
+        f"Command: `{meta['command']}`",
+        f"Code version: `{meta['code_version']}`; benchmark `{meta['benchmark_version']}`; "
+        f"preset `{meta['config']['preset']}`; seeds {list(range(meta['config']['seeds']))} "
+        f"(for {', '.join(meta['config']['seeded_methods'])}; others seed 0)",
+        f"Model versions: {meta.get('model_versions') or 'see reproduce.json'}",
+    ]
+    if meta.get("untrained"):
+        lines.append("**Some rows use an untrained (random-init) model version: not results of the method.**")
+    return "\n".join(f"> {line}  " for line in lines) + "\n\n"
+
+
+def _ci(ci: list[float]) -> str:
+    return f"[{ci[0]:.3f}, {ci[1]:.3f}]"
+
+
+def write_main(out: Path, rows: list[dict], head: str, meta: dict) -> None:
+    write_json(out / "main.json", {"provenance": meta, "rows": rows})
+    body = [
+        [
+            r["method"],
+            r["room_type"],
+            r["budget"],
+            r["precision"],
+            r["recall"],
+            r["f1"],
+            _ci(r["ci_f1"]),
+            r["mcc"],
+            _ci(r["ci_mcc"]),
+            r["mean_interactions"],
+            r["scenes"],
+            len(r["seeds"]),
+        ]
+        for r in rows
+    ]
+    text = "# Main table: relation graphs after test-time adaptation\n\n" + head
+    text += (
+        "Mean over test scenes of per-scene precision / recall / F1 / MCC over all N x N entries (observed "
+        "rows included), 95% percentile bootstrap over scenes. `stop`: the uncertainty-stop mode.\n\n"
+    )
+    text += markdown_table(
+        [
+            "method",
+            "room",
+            "budget",
+            "P",
+            "R",
+            "F1",
+            "F1 95% CI",
+            "MCC",
+            "MCC 95% CI",
+            "interactions",
+            "scenes",
+            "seeds",
+        ],
+        body,
+    )
+    (out / "main.md").write_text(text)
+
+
+def write_seeds(out: Path, rows: list[dict], head: str, meta: dict) -> None:
+    write_json(out / "seeds.json", {"provenance": meta, "rows": rows})
+    body = [
+        [
+            r["method"],
+            r["room_type"],
+            r["budget"],
+            ", ".join(f"{k}: {v:.3f}" for k, v in r["f1_per_seed"].items()),
+            r["f1_mean"],
+            r["f1_std"],
+        ]
+        for r in rows
+    ]
+    text = "# Spread over training seeds\n\n" + head + "F1 of each seed (mean over test scenes) and the sample std.\n\n"
+    (out / "seeds.md").write_text(
+        text + markdown_table(["method", "room", "budget", "F1 per seed", "mean", "std"], body)
+    )
+
+
+def write_breakdown(out: Path, rows: list[dict], head: str, meta: dict) -> None:
+    write_json(out / "breakdown.json", {"provenance": meta, "rows": rows})
+    kinds = [
+        [
+            r["method"],
+            r["room_type"],
+            *[
+                r["kinds"].get(k, {}).get(f, float("nan"))
+                for k, f in (
+                    ("self", "f1"),
+                    ("binary", "f1"),
+                    ("self", "recall"),
+                    ("binary", "recall"),
+                    ("one_to_one", "recall"),
+                    ("many_to_many", "recall"),
+                )
+            ],
+        ]
+        for r in rows
+    ]
+    geometry = [
+        [
+            r["method"],
+            r["room_type"],
+            *[
+                r["geometry"].get(g, {}).get(f, float("nan"))
+                for g in ("seen", "unseen")
+                for f in ("precision", "recall", "f1")
+            ],
+            r["geometry"].get("unknown", {}).get("actual", 0),
+        ]
+        for r in rows
+    ]
+    text = "# Breakdown at the 20% budget\n\n" + head
+    text += (
+        "Counts pooled over test scenes. Self = diagonal entries, binary = off-diagonal (precision defined); "
+        "one-to-one / many-to-many are kinds of true relations, so only their recall is defined.\n\n"
+    )
+    text += markdown_table(
+        ["method", "room", "self F1", "binary F1", "self R", "binary R", "one-to-one R", "many-to-many R"], kinds
+    )
+    text += (
+        "\n## Seen vs unseen geometry\n\nAn entry is unseen when either object's geometry variant was not seen "
+        "in training (per-object `variant_seen` of the ground truth); benchmarks that do not say count as "
+        "unknown (last column: true relations of unknown geometry).\n\n"
+    )
+    text += markdown_table(
+        ["method", "room", "seen P", "seen R", "seen F1", "unseen P", "unseen R", "unseen F1", "unknown relations"],
+        geometry,
+    )
+    (out / "breakdown.md").write_text(text)
+
+
+def write_transfer(out: Path, rows: list[dict], head: str, meta: dict) -> None:
+    write_json(out / "transfer.json", {"provenance": meta, "rows": rows})
+    trains = sorted({r["train_room"] for r in rows})
+    tests = sorted({r["test_set"] for r in rows}, key=lambda t: (t == "ood", t))
+    cell = {(r["train_room"], r["test_set"]): f"{r['f1']:.3f} / {r['mcc']:.3f}" for r in rows}
+    body = [[t, *[cell.get((t, s), "") for s in tests]] for t in trains]
+    text = (
+        "# Transfer: Ours-Final trained on one room type, tested on the others and on OOD (20% budget)\n\n"
+        + head
+        + "F1 / MCC, mean over test scenes; rows: training room type; the diagonal is the main table.\n\n"
+    )
+    (out / "transfer.md").write_text(text + markdown_table(["trained on \\ tested on", *tests], body))
+
+
+def write_edges(out: Path, rows: list[dict], head: str, meta: dict) -> None:
+    write_json(out / "edge_ablation.json", {"provenance": meta, "rows": rows})
+    body = [
+        [r["room_type"], r["variant"], r["prior_f1"], _ci(r["prior_ci_f1"]), r["f1"], _ci(r["ci_f1"]), r["mcc"]]
+        for r in rows
+    ]
+    text = (
+        "# GCN edge initialisation (Ours-Final's networks, 20% budget)\n\n"
+        + head
+        + "Edges set per request (`edge_init` of POST /v1/priors and /v1/posteriors) on Ours-Final's trained "
+        "networks; the paper retrains per variant, so read these as test-time sensitivity unless the versions "
+        "were trained with the same edges. Prior = R^s > 0.9 before any interaction.\n\n"
+    )
+    (out / "edge_ablation.md").write_text(
+        text + markdown_table(["room", "edges", "prior F1", "95% CI", "F1 (20%)", "95% CI", "MCC"], body)
+    )
+
+
+def write_calibration(out: Path, rows: list[dict], effect: list[dict], head: str, meta: dict) -> None:
+    write_json(out / "calibration.json", {"provenance": meta, "rows": rows, "temperature_effect": effect})
+    body = [
+        [r["method"], r["room_type"], r["scenes"], r["temperature"] or "", r["ece_prior"], r["ece_posterior"]]
+        for r in rows
+    ]
+    text = (
+        "# Calibration of the beliefs (20% budget)\n\n"
+        + head
+        + "Expected calibration error over 10 bins: prior over every entry, posterior over the rows not observed. "
+        "Ours-Final+T: temperature fitted on the scene priors of a validation slice (the first 20% of the test "
+        "scenes by id), evaluated on the rest. Reliability diagrams: `reliability_<room>.png`.\n\n"
+    )
+    text += markdown_table(["method", "room", "scenes", "T", "ECE prior", "ECE posterior"], body)
+    text += "\n## What temperature scaling does to the table (held-out test scenes)\n\n"
+    text += markdown_table(
+        [
+            "room",
+            "budget",
+            "T",
+            "scenes",
+            "F1 before",
+            "F1 after",
+            "MCC before",
+            "MCC after",
+            "interactions before",
+            "interactions after",
+        ],
+        [
+            [
+                e["room_type"],
+                e["budget"],
+                e["temperature"],
+                e["scenes"],
+                e["f1_before"],
+                e["f1_after"],
+                e["mcc_before"],
+                e["mcc_after"],
+                e["interactions_before"],
+                e["interactions_after"],
+            ]
+            for e in effect
+        ],
+    )
+    (out / "calibration.md").write_text(text)
+
+
+def write_all(out: Path, records: list[CellRecord], meta: dict[str, Any], resamples: int) -> list[Path]:
+    """Every table and plot from the finished cells; returns the files written."""
+    out.mkdir(parents=True, exist_ok=True)
+    meta = {**meta, "untrained": any(r.trained is False for r in records)}
+    meta["model_versions"] = sorted({r.model_version for r in records if r.model_version})
+    write_json(out / "reproduce.json", meta)
+    head = provenance(meta)
+    main = tables.main_rows(records, resamples)
+    write_main(out, main, head, meta)
+    write_seeds(out, tables.seed_rows(records), head, meta)
+    write_breakdown(out, tables.breakdown_rows(records), head, meta)
+    write_transfer(out, tables.transfer_rows(records, resamples), head, meta)
+    write_edges(out, tables.edge_rows(records, resamples), head, meta)
+    calibration = tables.calibration_rows(records, resamples)
+    write_calibration(out, calibration, tables.calibration_effect_rows(records, resamples), head, meta)
+    written = [out / name for name in OUTPUT_FILES if not name.endswith(".png")]
+    written += plots.write_plots(out, records, calibration)
+    return written

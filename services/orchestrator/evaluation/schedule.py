@@ -1,0 +1,200 @@
+"""The evaluation schedule of ``ifr reproduce``: every cell of the main table (method x room type x seed
+x budget), the transfer matrix, the edge-initialisation ablation and the temperature-calibrated rows,
+each played on its test scenes through real env episodes and saved as soon as it is done.
+
+A failed training or cell is reported and skipped; the rest of the schedule goes on (``failures``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import zlib
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+
+import numpy as np
+from tqdm import tqdm
+
+from services.common.clients.env import EnvClient
+from services.common.clients.model import ModelClient
+from services.orchestrator.evaluation import metrics
+from services.orchestrator.evaluation.beliefs import Beliefs, ModelBeliefs, ObservedOnly
+from services.orchestrator.evaluation.cells import Cell, CellRecord, CellStore
+from services.orchestrator.evaluation.config import EDGE_VARIANTS, ReproduceConfig
+from services.orchestrator.evaluation.episode import SceneResult, play_scene
+from services.orchestrator.evaluation.interaction_exploration import IEBeliefs
+from services.orchestrator.evaluation.methods import BY_NAME, OURS, Method
+from services.orchestrator.evaluation.training import Trainer
+from services.orchestrator.evaluation.truth import SceneTruth, scene_truth
+
+TRANSFER_BUDGET = EDGE_BUDGET = "0.2"
+
+
+@dataclass
+class Schedule:
+    config: ReproduceConfig
+    env: EnvClient
+    model: ModelClient
+    trainer: Trainer
+    progress: Callable[[str], None] = print
+    failures: list[str] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.store = CellStore(self.config.out / "cells")
+        self._truths: dict[str, SceneTruth] = {}
+        self._scenes: dict[str, list[str]] = {}
+
+    # --- scenes ---------------------------------------------------------------------------------
+    def test_scenes(self, test_set: str) -> list[str]:
+        """Test scene ids of a room type (split "test") or of the OOD set (every room type), by id."""
+        if test_set not in self._scenes:
+            if test_set == "ood":
+                found = self.env.iter_scenes(split="ood")
+            else:
+                found = self.env.iter_scenes(split="test", room_type=test_set)
+            ids = sorted(s.scene_id for s in found)
+            self._scenes[test_set] = ids[: self.config.max_scenes] if self.config.max_scenes else ids
+        return self._scenes[test_set]
+
+    def validation_split(self, room: str) -> tuple[list[str], list[str]]:
+        """(validation slice, held-out rest) of a room's test scenes for temperature calibration."""
+        ids = self.test_scenes(room)
+        k = max(1, int(round(self.config.validation_fraction * len(ids)))) if len(ids) > 1 else 0
+        return ids[:k], ids[k:]
+
+    def truth(self, scene_id: str) -> SceneTruth:
+        if scene_id not in self._truths:
+            self._truths[scene_id] = scene_truth(self.env.ground_truth(scene_id))
+        return self._truths[scene_id]
+
+    # --- methods --------------------------------------------------------------------------------
+    def beliefs(self, method: Method, room: str, seed: int) -> tuple[Beliefs, str | None]:
+        if method.belief == "observed_only":
+            return ObservedOnly(), None
+        if method.belief == "interaction_exploration":
+            return IEBeliefs(self.trainer.interaction_exploration(room, seed), self.env), None
+        assert method.training is not None
+        version = self.trainer.version(method.training, room, seed)
+        return ModelBeliefs(self.model, version, method.belief, method.edge_init), version
+
+    def play_cell(
+        self, cell: Cell, method: Method, scenes: list[str], *, keep_edges: bool = False
+    ) -> CellRecord | None:
+        """Play (or resume) one cell; None if it could not be played (the reason is in failures)."""
+        done = self.store.finished(cell)
+        if done is not None:
+            return done
+        try:
+            beliefs, version = self.beliefs(method, cell.train_room, cell.seed)
+            results = self.store.partial(cell)
+            for scene_id in tqdm(scenes, desc=cell.label(), unit="scene", leave=False, initial=0):
+                if scene_id in results:
+                    continue
+                rng = np.random.default_rng([cell.seed, zlib.crc32(scene_id.encode())])
+                result = play_scene(
+                    method,
+                    beliefs,
+                    self.env,
+                    self.truth(scene_id),
+                    cell.budget,  # type: ignore[arg-type]
+                    rng,
+                    keep_edges=keep_edges,
+                )
+                self.store.append(cell, result)
+                results[scene_id] = result
+        except Exception as exc:  # noqa: BLE001 - one cell's failure must not end the schedule
+            self.failures.append(f"{cell.label()}: {type(exc).__name__}: {exc}")
+            self.progress(f"FAILED {self.failures[-1]}")
+            return None
+        trained = getattr(beliefs, "trained", None)
+        record = self.store.finish(
+            cell,
+            [results[s] for s in scenes],
+            model_version=version,
+            trained=trained,
+            temperature=method.temperature,
+            edge_init=method.edge_init,
+        )
+        f1 = np.mean([r.final.f1 for r in record.scenes]) if record.scenes else float("nan")
+        self.progress(f"done {cell.label()}: F1 {f1:.3f} over {len(record.scenes)} scenes (model {version})")
+        return record
+
+    # --- the schedule ---------------------------------------------------------------------------
+    def main_cells(self) -> Iterator[tuple[Cell, Method, list[str], bool]]:
+        for room in self.config.room_types:
+            for name in self.config.methods:
+                method = BY_NAME[name]
+                for seed in self.config.seeds_of(name):
+                    for budget in self.config.budgets:
+                        if budget == "stop" and not method.stops:
+                            continue
+                        keep = name == OURS.name and budget == "0.2" and seed == 0
+                        yield Cell("main", name, room, room, seed, budget), method, self.test_scenes(room), keep
+
+    def transfer_cells(self) -> Iterator[tuple[Cell, Method, list[str], bool]]:
+        for room in self.config.room_types:
+            for test_set in (*[r for r in self.config.room_types if r != room], "ood"):
+                cell = Cell("transfer", OURS.name, room, test_set, 0, TRANSFER_BUDGET)
+                yield cell, OURS, self.test_scenes(test_set), False
+
+    def edge_cells(self) -> Iterator[tuple[Cell, Method, list[str], bool]]:
+        for room in self.config.room_types:
+            for label, edge_init in EDGE_VARIANTS.items():
+                method = dataclasses.replace(OURS, name=f"Edges: {label}", edge_init=edge_init)
+                yield Cell("edges", method.name, room, room, 0, EDGE_BUDGET), method, self.test_scenes(room), False
+
+    def calibrated_cells(self) -> Iterator[tuple[Cell, Method, list[str], bool]]:
+        for room in self.config.room_types:
+            validation, held_out = self.validation_split(room)
+            if not validation or not held_out:
+                continue
+            temperature = self.temperature(room, validation)
+            method = dataclasses.replace(OURS, name="Ours-Final+T", temperature=temperature)
+            for budget in self.config.budgets:
+                yield Cell("calibrated", method.name, room, room, 0, budget), method, held_out, False
+
+    def temperature(self, room: str, validation: list[str]) -> float:
+        """Fit on the scene priors of the validation slice (Ours-Final's version), kept in the state."""
+        key = f"temperature/{room}/seed0/{self.config.preset}"
+        saved = self.trainer.state.get(key)
+        if "temperature" in saved:
+            return float(saved["temperature"])
+        beliefs = ModelBeliefs(self.model, self.trainer.version("final", room, 0), "posterior")
+        priors = [beliefs.prior(s, self.truth(s).num_objects) for s in validation]
+        value = metrics.fit_temperature(priors, [self.truth(s).adjacency for s in validation])
+        self.trainer.state.put(key, temperature=value, validation=validation)
+        self.progress(f"temperature of {room} on {len(validation)} validation scenes: T = {value:.3f}")
+        return value
+
+    def cells(self) -> list[tuple[Cell, Method, list[str], bool]]:
+        out = list(self.main_cells())
+        if self.config.transfer and OURS.name in self.config.methods:
+            out += list(self.transfer_cells())
+        if self.config.edge_ablation and OURS.name in self.config.methods:
+            out += list(self.edge_cells())
+        return out
+
+    def run(self) -> list[CellRecord]:
+        planned = self.cells()
+        self.progress(f"{len(planned)} cells planned; finished ones are skipped")
+        records = []
+        for k, (cell, method, scenes, keep) in enumerate(planned, start=1):
+            self.progress(f"[{k}/{len(planned)}] {cell.label()}: {len(scenes)} scenes")
+            record = self.play_cell(cell, method, scenes, keep_edges=keep)
+            if record is not None:
+                records.append(record)
+        if self.config.calibration and OURS.name in self.config.methods:
+            try:
+                calibrated = list(self.calibrated_cells())
+            except Exception as exc:  # noqa: BLE001
+                self.failures.append(f"calibration: {type(exc).__name__}: {exc}")
+                calibrated = []
+            for cell, method, scenes, keep in calibrated:
+                record = self.play_cell(cell, method, scenes, keep_edges=keep)
+                if record is not None:
+                    records.append(record)
+        return records
+
+
+def scene_results(records: list[CellRecord]) -> list[SceneResult]:
+    return [s for r in records for s in r.scenes]

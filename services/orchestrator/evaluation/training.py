@@ -1,0 +1,177 @@
+"""Which trained networks each method uses, and getting them: explore-train runs through the
+orchestrator (Ours-Final: PPO; Abla-RandomExplore: random exploration; Abla-NoBinaryPrior: PPO with SR
+edges at 1), given versions, or the served version; the Interaction-Exploration baseline trained here.
+
+Outcomes are kept in ``<out>/state/trainings.json`` (run ids as soon as submitted), so a rerun never
+trains twice. Test-time-only methods never train: they reuse Ours-Final's version.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import math
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from services.common.clients.env import EnvClient
+from services.common.clients.model import ModelClient
+from services.common.replay import read_replay
+from services.orchestrator.evaluation import interaction_exploration as ie
+from services.orchestrator.evaluation.config import ReproduceConfig
+from services.orchestrator.evaluation.runs import RunSpec, train_through_orchestrator
+
+ROLE_RUNS: dict[str, dict[str, Any]] = {
+    "final": {"policy": "ppo"},
+    "random_explore": {"policy": "random"},
+    "no_binary_prior": {"policy": "ppo", "net_overrides": {"edge_init": "all_ones"}},
+}
+
+
+class TrainingState:
+    """The JSON file of training outcomes, rewritten atomically after every change."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.data: dict[str, dict[str, Any]] = json.loads(path.read_text()) if path.exists() else {}
+
+    def get(self, key: str) -> dict[str, Any]:
+        return self.data.get(key, {})
+
+    def put(self, key: str, **values: Any) -> None:
+        self.data[key] = {**self.data.get(key, {}), **values}
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = self.path.with_suffix(".tmp")
+        tmp.write_text(json.dumps(self.data, indent=2, sort_keys=True))
+        tmp.replace(self.path)
+
+
+class Trainer:
+    def __init__(
+        self,
+        config: ReproduceConfig,
+        env: EnvClient,
+        model: ModelClient,
+        *,
+        orchestrator_url: str,
+        token: str,
+        redis_url: str | None,
+        progress: Callable[[str], None] = print,
+    ) -> None:
+        self.config = config
+        self.env = env
+        self.model = model
+        self.orchestrator_url = orchestrator_url
+        self.token = token
+        self.redis_url = redis_url
+        self.progress = progress
+        self.state = TrainingState(config.out / "state" / "trainings.json")
+
+    def key(self, role: str, room: str, seed: int) -> str:
+        return f"{role}/{room}/seed{seed}/{self.config.preset}"
+
+    def served_version(self) -> str:
+        page = self.model.models(limit=1)
+        if page.serving is None:
+            raise RuntimeError("the model service serves no version; train and promote one first")
+        return page.serving
+
+    def version(self, role: str, room: str, seed: int) -> str:
+        """The model version of a training role, training it if needed (RunFailed if that fails)."""
+        if role in self.config.versions:
+            return self.config.versions[role]
+        if not self.config.train:
+            if role == "no_binary_prior":
+                return self.version("final", room, seed)  # the all-ones edges are then test-time only
+            return self.served_version()
+        key = self.key(role, room, seed)
+        saved = self.state.get(key)
+        if saved.get("model_version"):
+            return str(saved["model_version"])
+        spec = RunSpec(
+            room_type=room,
+            seed=seed,
+            preset=self.config.preset,
+            loops=self.config.preset_value("loops"),
+            interactions_per_loop=self.config.preset_value("interactions_per_loop"),
+            **ROLE_RUNS[role],
+        )
+        self.progress(f"training {role} on {room} (seed {seed}) through the orchestrator: {spec.body()}")
+        outcome = train_through_orchestrator(
+            self.orchestrator_url,
+            self.token,
+            spec,
+            run_id=saved.get("run_id"),
+            on_submitted=lambda run_id: self.state.put(key, run_id=run_id, spec=spec.body()),
+            progress=self.progress,
+        )
+        self.state.put(
+            key, run_id=outcome.run_id, model_version=outcome.model_version, replay_stream=outcome.replay_stream
+        )
+        return outcome.model_version
+
+    # --- Interaction-Exploration -----------------------------------------------------------------
+    def ie_path(self, room: str, seed: int) -> Path:
+        return (
+            self.config.out
+            / "state"
+            / "interaction_exploration"
+            / f"{room}-seed{seed}-{self.config.preset}.safetensors"
+        )
+
+    def interaction_exploration(self, room: str, seed: int) -> ie.InteractionExplorationNet:
+        path = self.ie_path(room, seed)
+        if path.exists():
+            return ie.load(path)
+        stream = self.state.get(self.key("final", room, seed)).get("replay_stream") or self.explore_randomly(room, seed)
+        if self.redis_url is None:
+            raise RuntimeError("reading replay needs IFR_REDIS_URL (the stack's var/stack.env has it)")
+        records = asyncio.run(_read(self.redis_url, stream))
+        self.progress(f"interaction-exploration on {room}: {len(records)} replay records of stream {stream}")
+        scenes = ie.training_scenes(records, self.env)
+        net, losses = ie.train(
+            scenes, ie.IEConfig(epochs=self.config.preset_value("ie_epochs"), seed=seed), progress=self.progress
+        )
+        ie.save(net, ie.IEConfig(epochs=len(losses), seed=seed), path)
+        self.state.put(
+            f"interaction_exploration/{room}/seed{seed}/{self.config.preset}",
+            replay_stream=stream,
+            losses=losses,
+            path=str(path),
+        )
+        return net
+
+    def explore_randomly(self, room: str, seed: int) -> str:
+        """No run named its replay: explore the training scenes at random with the runs' interaction
+        budget (loops x interactions per loop), through env episodes that write a replay stream."""
+        stream = f"eval-ie-{room.replace('_', '-')}-s{seed}-{self.config.preset}"
+        key = f"explore/{stream}"
+        if self.state.get(key).get("done"):
+            return stream
+        scenes = sorted(self.env.iter_scenes(split="train", room_type=room), key=lambda s: s.scene_id)
+        scenes = scenes[: self.config.max_train_scenes] if self.config.max_train_scenes else scenes
+        total = self.config.preset_value("loops") * self.config.preset_value("interactions_per_loop")
+        per_scene = max(1, math.ceil(total / max(1, len(scenes))))
+        rng = np.random.default_rng(seed)
+        self.progress(f"exploring {len(scenes)} {room} training scenes at random ({per_scene} each) -> {stream}")
+        for summary in scenes:
+            budget = min(per_scene, summary.num_objects)
+            episode = self.env.create_episode(summary.scene_id, budget=budget, replay_stream=stream)
+            for obj in rng.choice(summary.num_objects, size=budget, replace=False):
+                self.env.interact(episode.episode_id, int(obj))
+            self.env.close_episode(episode.episode_id)
+        self.state.put(key, done=True)
+        return stream
+
+
+async def _read(redis_url: str, stream: str) -> list:
+    from redis.asyncio import Redis
+
+    redis = Redis.from_url(redis_url)
+    try:
+        return await read_replay(redis, stream)
+    finally:
+        await redis.aclose()
