@@ -76,6 +76,7 @@ def reproduce(
     max_train_scenes: int = typer.Option(0, help="training scenes for the Interaction-Exploration replay (0: all)"),
     loops: int = typer.Option(0, help="explore-train loops per run (0: the preset's)"),
     interactions_per_loop: int = typer.Option(0, help="interactions per loop (0: the preset's)"),
+    ie_epochs: int = typer.Option(0, help="Interaction-Exploration training epochs (0: the preset's)"),
     version: list[str] = typer.Option(None, "--version", help="ROLE=VERSION: use this model version, do not train"),
     train: bool = typer.Option(
         True, "--train/--no-train", help="--no-train: roles without --version use the served one"
@@ -98,6 +99,7 @@ def reproduce(
             max_train_scenes=max_train_scenes or None,
             loops=loops or None,
             interactions_per_loop=interactions_per_loop or None,
+            ie_epochs=ie_epochs or None,
             train=train,
             versions=_versions(version or []),
             transfer=transfer,

@@ -1,0 +1,119 @@
+"""`ifr reproduce` end to end on the real stack (env and model service processes, Redis): a tiny
+schedule writes every output file, and a rerun resumes instead of replaying.
+
+Training through the orchestrator's runs API: ``test_reproduce_trains_through_the_orchestrator``
+runs by itself once the orchestrator serves POST /v1/runs (it is skipped until then); the others
+use the version the model service already serves (``--no-train``: a random-init tiny network)."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import httpx
+import numpy as np
+import pytest
+
+from services.orchestrator.evaluation.cells import CellStore
+from services.orchestrator.evaluation.report import OUTPUT_FILES
+
+ENV_POINTS = 2048
+TINY_SERVED = {"IFR_MODEL_INIT_PRESET": "tiny", "IFR_MODEL_INIT_OVERRIDES": f'{{"n_points": {ENV_POINTS}}}'}
+TINY_SCHEDULE = [
+    "--room-type", "bathroom", "--max-scenes", "3", "--max-train-scenes", "2", "--budgets", "0.2,stop",
+    "--loops", "1", "--interactions-per-loop", "16", "--ie-epochs", "1", "--bootstrap", "200",
+]
+
+
+@pytest.fixture
+def stack(start_service, service_env) -> dict[str, str]:  # noqa: ANN001
+    env = start_service("env")
+    model = start_service("model", extra_env=TINY_SERVED)
+    return {**service_env, "IFR_ENV_URL": env.url, "IFR_MODEL_URL": model.url, "IFR_ORCH_URL": "http://127.0.0.1:9"}
+
+
+def reproduce(env: dict[str, str], out: Path, *args: str) -> subprocess.CompletedProcess:
+    command = [sys.executable, "-m", "services.cli.main", "reproduce", "--out", str(out), *TINY_SCHEDULE, *args]
+    return subprocess.run(command, env=env, capture_output=True, text=True, timeout=900, cwd=os.getcwd())
+
+
+def test_reproduce_writes_every_output_and_resumes(stack, tmp_path: Path) -> None:  # noqa: ANN001
+    out = tmp_path / "results"
+    first = reproduce(stack, out, "--no-train")
+    assert first.returncode == 0, first.stdout[-3000:] + first.stderr[-3000:]
+    for name in (*OUTPUT_FILES, "reliability_bathroom.png", "qualitative_bathroom.png"):
+        assert (out / name).stat().st_size > 0, name
+
+    main = json.loads((out / "main.json").read_text())
+    rows = {(r["method"], r["budget"]): r for r in main["rows"]}
+    assert {m for m, _ in rows} >= {"Random", "Ours-Final", "Ours-PriorOnly", "Interaction-Exploration",
+                                    "Abla-NoBinaryPrior", "Ours-InfoGain"}
+    for row in main["rows"]:
+        assert {"method", "room_type", "budget", "precision", "recall", "f1", "mcc", "ci_f1"} <= set(row)
+        assert row["room_type"] == "bathroom" and row["scenes"] == 3
+        assert row["ci_f1"][0] <= row["f1"] <= row["ci_f1"][1]
+    assert ("Ours-Final", "stop") in rows and ("Random", "stop") not in rows
+    assert rows[("Ours-PriorOnly", "20%")]["mean_interactions"] == 0
+    # the random-init network is never confident: the stop mode touches every object
+    assert rows[("Ours-Final", "stop")]["mean_interactions"] > rows[("Ours-Final", "20%")]["mean_interactions"]
+    assert main["provenance"]["untrained"] is True and "--no-train" in main["provenance"]["command"]
+    assert "random-init" in (out / "main.md").read_text()
+    meta = json.loads((out / "reproduce.json").read_text())
+    assert meta["code_version"] and meta["benchmark_version"] and meta["config"]["seeds"] == 1
+    transfer = json.loads((out / "transfer.json").read_text())["rows"]
+    assert {(r["train_room"], r["test_set"]) for r in transfer} == {("bathroom", "bathroom"), ("bathroom", "ood")}
+    edges = json.loads((out / "edge_ablation.json").read_text())["rows"]
+    assert len(edges) == 6
+    calibration = json.loads((out / "calibration.json").read_text())
+    assert calibration["temperature_effect"] and all(r["scenes"] == 2 for r in calibration["temperature_effect"])
+
+    # resumable: drop one finished cell and leave a partial file of one of its scenes; the rerun plays
+    # exactly the two missing scenes of that cell and nothing else
+    store = CellStore(out / "cells")
+    record = next(r for r in store.records("main") if r.method == "Ours-Final" and r.budget == "0.2")
+    path = store.path(record.cell)
+    path.unlink()
+    store.append(record.cell, record.scenes[0])
+    before = {p: p.stat().st_mtime_ns for p in (out / "cells").rglob("*.json")}
+    second = reproduce(stack, out, "--no-train")
+    assert second.returncode == 0, second.stderr[-3000:]
+    after = {p: p.stat().st_mtime_ns for p in (out / "cells").rglob("*.json")}
+    assert before == {p: t for p, t in after.items() if p != path}, "finished cells were played again"
+    again = store.finished(record.cell)
+    assert again is not None and [s.scene_id for s in again.scenes] == [s.scene_id for s in record.scenes]
+    assert again.scenes[0] == record.scenes[0]  # taken from the partial file, not replayed
+
+
+def test_bad_options_are_refused_before_anything_runs(stack, tmp_path: Path) -> None:  # noqa: ANN001
+    answer = reproduce(stack, tmp_path / "r", "--no-train", "--methods", "Ours-Final,NoSuchMethod")
+    assert answer.returncode == 2 and "NoSuchMethod" in answer.stderr
+    assert not (tmp_path / "r").exists()
+
+
+def _orchestrator_runs(url: str) -> bool:
+    try:
+        return "/v1/runs" in httpx.get(f"{url}/openapi.json", timeout=5).json().get("paths", {})
+    except (httpx.HTTPError, ValueError):
+        return False
+
+
+@pytest.mark.slow
+def test_reproduce_trains_through_the_orchestrator(stack, start_service, tmp_path: Path) -> None:  # noqa: ANN001
+    orchestrator = start_service("orchestrator")
+    if not _orchestrator_runs(orchestrator.url):
+        pytest.skip("the orchestrator does not serve POST /v1/runs yet")
+    env = {**stack, "IFR_ORCH_URL": orchestrator.url}
+    out = tmp_path / "results"
+    answer = reproduce(env, out, "--methods", "Ours-Final,Abla-RandomAdapt", "--no-transfer", "--no-edge-ablation",
+                       "--no-calibration")
+    assert answer.returncode == 0, answer.stdout[-3000:] + answer.stderr[-3000:]
+    state = json.loads((out / "state" / "trainings.json").read_text())
+    final = state["final/bathroom/seed0/cpu"]
+    assert final["run_id"] and final["model_version"]
+    rows = json.loads((out / "main.json").read_text())["rows"]
+    # test-time-only methods reuse Ours-Final's trained version
+    assert {tuple(r["model_versions"]) for r in rows} == {(final["model_version"],)}
+    assert all(np.isfinite(r["f1"]) for r in rows)
