@@ -18,6 +18,15 @@ from services.orchestrator.evaluation.cells import CellRecord  # noqa: E402
 from services.orchestrator.evaluation.methods import METHODS, OURS  # noqa: E402
 
 TOP_CATEGORIES = 12
+# one line per distinct belief (the test-time-only methods share Ours-Final's prior)
+RELIABILITY_METHODS = (
+    "Ours-Final",
+    "Ours-Final+T",
+    "Abla-NoScenePrior",
+    "Abla-NoBinaryPrior",
+    "Abla-RandomExplore",
+    "Interaction-Exploration",
+)
 
 
 def _rooms(records: list[CellRecord]) -> list[str]:
@@ -81,7 +90,9 @@ def reliability(rows: list[dict], room: str, path: Path) -> Path:
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.5))
     for ax, which in zip(axes, ("prior", "posterior"), strict=True):
         ax.plot([0, 1], [0, 1], color="grey", ls="--", lw=1, label="perfectly calibrated")
-        for row in (r for r in rows if r["room_type"] == room and r[f"bins_{which}"]):
+        for row in (
+            r for r in rows if r["room_type"] == room and r[f"bins_{which}"] and r["method"] in RELIABILITY_METHODS
+        ):
             bins = row[f"bins_{which}"]
             count = np.asarray(bins["count"], dtype=float)
             keep = count > 0

@@ -10,6 +10,7 @@ from typing import Any
 
 from services.orchestrator.evaluation import plots, tables
 from services.orchestrator.evaluation.cells import CellRecord
+from services.orchestrator.evaluation.methods import METHODS, OURS
 from services.orchestrator.evaluation.tables import markdown_table, write_json
 
 OUTPUT_FILES = (
@@ -89,7 +90,29 @@ def write_main(out: Path, rows: list[dict], head: str, meta: dict) -> None:
         ],
         body,
     )
-    (out / "main.md").write_text(text)
+    (out / "main.md").write_text(text + methods_legend(rows))
+
+
+def methods_legend(rows: list[dict]) -> str:
+    """What each method is, and where a method ran on another's networks than its own training."""
+    lines = ["\n## Methods\n"]
+    for method in METHODS:
+        trained = f"; networks: {method.training}" if method.training else ""
+        lines.append(f"- **{method.name}**: {method.note} (picker {method.picker}, graph R > {method.tau}{trained})")
+    finals = {(r["room_type"], tuple(r["model_versions"])) for r in rows if r["method"] == OURS.name}
+    shared = sorted(
+        {
+            r["room_type"]
+            for r in rows
+            if r["method"] == "Abla-NoBinaryPrior" and (r["room_type"], tuple(r["model_versions"])) in finals
+        }
+    )
+    if shared:
+        lines.append(
+            f"\nAbla-NoBinaryPrior in {', '.join(shared)} used Ours-Final's networks with SR edges set to 1 "
+            "at test time only (no separately trained version), unlike the paper's retrained ablation."
+        )
+    return "\n".join(lines) + "\n"
 
 
 def write_seeds(out: Path, rows: list[dict], head: str, meta: dict) -> None:

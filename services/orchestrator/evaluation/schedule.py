@@ -8,15 +8,18 @@ A failed training or cell is reported and skipped; the rest of the schedule goes
 from __future__ import annotations
 
 import dataclasses
+import time
 import zlib
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
+import httpx
 import numpy as np
 from tqdm import tqdm
 
 from services.common.clients.env import EnvClient
 from services.common.clients.model import ModelClient
+from services.common.errors import ApiError
 from services.orchestrator.evaluation import metrics
 from services.orchestrator.evaluation.beliefs import Beliefs, ModelBeliefs, ObservedOnly
 from services.orchestrator.evaluation.cells import Cell, CellRecord, CellStore
@@ -90,16 +93,7 @@ class Schedule:
             for scene_id in tqdm(scenes, desc=cell.label(), unit="scene", leave=False, initial=0):
                 if scene_id in results:
                     continue
-                rng = np.random.default_rng([cell.seed, zlib.crc32(scene_id.encode())])
-                result = play_scene(
-                    method,
-                    beliefs,
-                    self.env,
-                    self.truth(scene_id),
-                    cell.budget,  # type: ignore[arg-type]
-                    rng,
-                    keep_edges=keep_edges,
-                )
+                result = self.play_with_retries(method, beliefs, self.truth(scene_id), cell, keep_edges=keep_edges)
                 self.store.append(cell, result)
                 results[scene_id] = result
         except Exception as exc:  # noqa: BLE001 - one cell's failure must not end the schedule
@@ -116,8 +110,25 @@ class Schedule:
             edge_init=method.edge_init,
         )
         f1 = np.mean([r.final.f1 for r in record.scenes]) if record.scenes else float("nan")
-        self.progress(f"done {cell.label()}: F1 {f1:.3f} over {len(record.scenes)} scenes (model {version})")
+        self.progress(f"done {cell.label()}: F1 {f1:.3f} over {len(record.scenes)} scenes (model {version or 'none'})")
         return record
+
+    def play_with_retries(
+        self, method: Method, beliefs: Beliefs, truth: SceneTruth, cell: Cell, *, keep_edges: bool, attempts: int = 3
+    ) -> SceneResult:
+        """A scene, replayed from the start in a new episode after a transient failure (connection
+        errors, 5xx answers such as a restarting service); other errors go straight up."""
+        for attempt in range(1, attempts + 1):
+            rng = np.random.default_rng([cell.seed, zlib.crc32(truth.scene_id.encode())])
+            try:
+                return play_scene(method, beliefs, self.env, truth, cell.budget, rng, keep_edges=keep_edges)  # type: ignore[arg-type]
+            except (httpx.TransportError, ApiError) as exc:
+                transient = isinstance(exc, httpx.TransportError) or exc.status >= 500
+                if not transient or attempt == attempts:
+                    raise
+                self.progress(f"retrying {truth.scene_id} after {type(exc).__name__}: {exc}")
+                time.sleep(2.0 * attempt)
+        raise AssertionError("unreachable")
 
     # --- the schedule ---------------------------------------------------------------------------
     def main_cells(self) -> Iterator[tuple[Cell, Method, list[str], bool]]:

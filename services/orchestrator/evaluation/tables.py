@@ -26,6 +26,10 @@ SCORE_FIELDS = ("precision", "recall", "f1", "mcc")
 METHOD_ORDER = {m.name: k for k, m in enumerate(METHODS)}
 
 
+def _rank(method: str) -> int:
+    return METHOD_ORDER.get(method.removesuffix("+T"), 99) * 2 + method.endswith("+T")
+
+
 def markdown_table(headers: list[str], rows: list[list[Any]]) -> str:
     def fmt(v: Any) -> str:
         if isinstance(v, float):
@@ -202,7 +206,8 @@ def calibration_rows(records: list[CellRecord], resamples: int) -> list[dict[str
         and r.table in ("main", "calibrated")
         and (r.method in model_methods or r.table == "calibrated")
     ]
-    for (_table, method, room), cells in sorted(_group(chosen, "table", "method", "test_set").items()):
+    groups = _group(chosen, "table", "method", "test_set")
+    for (_table, method, room), cells in sorted(groups.items(), key=lambda kv: (kv[0][2], _rank(kv[0][1]))):
         scenes = [s for c in cells for s in c.scenes]
         ece_prior, bins_prior = _ece(scenes, "prior")
         ece_post, bins_post = _ece(scenes, "posterior")

@@ -22,7 +22,7 @@ from services.common.clients.model import ModelClient
 from services.common.replay import read_replay
 from services.orchestrator.evaluation import interaction_exploration as ie
 from services.orchestrator.evaluation.config import ReproduceConfig
-from services.orchestrator.evaluation.runs import RunSpec, train_through_orchestrator
+from services.orchestrator.evaluation.runs import RunFailed, RunSpec, train_through_orchestrator
 
 ROLE_RUNS: dict[str, dict[str, Any]] = {
     "final": {"policy": "ppo"},
@@ -69,6 +69,7 @@ class Trainer:
         self.redis_url = redis_url
         self.progress = progress
         self.state = TrainingState(config.out / "state" / "trainings.json")
+        self.failed: dict[str, str] = {}  # training key -> why (not retried within one run)
 
     def key(self, role: str, room: str, seed: int) -> str:
         return f"{role}/{room}/seed{seed}/{self.config.preset}"
@@ -91,6 +92,15 @@ class Trainer:
         saved = self.state.get(key)
         if saved.get("model_version"):
             return str(saved["model_version"])
+        if key in self.failed:
+            raise RunFailed(f"training {key} failed earlier in this run: {self.failed[key]}")
+        try:
+            return self._train(role, room, seed, key, saved)
+        except Exception as exc:
+            self.failed[key] = f"{type(exc).__name__}: {exc}"
+            raise
+
+    def _train(self, role: str, room: str, seed: int, key: str, saved: dict[str, Any]) -> str:
         spec = RunSpec(
             room_type=room,
             seed=seed,

@@ -109,7 +109,8 @@ def test_pickers_on_hand_made_beliefs() -> None:
     # the paper's rule: the single most doubtful entry (row 2's 0.5); ours: the row with the most doubt
     assert pick(BY_NAME["Ours-Final"], belief, [], rng, stop_when_confident=False) == 2
     assert pick(BY_NAME["Ours-InfoGain"], belief, [], rng, stop_when_confident=False) == 1
-    assert information_gain(belief)[2] == pytest.approx(1.0) and information_gain(belief)[0] == pytest.approx(0.0, abs=1e-6)
+    gains = information_gain(belief)
+    assert gains[2] == pytest.approx(1.0) and gains[0] == pytest.approx(0.0, abs=1e-6)
     # Interaction-Exploration touches the object most likely to change something
     assert pick(BY_NAME["Interaction-Exploration"], belief, [], rng, stop_when_confident=False) == 3
     assert pick(BY_NAME["Ours-PriorOnly"], belief, [], rng, stop_when_confident=False) is None
