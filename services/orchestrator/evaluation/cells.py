@@ -71,21 +71,14 @@ class CellStore:
     def __init__(self, root: Path) -> None:
         self.root = Path(root)
 
-    def _base(self, cell: Cell) -> Path:
-        return (
-            self.root
-            / cell.table
-            / _slug(cell.method)
-            / f"{cell.train_room}__{cell.test_set}"
-            / f"seed{cell.seed}"
-            / cell.budget
-        )
+    def _dir(self, cell: Cell) -> Path:
+        return self.root / cell.table / _slug(cell.method) / f"{cell.train_room}__{cell.test_set}" / f"seed{cell.seed}"
 
     def path(self, cell: Cell) -> Path:
-        return self._base(cell).with_suffix(".json")
+        return self._dir(cell) / f"{_slug(cell.budget)}.json"  # not with_suffix: "0.1" has a "suffix" of its own
 
     def partial_path(self, cell: Cell) -> Path:
-        return self._base(cell).with_suffix(".partial.jsonl")
+        return self._dir(cell) / f"{_slug(cell.budget)}.partial.jsonl"
 
     def finished(self, cell: Cell) -> CellRecord | None:
         path = self.path(cell)

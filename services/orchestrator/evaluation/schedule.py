@@ -23,7 +23,7 @@ from services.common.errors import ApiError
 from services.orchestrator.evaluation import metrics
 from services.orchestrator.evaluation.beliefs import Beliefs, ModelBeliefs, ObservedOnly
 from services.orchestrator.evaluation.cells import Cell, CellRecord, CellStore
-from services.orchestrator.evaluation.config import EDGE_VARIANTS, ReproduceConfig
+from services.orchestrator.evaluation.config import EDGE_VARIANTS, ROOM_TYPES, ReproduceConfig
 from services.orchestrator.evaluation.episode import SceneResult, play_scene
 from services.orchestrator.evaluation.interaction_exploration import IEBeliefs
 from services.orchestrator.evaluation.methods import BY_NAME, OURS, Method
@@ -144,7 +144,7 @@ class Schedule:
 
     def transfer_cells(self) -> Iterator[tuple[Cell, Method, list[str], bool]]:
         for room in self.config.room_types:
-            for test_set in (*[r for r in self.config.room_types if r != room], "ood"):
+            for test_set in (*[r for r in ROOM_TYPES if r != room], "ood"):
                 cell = Cell("transfer", OURS.name, room, test_set, 0, TRANSFER_BUDGET)
                 yield cell, OURS, self.test_scenes(test_set), False
 

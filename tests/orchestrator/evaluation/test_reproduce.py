@@ -23,8 +23,22 @@ from services.orchestrator.evaluation.report import OUTPUT_FILES
 ENV_POINTS = 2048
 TINY_SERVED = {"IFR_MODEL_INIT_PRESET": "tiny", "IFR_MODEL_INIT_OVERRIDES": f'{{"n_points": {ENV_POINTS}}}'}
 TINY_SCHEDULE = [
-    "--room-type", "bathroom", "--max-scenes", "3", "--max-train-scenes", "2", "--budgets", "0.2,stop",
-    "--loops", "1", "--interactions-per-loop", "16", "--ie-epochs", "1", "--bootstrap", "200",
+    "--room-type",
+    "bathroom",
+    "--max-scenes",
+    "3",
+    "--max-train-scenes",
+    "2",
+    "--budgets",
+    "0.2,stop",
+    "--loops",
+    "1",
+    "--interactions-per-loop",
+    "16",
+    "--ie-epochs",
+    "1",
+    "--bootstrap",
+    "200",
 ]
 
 
@@ -49,8 +63,14 @@ def test_reproduce_writes_every_output_and_resumes(stack, tmp_path: Path) -> Non
 
     main = json.loads((out / "main.json").read_text())
     rows = {(r["method"], r["budget"]): r for r in main["rows"]}
-    assert {m for m, _ in rows} >= {"Random", "Ours-Final", "Ours-PriorOnly", "Interaction-Exploration",
-                                    "Abla-NoBinaryPrior", "Ours-InfoGain"}
+    assert {m for m, _ in rows} >= {
+        "Random",
+        "Ours-Final",
+        "Ours-PriorOnly",
+        "Interaction-Exploration",
+        "Abla-NoBinaryPrior",
+        "Ours-InfoGain",
+    }
     for row in main["rows"]:
         assert {"method", "room_type", "budget", "precision", "recall", "f1", "mcc", "ci_f1"} <= set(row)
         assert row["room_type"] == "bathroom" and row["scenes"] == 3
@@ -64,7 +84,8 @@ def test_reproduce_writes_every_output_and_resumes(stack, tmp_path: Path) -> Non
     meta = json.loads((out / "reproduce.json").read_text())
     assert meta["code_version"] and meta["benchmark_version"] and meta["config"]["seeds"] == 1
     transfer = json.loads((out / "transfer.json").read_text())["rows"]
-    assert {(r["train_room"], r["test_set"]) for r in transfer} == {("bathroom", "bathroom"), ("bathroom", "ood")}
+    tested = {r["test_set"] for r in transfer if r["train_room"] == "bathroom"}
+    assert tested == {"bathroom", "kitchen", "bedroom", "living_room", "ood"}  # every other room type and OOD
     edges = json.loads((out / "edge_ablation.json").read_text())["rows"]
     assert len(edges) == 6
     calibration = json.loads((out / "calibration.json").read_text())
@@ -107,8 +128,9 @@ def test_reproduce_trains_through_the_orchestrator(stack, start_service, tmp_pat
         pytest.skip("the orchestrator does not serve POST /v1/runs yet")
     env = {**stack, "IFR_ORCH_URL": orchestrator.url}
     out = tmp_path / "results"
-    answer = reproduce(env, out, "--methods", "Ours-Final,Abla-RandomAdapt", "--no-transfer", "--no-edge-ablation",
-                       "--no-calibration")
+    answer = reproduce(
+        env, out, "--methods", "Ours-Final,Abla-RandomAdapt", "--no-transfer", "--no-edge-ablation", "--no-calibration"
+    )
     assert answer.returncode == 0, answer.stdout[-3000:] + answer.stderr[-3000:]
     state = json.loads((out / "state" / "trainings.json").read_text())
     final = state["final/bathroom/seed0/cpu"]

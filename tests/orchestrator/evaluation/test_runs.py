@@ -10,8 +10,14 @@ from services.orchestrator.evaluation.runs import RunFailed, RunSpec, run_outcom
 
 def test_run_request_carries_the_contract_fields_and_overrides_only_when_given() -> None:
     spec = RunSpec("bathroom", "ppo", 2, "cpu", 3, 300)
-    assert spec.body() == {"room_type": "bathroom", "policy": "ppo", "seed": 2, "preset": "cpu", "loops": 3,
-                           "interactions_per_loop": 300}
+    assert spec.body() == {
+        "room_type": "bathroom",
+        "policy": "ppo",
+        "seed": 2,
+        "preset": "cpu",
+        "loops": 3,
+        "interactions_per_loop": 300,
+    }
     assert RunSpec("bathroom", "ppo", 0, "cpu", 1, 1, {"edge_init": "all_ones"}).body()["net_overrides"] == {
         "edge_init": "all_ones"
     }
