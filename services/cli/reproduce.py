@@ -5,12 +5,14 @@ finished trainings and cells are reused (``<out>/state``, ``<out>/cells``)."""
 
 from __future__ import annotations
 
+import json
 import os
 import shlex
 import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import typer
 
@@ -19,6 +21,7 @@ from services.common.auth import issue_token
 from services.common.clients.env import EnvClient
 from services.common.clients.model import ModelClient
 from services.env.benchmark.store import BENCHMARK_VERSION
+from services.orchestrator.evaluation.cells import CellStore
 from services.orchestrator.evaluation.config import PRESETS, ROOM_TYPES, ReproduceConfig
 from services.orchestrator.evaluation.methods import METHODS
 from services.orchestrator.evaluation.report import write_all
@@ -85,6 +88,7 @@ def reproduce(
     edge_ablation: bool = typer.Option(True, "--edge-ablation/--no-edge-ablation"),
     calibration: bool = typer.Option(True, "--calibration/--no-calibration"),
     bootstrap: int = typer.Option(2000, help="bootstrap resamples of the 95% intervals"),
+    report_only: bool = typer.Option(False, "--report-only", help="only rewrite tables and plots from saved cells"),
 ) -> None:
     try:
         config = ReproduceConfig(
@@ -109,20 +113,49 @@ def reproduce(
         )
     except ValueError as exc:
         raise typer.BadParameter(str(exc)) from None
+    meta = _provenance(config)
+    failures: list[str] = []
+    if not report_only:
+        failures = _run_schedule(config, meta)
+    records = CellStore(config.out / "cells").records()
+    meta.update(finished_at=time.time(), elapsed_s=round(time.time() - meta["started_at"], 1), failures=failures)
+    written = write_all(config.out, records, meta, config.bootstrap_resamples)
+    typer.echo(f"wrote {len(written)} files under {config.out} ({meta['elapsed_s']} s): see {config.out / 'main.md'}")
+    if failures:
+        typer.echo(f"{len(failures)} failures (rerun the same command to retry them):", err=True)
+        for line in failures:
+            typer.echo(f"  {line}", err=True)
+        raise typer.Exit(1)
+
+
+def _provenance(config: ReproduceConfig) -> dict[str, Any]:
+    """What the outputs were made by; earlier commands writing into the same directory are kept."""
+    command = "ifr " + shlex.join(sys.argv[1:])
+    previous = config.out / "reproduce.json"
+    history: list[str] = []
+    if previous.exists():
+        try:
+            history = list(json.loads(previous.read_text()).get("commands", []))
+        except ValueError:
+            history = []
+    return {
+        "command": command,
+        "commands": [*history, command],
+        "cwd": os.getcwd(),
+        "config": config.to_dict(),
+        "benchmark_version": BENCHMARK_VERSION,
+        "code_version": code_version(),
+        "started_at": time.time(),
+    }
+
+
+def _run_schedule(config: ReproduceConfig, meta: dict[str, Any]) -> list[str]:
+    """Train what is missing and play every missing cell; returns the failures."""
     env_vars = environment()
     secret = env_vars.get("IFR_AUTH_SECRET")
     if not secret:
         typer.echo("no IFR_AUTH_SECRET (environment or var/stack.env): run `make up` first", err=True)
         raise typer.Exit(2)
-    started = time.time()
-    meta = {
-        "command": "ifr " + shlex.join(sys.argv[1:]),
-        "cwd": os.getcwd(),
-        "config": config.to_dict(),
-        "benchmark_version": BENCHMARK_VERSION,
-        "code_version": code_version(),
-        "started_at": started,
-    }
     token = issue_token(secret, "reproduce", ["admin"], ttl_seconds=7 * 24 * 3600)
     urls = service_urls()
     with EnvClient(urls["env"], token, timeout=120) as env, ModelClient(urls["model"], token, timeout=300) as model:
@@ -137,19 +170,5 @@ def reproduce(
         )
         schedule = Schedule(config, env, model, trainer, progress=typer.echo)
         schedule.run()
-    records = schedule.store.records()
-    meta.update(
-        finished_at=time.time(),
-        elapsed_s=round(time.time() - started, 1),
-        failures=schedule.failures,
-        trainings=trainer.state.data,
-    )
-    written = write_all(config.out, records, meta, config.bootstrap_resamples)
-    typer.echo(
-        f"wrote {len(written)} files under {config.out} in {meta['elapsed_s']} s: main table {config.out / 'main.md'}"
-    )
-    if schedule.failures:
-        typer.echo(f"{len(schedule.failures)} failures (rerun the same command to retry them):", err=True)
-        for line in schedule.failures:
-            typer.echo(f"  {line}", err=True)
-        raise typer.Exit(1)
+    meta["trainings"] = trainer.state.data
+    return schedule.failures

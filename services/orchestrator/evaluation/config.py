@@ -10,6 +10,7 @@ from services.common.schemas.scenes import RoomType
 from services.orchestrator.evaluation.methods import METHODS
 
 ROOM_TYPES: tuple[str, ...] = get_args(RoomType)
+BUDGETS = ("0.1", "0.2", "stop")  # 10% and 20% of the objects, the uncertainty-stop mode
 PRESETS = {
     # loops x interactions per loop of each explore-train run (notes §3: the paper runs 5 x 1000)
     "cpu": {"loops": 3, "interactions_per_loop": 300, "ie_epochs": 6},
@@ -63,6 +64,8 @@ class ReproduceConfig:
         bad = [m for m in (*self.methods, *self.seeded_methods) if m not in names]
         if bad:
             raise ValueError(f"unknown methods {bad}; known: {sorted(names)}")
+        if not self.budgets or any(b not in BUDGETS for b in self.budgets):
+            raise ValueError(f"budgets must be among {BUDGETS}, got {list(self.budgets)}")
         if self.seeds < 1:
             raise ValueError("seeds must be >= 1")
 

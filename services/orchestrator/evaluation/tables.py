@@ -27,7 +27,8 @@ METHOD_ORDER = {m.name: k for k, m in enumerate(METHODS)}
 
 
 def _rank(method: str) -> int:
-    return METHOD_ORDER.get(method.removesuffix("+T"), 99) * 2 + method.endswith("+T")
+    base = method.removesuffix("+T").removesuffix(" (held-out scenes)")
+    return METHOD_ORDER.get(base, 99) * 3 + method.endswith(" (held-out scenes)") + 2 * method.endswith("+T")
 
 
 def markdown_table(headers: list[str], rows: list[list[Any]]) -> str:
@@ -207,6 +208,11 @@ def calibration_rows(records: list[CellRecord], resamples: int) -> list[dict[str
         and (r.method in model_methods or r.table == "calibrated")
     ]
     groups = _group(chosen, "table", "method", "test_set")
+    for calibrated in (r for r in chosen if r.table == "calibrated"):  # Ours-Final on the same held-out scenes
+        held_out = {s.scene_id for s in calibrated.scenes}
+        for base in groups.get(("main", OURS.name, calibrated.test_set), []):
+            restricted = base.model_copy(update={"scenes": [s for s in base.scenes if s.scene_id in held_out]})
+            groups[("held_out", OURS.name + " (held-out scenes)", calibrated.test_set)] = [restricted]
     for (_table, method, room), cells in sorted(groups.items(), key=lambda kv: (kv[0][2], _rank(kv[0][1]))):
         scenes = [s for c in cells for s in c.scenes]
         ece_prior, bins_prior = _ece(scenes, "prior")
