@@ -35,11 +35,12 @@ PAIR_INPUTS = 7  # relative centre (3), distance, two log scales, same-object bi
 @dataclass(frozen=True)
 class IEConfig:
     epochs: int = 6
-    lr: float = 1e-3
+    lr: float = 3e-3
     weight_decay: float = 1e-4
     pos_weight: float = 5.0
     hidden: int = 32
     seed: int = 0
+    threads: int = 1
 
 
 def encoder_config() -> NetConfig:
@@ -127,6 +128,8 @@ def train(scenes: list[TrainingScene], config: IEConfig, progress=print) -> tupl
     if not scenes:
         raise ValueError("no replay records to train Interaction-Exploration on")
     torch.manual_seed(config.seed)
+    # one thread: these are small ops, and intra-op threads on a shared 2-core machine cost ~10x
+    torch.set_num_threads(config.threads)
     net = InteractionExplorationNet(config.hidden)
     nbhds = [build_neighbourhoods(s.xyz, net.config) for s in scenes]
     optimiser = torch.optim.Adam(net.parameters(), lr=config.lr, weight_decay=config.weight_decay)
@@ -134,7 +137,7 @@ def train(scenes: list[TrainingScene], config: IEConfig, progress=print) -> tupl
     rng = np.random.default_rng(config.seed)
     losses = []
     for epoch in range(config.epochs):
-        net.train()
+        frozen_batch_norm(net)
         total = 0.0
         for k in rng.permutation(len(scenes)):
             s = scenes[k]
@@ -143,11 +146,20 @@ def train(scenes: list[TrainingScene], config: IEConfig, progress=print) -> tupl
             optimiser.zero_grad()
             loss.backward()
             optimiser.step()
-            total += float(loss)
+            total += float(loss.detach())
         losses.append(total / len(scenes))
         progress(f"interaction-exploration epoch {epoch + 1}/{config.epochs}: loss {losses[-1]:.4f}")
     net.eval()
     return net, losses
+
+
+def frozen_batch_norm(net: nn.Module) -> None:
+    """Train mode with every BatchNorm fixed at its initial statistics (an affine map): a batch is one
+    scene, so batch statistics would make features scene-relative and unlike those at test time."""
+    net.train()
+    for module in net.modules():
+        if isinstance(module, nn.modules.batchnorm._BatchNorm):
+            module.eval()
 
 
 def save(net: InteractionExplorationNet, config: IEConfig, path: Path) -> None:
