@@ -108,8 +108,8 @@ def test_reproduce_writes_every_output_and_resumes(stack, tmp_path: Path) -> Non
     assert again.scenes[0] == record.scenes[0]  # taken from the partial file, not replayed
 
 
-def test_bad_options_are_refused_before_anything_runs(stack, tmp_path: Path) -> None:  # noqa: ANN001
-    answer = reproduce(stack, tmp_path / "r", "--no-train", "--methods", "Ours-Final,NoSuchMethod")
+def test_bad_options_are_refused_before_anything_runs(service_env, tmp_path: Path) -> None:  # noqa: ANN001
+    answer = reproduce(service_env, tmp_path / "r", "--no-train", "--methods", "Ours-Final,NoSuchMethod")
     assert answer.returncode == 2 and "NoSuchMethod" in answer.stderr
     assert not (tmp_path / "r").exists()
 
@@ -122,7 +122,8 @@ def _orchestrator_runs(url: str) -> bool:
 
 
 @pytest.mark.slow
-def test_reproduce_trains_through_the_orchestrator(stack, start_service, tmp_path: Path) -> None:  # noqa: ANN001
+def test_reproduce_trains_through_the_orchestrator(request, start_service, tmp_path: Path) -> None:  # noqa: ANN001
+    stack = request.getfixturevalue("stack")  # env and model first: the orchestrator finds them
     orchestrator = start_service("orchestrator")
     if not _orchestrator_runs(orchestrator.url):
         pytest.skip("the orchestrator does not serve POST /v1/runs yet")
