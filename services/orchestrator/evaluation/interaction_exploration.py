@@ -25,7 +25,7 @@ from services.common.adaptation import write_observations
 from services.common.clients.env import EnvClient
 from services.common.replay import ReplayRecord, group_trajectories
 from services.model.nets.config import NetConfig
-from services.model.nets.pointnet2 import PointNet2Encoder, build_neighbourhoods
+from services.model.nets.pointnet2 import Neighbourhoods, PointNet2Encoder, build_neighbourhoods
 from services.orchestrator.evaluation.beliefs import Observed, observed_rows
 
 IE_POINTS = 256
@@ -41,6 +41,7 @@ class IEConfig:
     hidden: int = 32
     seed: int = 0
     threads: int = 1
+    scenes_per_batch: int = 4
 
 
 def encoder_config() -> NetConfig:
@@ -71,7 +72,10 @@ class InteractionExplorationNet(nn.Module):
         )
 
     def forward(self, xyz: Tensor, centres: Tensor, scales: Tensor, nbhd=None) -> Tensor:  # noqa: ANN001
-        feats = self.encoder(xyz, nbhd)
+        return self.pairs(self.encoder(xyz, nbhd), centres, scales)
+
+    def pairs(self, feats: Tensor, centres: Tensor, scales: Tensor) -> Tensor:
+        """feats [N, F] of one scene's objects -> logits [N, N]."""
         n = feats.shape[0]
         rel = centres[None, :, :] - centres[:, None, :]
         dist = rel.norm(dim=-1, keepdim=True)
@@ -124,7 +128,10 @@ def training_scenes(records: list[ReplayRecord], env: EnvClient) -> list[Trainin
 
 
 def train(scenes: list[TrainingScene], config: IEConfig, progress=print) -> tuple[InteractionExplorationNet, list]:  # noqa: ANN001
-    """One scene per batch (as SR-Net), BCE on the observed rows. Returns the net and per-epoch losses."""
+    """BCE on the observed rows; a batch is ``scenes_per_batch`` scenes whose objects are encoded together,
+    so BatchNorm's batch statistics are close to the running ones used at test time (with one scene per
+    batch they are scene-relative and the trained net ranks worse in eval mode). Returns the net and the
+    mean loss of each epoch."""
     if not scenes:
         raise ValueError("no replay records to train Interaction-Exploration on")
     torch.manual_seed(config.seed)
@@ -137,29 +144,49 @@ def train(scenes: list[TrainingScene], config: IEConfig, progress=print) -> tupl
     rng = np.random.default_rng(config.seed)
     losses = []
     for epoch in range(config.epochs):
-        frozen_batch_norm(net)
+        net.train()
+        order = rng.permutation(len(scenes))
+        batches = [order[k : k + config.scenes_per_batch] for k in range(0, len(order), config.scenes_per_batch)]
         total = 0.0
-        for k in rng.permutation(len(scenes)):
-            s = scenes[k]
-            logits = net(s.xyz, s.centres, s.scales, nbhds[k])[s.rows]
-            loss = loss_fn(logits, s.targets)
+        for batch in batches:
+            feats = net.encoder(
+                torch.cat([scenes[k].xyz for k in batch]), Neighbourhoods.cat([nbhds[k] for k in batch])
+            )
+            parts = torch.split(feats, [scenes[k].xyz.shape[0] for k in batch])
+            loss = torch.stack(
+                [
+                    loss_fn(net.pairs(f, scenes[k].centres, scenes[k].scales)[scenes[k].rows], scenes[k].targets)
+                    for f, k in zip(parts, batch, strict=True)
+                ]
+            ).mean()
             optimiser.zero_grad()
             loss.backward()
             optimiser.step()
             total += float(loss.detach())
-        losses.append(total / len(scenes))
+        losses.append(total / len(batches))
         progress(f"interaction-exploration epoch {epoch + 1}/{config.epochs}: loss {losses[-1]:.4f}")
-    net.eval()
+    recalibrate_batch_norm(
+        net,
+        [torch.cat([scenes[k].xyz for k in b]) for b in batches],
+        [Neighbourhoods.cat([nbhds[k] for k in b]) for b in batches],
+    )
     return net, losses
 
 
-def frozen_batch_norm(net: nn.Module) -> None:
-    """Train mode with every BatchNorm fixed at its initial statistics (an affine map): a batch is one
-    scene, so batch statistics would make features scene-relative and unlike those at test time."""
+@torch.no_grad()
+def recalibrate_batch_norm(net: InteractionExplorationNet, batches: list[Tensor], nbhds: list[Neighbourhoods]) -> None:
+    """Running BatchNorm statistics recomputed with the final weights (an equal-weight average over the
+    training batches), so eval mode sees what training saw; the net is left in eval mode."""
+    norms = [m for m in net.modules() if isinstance(m, nn.modules.batchnorm._BatchNorm)]
+    for bn in norms:
+        bn.reset_running_stats()
+        bn.momentum = None  # cumulative average
     net.train()
-    for module in net.modules():
-        if isinstance(module, nn.modules.batchnorm._BatchNorm):
-            module.eval()
+    for xyz, nbhd in zip(batches, nbhds, strict=True):
+        net.encoder(xyz, nbhd)
+    for bn in norms:
+        bn.momentum = 0.1
+    net.eval()
 
 
 def save(net: InteractionExplorationNet, config: IEConfig, path: Path) -> None:
