@@ -45,8 +45,16 @@ class SceneInput(StrictModel):
         return self
 
 
+class EdgeInit(StrictModel):
+    """This request's GCN edge initialisation instead of the version's own (notes §2; evaluation only:
+    the edge-initialisation ablation and Abla-NoBinaryPrior). ``gamma`` defaults to the version's."""
+
+    mode: Literal["br_prior", "all_ones", "distance_only", "prior_only"]
+    gamma: float | None = Field(None, gt=0.0, le=1.0)
+
+
 class PriorRequest(SceneInput):
-    pass
+    edge_init: EdgeInit | None = None
 
 
 class PriorResponse(BaseModel):
@@ -68,6 +76,7 @@ class Observation(StrictModel):
 class PosteriorRequest(SceneInput):
     observed: list[Observation] = Field(default_factory=list, description="rows observed so far")
     tau: float = Field(DECISION_THRESHOLD, gt=0.0, lt=1.0, description="final graph is R > tau")
+    edge_init: EdgeInit | None = None
 
 
 class PosteriorResponse(BaseModel):
