@@ -3,6 +3,11 @@
 Written to a Redis Stream ``ifr:replay:<name>`` (field ``record``, JSON) by whoever explores (the
 env service, atomically with the interaction, when an episode names a stream), read by the model
 service's training jobs, kept across loops (the release trained each loop on that loop's data only).
+
+The orchestrator's explore-train runs write their own records (with ``run_id``, ``loop``, the reward and
+the belief row it was computed from) through ``append_replay_once``: a record's identity is
+``(episode, object)``, an interaction the env grants once, so a rollout that resumes after a crash
+between the interaction and the write appends what is missing and never a duplicate.
 """
 
 from __future__ import annotations
@@ -32,6 +37,16 @@ class ReplayRecord(BaseModel):
     policy_version: str | None = None
     model_version: str | None = None
     recorded_at: float = Field(default_factory=time.time)
+    run_id: str | None = Field(None, description="the explore-train run that made this interaction")
+    loop: int | None = Field(None, ge=0, description="the run's loop (0-based)")
+    belief_before: list[float] | None = Field(
+        None, description="r_i. [num_objects]: the belief row before the row was revealed (the reward's input)"
+    )
+
+    @property
+    def record_id(self) -> str:
+        """What makes a record unique: the env grants one interaction per (episode, object)."""
+        return f"{self.episode_id}:{self.object_id}"
 
     @model_validator(mode="after")
     def _in_range(self) -> ReplayRecord:
@@ -39,6 +54,8 @@ class ReplayRecord(BaseModel):
             raise ValueError("object_id must be < num_objects")
         if any(j < 0 or j >= self.num_objects for j in self.changed):
             raise ValueError("changed ids must be in [0, num_objects)")
+        if self.belief_before is not None and len(self.belief_before) != self.num_objects:
+            raise ValueError("belief_before must have num_objects entries")
         self.changed = sorted(set(self.changed))
         return self
 
@@ -58,6 +75,29 @@ def stream_key(name: str) -> str:
 async def append_replay(redis: Redis, name: str, record: ReplayRecord) -> str:
     entry_id: Any = await redis.xadd(stream_key(name), {STREAM_FIELD: record.model_dump_json()})
     return entry_id.decode() if isinstance(entry_id, bytes) else str(entry_id)
+
+
+# KEYS: stream, ids set. ARGV: record id, record JSON. The set and the stream change together or not at all.
+_APPEND_ONCE = """
+if redis.call('SADD', KEYS[2], ARGV[1]) == 0 then return false end
+return redis.call('XADD', KEYS[1], '*', 'record', ARGV[2])
+"""
+
+
+def ids_key(name: str) -> str:
+    """The set of record ids already in stream ``name`` (for ``append_replay_once``)."""
+    return stream_key(name) + ":ids"
+
+
+async def append_replay_once(redis: Redis, name: str, record: ReplayRecord) -> str | None:
+    """Append unless a record with the same ``record_id`` is already in the stream (atomically).
+    Returns the new entry id, or None for a record that was already there."""
+    reply: Any = await redis.eval(
+        _APPEND_ONCE, 2, stream_key(name), ids_key(name), record.record_id, record.model_dump_json()
+    )
+    if reply is None:
+        return None
+    return reply.decode() if isinstance(reply, bytes) else str(reply)
 
 
 async def read_replay(

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
+from pydantic import Field
 from pydantic_settings import SettingsConfigDict
 
 from services.common.settings import DEFAULT_PORTS, ServiceSettings
@@ -13,3 +16,7 @@ class OrchestratorSettings(ServiceSettings):
     port: int = DEFAULT_PORTS["orchestrator"]
     env_url: str = "http://127.0.0.1:8001"
     model_url: str = "http://127.0.0.1:8002"
+    policy_store: Path = Field(Path("var/policies"), description="policy checkpoints, one directory per run")
+    run_lease_s: float = Field(10.0, gt=0, description="a run's process lease; a dead process frees it after this")
+    run_poll_s: float = Field(1.0, gt=0, description="how often the worker looks for runs and polls jobs")
+    run_worker: bool = Field(True, description="drive runs in this process")

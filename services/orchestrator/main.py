@@ -1,10 +1,12 @@
 """The orchestrator app. It calls the env and model services with a token it mints for itself
-(subject ``orchestrator``, scope ``evaluator``: it reads ground truth to score evaluations).
-This first version serves the system's status; exploration and evaluation routes come next."""
+(subject ``orchestrator``, scope ``evaluator``: it reads ground truth to score evaluations, and an
+``admin`` one used only to promote the model versions its runs train). It serves the system's status
+and the explore-train runs (``/v1/runs``), which a worker task in this process drives (worker.py)."""
 
 from __future__ import annotations
 
 import asyncio
+import contextlib
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from typing import Any
@@ -14,8 +16,14 @@ from pydantic import BaseModel
 
 from services.common.app import create_service_app
 from services.common.auth import ParticipantDep, issue_token
+from services.common.clients.env import AsyncEnvClient
+from services.common.clients.model import AsyncModelClient
 from services.common.http_client import AsyncServiceClient
+from services.orchestrator.api.runs import router as runs_router
 from services.orchestrator.config import OrchestratorSettings
+from services.orchestrator.loop import RunDeps
+from services.orchestrator.runs import RunStore
+from services.orchestrator.worker import RunWorker
 
 VERSION = "0.1.0"
 DEPENDENCIES = ("env", "model")
@@ -63,13 +71,31 @@ def create_app(settings: OrchestratorSettings | None = None) -> FastAPI:
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         token = issue_token(app.state.auth_secret, "orchestrator", ["evaluator"])
+        admin = issue_token(app.state.auth_secret, "orchestrator", ["admin"])
         app.state.clients = {
-            "env": AsyncServiceClient(settings.env_url, token),
-            "model": AsyncServiceClient(settings.model_url, token),
+            "env": AsyncEnvClient(settings.env_url, token, timeout=120.0),
+            "model": AsyncModelClient(settings.model_url, token, timeout=120.0),
+            "admin": AsyncModelClient(settings.model_url, admin, timeout=120.0),
         }
+        app.state.runs = RunStore(app.state.redis)
+        deps = RunDeps(
+            store=app.state.runs,
+            redis=app.state.redis,
+            env=app.state.clients["env"],
+            model=app.state.clients["model"],
+            admin=app.state.clients["admin"],
+            policy_dir=settings.policy_store,
+            poll_s=settings.run_poll_s,
+        )
+        app.state.run_worker = RunWorker(deps, lease_s=settings.run_lease_s, poll_s=settings.run_poll_s)
+        worker = asyncio.create_task(app.state.run_worker.serve()) if settings.run_worker else None
         try:
             yield
         finally:
+            if worker is not None:
+                worker.cancel()
+                with contextlib.suppress(asyncio.CancelledError):
+                    await worker
             await asyncio.gather(*(c.aclose() for c in app.state.clients.values()))
 
     def ready_check(name: str):  # noqa: ANN202
@@ -82,9 +108,8 @@ def create_app(settings: OrchestratorSettings | None = None) -> FastAPI:
         service="orchestrator",
         version=VERSION,
         settings=settings,
-        description="PPO exploration, the explore-train loop and test-time adaptation over the env and "
-        "model services.",
-        routers=[status_router],
+        description="PPO exploration, the explore-train loop and test-time adaptation over the env and model services.",
+        routers=[status_router, runs_router],
         ready_checks={name: ready_check(name) for name in DEPENDENCIES},
         lifespan=lifespan,
     )

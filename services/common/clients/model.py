@@ -49,13 +49,22 @@ class Calls:
     """What each endpoint takes and returns; the clients only add the transport."""
 
     @staticmethod
-    def prior(scene_id: str | None, scene: Scene | None, model_version: str | None) -> Call[PriorResponse]:
-        body = PriorRequest(scene_id=scene_id, scene=_scene(scene), model_version=model_version)
+    def prior(
+        scene_id: str | None, scene: Scene | None, model_version: str | None, return_features: bool = False
+    ) -> Call[PriorResponse]:
+        body = PriorRequest(
+            scene_id=scene_id, scene=_scene(scene), model_version=model_version, return_features=return_features
+        )
         return Call("POST", "/v1/priors", PriorResponse, body, arrays=True)
 
     @staticmethod
     def posterior(
-        scene_id: str | None, scene: Scene | None, observed: Any, tau: float, model_version: str | None
+        scene_id: str | None,
+        scene: Scene | None,
+        observed: Any,
+        tau: float,
+        model_version: str | None,
+        return_features: bool = False,
     ) -> Call[PosteriorResponse]:
         body = PosteriorRequest(
             scene_id=scene_id,
@@ -63,6 +72,7 @@ class Calls:
             observed=_observations(observed),
             tau=tau,
             model_version=model_version,
+            return_features=return_features,
         )
         return Call("POST", "/v1/posteriors", PosteriorResponse, body, arrays=True)
 
@@ -79,9 +89,10 @@ class Calls:
 
 class ModelClient(ServiceClient):
     def prior(
-        self, *, scene_id: str | None = None, scene: Scene | None = None, model_version: str | None = None
+        self, *, scene_id: str | None = None, scene: Scene | None = None, model_version: str | None = None,
+        return_features: bool = False,
     ) -> PriorResponse:
-        return self.call(Calls.prior(scene_id, scene, model_version))
+        return self.call(Calls.prior(scene_id, scene, model_version, return_features))
 
     def posterior(
         self,
@@ -91,8 +102,9 @@ class ModelClient(ServiceClient):
         observed: Any = None,
         tau: float = 0.9,
         model_version: str | None = None,
+        return_features: bool = False,
     ) -> PosteriorResponse:
-        return self.call(Calls.posterior(scene_id, scene, observed, tau, model_version))
+        return self.call(Calls.posterior(scene_id, scene, observed, tau, model_version, return_features))
 
     def create_session(
         self, *, scene_id: str | None = None, scene: Scene | None = None, **options: Any
@@ -137,9 +149,10 @@ class AsyncModelClient(AsyncServiceClient):
     """The asyncio twin of ``ModelClient`` (the orchestrator's evaluation loops use it)."""
 
     async def prior(
-        self, *, scene_id: str | None = None, scene: Scene | None = None, model_version: str | None = None
+        self, *, scene_id: str | None = None, scene: Scene | None = None, model_version: str | None = None,
+        return_features: bool = False,
     ) -> PriorResponse:
-        return await self.call(Calls.prior(scene_id, scene, model_version))
+        return await self.call(Calls.prior(scene_id, scene, model_version, return_features))
 
     async def posterior(
         self,
@@ -149,8 +162,9 @@ class AsyncModelClient(AsyncServiceClient):
         observed: Any = None,
         tau: float = 0.9,
         model_version: str | None = None,
+        return_features: bool = False,
     ) -> PosteriorResponse:
-        return await self.call(Calls.posterior(scene_id, scene, observed, tau, model_version))
+        return await self.call(Calls.posterior(scene_id, scene, observed, tau, model_version, return_features))
 
     async def create_session(
         self, *, scene_id: str | None = None, scene: Scene | None = None, **options: Any

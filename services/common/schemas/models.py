@@ -41,7 +41,7 @@ class SceneInput(BaseModel):
 
 
 class PriorRequest(SceneInput):
-    pass
+    return_features: bool = Field(False, description="also return the encoder's per-object features")
 
 
 class PriorResponse(BaseModel):
@@ -51,6 +51,7 @@ class PriorResponse(BaseModel):
     binary_prior: Array = Field(description="FP32 [N, N]: R^b, BR-Prior-Net's r^b_ij")
     scene_prior: Array = Field(description="FP32 [N, N]: R^s, SR-Prior-Net's r_ij (no observed rows)")
     reused_features: bool = Field(description="true when the scene's encodings came from the cache")
+    features: Array | None = Field(None, description="FP32 [N, F]: the encoder's features (return_features)")
 
 
 class Observation(BaseModel):
@@ -63,6 +64,7 @@ class Observation(BaseModel):
 class PosteriorRequest(SceneInput):
     observed: list[Observation] = Field(default_factory=list, description="rows observed so far")
     tau: float = Field(DECISION_THRESHOLD, gt=0.0, lt=1.0, description="final graph is R > tau")
+    return_features: bool = Field(False, description="also return the encoder's per-object features")
 
 
 class PosteriorResponse(BaseModel):
@@ -72,6 +74,7 @@ class PosteriorResponse(BaseModel):
     posterior: Array = Field(description="FP32 [N, N]: R^(t), observed rows written in")
     graph: Array = Field(description="BOOL [N, N]: posterior > tau")
     tau: float
+    features: Array | None = Field(None, description="FP32 [N, F]: the encoder's features (return_features)")
 
 
 class SessionCreate(SceneInput):

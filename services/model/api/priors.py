@@ -46,6 +46,7 @@ async def scene_prior(
             binary_prior=scene.binary_prior,
             scene_prior=prior,
             reused_features=reused,
+            features=scene.feats if body.return_features else None,
         ),
     )
 
@@ -92,5 +93,6 @@ async def posterior(
             posterior=belief,
             graph=final_graph(belief, body.tau),
             tau=body.tau,
+            features=scene.feats if body.return_features else None,
         ),
     )

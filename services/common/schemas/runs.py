@@ -1,0 +1,92 @@
+"""Wire models of the orchestrator's explore-train runs: what starting one takes and what its status
+shows. States are Ray Jobs' vocabulary (api-conventions), like the model service's training jobs."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, Field
+
+from services.common.schemas.models import TERMINAL_JOB_STATES, JobState
+
+RunState = JobState
+TERMINAL_RUN_STATES = TERMINAL_JOB_STATES
+RoomTypeName = Literal["kitchen", "bathroom", "bedroom", "living_room"]
+Phase = Literal["BASELINE", "EXPLORE", "TRAIN", "PROMOTE", "UPDATE_POLICY", "EVALUATE", "DONE"]
+
+
+class RunRequest(BaseModel):
+    """An explore-train run (reference notes §3): ``loops`` x (explore ``interactions_per_loop`` over
+    the training scenes, train BR then SR on all replay so far, promote, update the policy)."""
+
+    run_id: str | None = Field(
+        None,
+        pattern=r"^[a-z0-9][a-z0-9._-]{0,47}$",
+        description="client-chosen id: resubmitting the same id returns the same run",
+    )
+    room_types: list[RoomTypeName] = Field(["bathroom"], min_length=1, description="one room type, or several")
+    loops: int = Field(5, ge=1, le=100)
+    interactions_per_loop: int = Field(1000, ge=1, le=1_000_000, description="spread over the training scenes")
+    policy: Literal["ppo", "random"] = Field("ppo", description="'random': uniform picks, never updated")
+    ppo_setting: Literal["gae", "release"] = Field(
+        "gae", description="'gae': discounted PPO with GAE and entropy; 'release': discount 0, no entropy, 10% random"
+    )
+    seed: int = 0
+    net_preset: str | None = Field(
+        None, description="train from a random init of this NetConfig preset; default: from the served version"
+    )
+    epochs: int = Field(8, ge=1, le=1000, description="training epochs per loop (BR, then SR)")
+    max_train_scenes: int | None = Field(None, ge=1, description="use only this many training scenes per room type")
+    validation_scenes: int = Field(10, ge=1, le=100, description="training-split scenes held out per room type")
+    validation_budget_fraction: float = Field(0.2, gt=0.0, le=1.0, description="adaptation budget when scoring")
+
+
+class LoopSummary(BaseModel):
+    loop: int
+    interactions: int
+    scenes: int
+    mean_reward: float = Field(description="mean reward per decision (stops count 0)")
+    model_version: str | None = None
+    model_loss: float | None = Field(None, description="the training job's last epoch loss")
+    validation_f1: float | None = None
+    validation_mcc: float | None = None
+    policy: dict[str, float] = Field(default_factory=dict, description="PPO's losses/* and charts/* figures")
+    explore_s: float = 0.0
+    train_s: float = 0.0
+    update_s: float = 0.0
+
+
+class RunStatus(BaseModel):
+    run_id: str
+    owner: str
+    status: RunState
+    message: str | None = None
+    request: RunRequest
+    created_at: float
+    started_at: float | None = None
+    finished_at: float | None = None
+    stop_requested: bool = False
+    phase: Phase = "BASELINE"
+    loop: int = Field(0, description="the loop in progress (0-based)")
+    interactions_spent: int = Field(0, description="in the loop in progress")
+    interactions_total: int = Field(0, description="over the whole run")
+    replay_stream: str
+    model_version: str | None = Field(None, description="the version the loop in progress explores with")
+    policy_version: str | None = None
+    job_id: str | None = Field(None, description="the model-service training job of the loop in progress")
+    job_attempt: int = 0
+    candidate_version: str | None = Field(None, description="the version that job wrote, to be promoted")
+    baseline_f1: float | None = Field(None, description="validation F1 of the version the run started from")
+    validation_f1: float | None = Field(None, description="after the last finished loop")
+    mean_reward: float | None = Field(None, description="of the last finished loop")
+    loops: list[LoopSummary] = Field(default_factory=list)
+    eta_s: float | None = Field(None, description="estimated seconds to the end")
+
+
+class RunPage(BaseModel):
+    items: list[RunStatus]
+
+
+class RunLogs(BaseModel):
+    run_id: str
+    logs: str

@@ -1,0 +1,78 @@
+"""``/v1/runs``: explore-train runs as jobs (Ray Jobs' shape): submit -> 202 + id, status, logs, stop.
+The route only records the run in Redis and wakes the worker; the worker drives it (worker.py)."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import APIRouter, Depends, Request, Response
+
+from services.common.auth import EvaluatorDep, Principal, may_access
+from services.common.errors import ApiError, ErrorResponse
+from services.common.schemas.runs import TERMINAL_RUN_STATES, RunLogs, RunPage, RunRequest, RunStatus
+from services.orchestrator.runs import RunStore
+
+router = APIRouter(prefix="/v1/runs", tags=["runs"])
+_ERRORS: dict[int | str, dict] = {code: {"model": ErrorResponse} for code in (401, 403, 404, 422)}
+
+
+def get_store(request: Request) -> RunStore:
+    return request.app.state.runs
+
+
+StoreDep = Annotated[RunStore, Depends(get_store)]
+
+
+async def _owned(store: RunStore, principal: Principal, run_id: str) -> RunStatus:
+    status = await store.get(run_id)
+    if status is None or not may_access(principal, status.owner):
+        raise ApiError(404, "run_not_found", f"no run {run_id!r}")
+    status.stop_requested = await store.stop_requested(run_id)
+    return status
+
+
+@router.post("", status_code=202, response_model=RunStatus, summary="Start an explore-train run", responses=_ERRORS)
+async def start_run(
+    body: RunRequest, principal: EvaluatorDep, store: StoreDep, request: Request, response: Response
+) -> RunStatus:
+    status, created = await store.create(body, principal.subject)
+    if created:
+        await store.log(status.run_id, f"submitted by {principal.subject}: {body.model_dump_json()}")
+        request.app.state.run_worker.wake.set()
+    else:
+        response.status_code = 200
+    return status
+
+
+@router.get("", response_model=RunPage, summary="Runs, newest first", responses=_ERRORS)
+async def list_runs(principal: EvaluatorDep, store: StoreDep, limit: int = 50) -> RunPage:
+    runs = await store.list(max(1, min(limit, 500)))
+    return RunPage(items=[r for r in runs if may_access(principal, r.owner)])
+
+
+@router.get(
+    "/{run_id}", response_model=RunStatus, summary="A run's state, loop, interactions, figures, ETA", responses=_ERRORS
+)
+async def get_run(run_id: str, principal: EvaluatorDep, store: StoreDep) -> RunStatus:
+    return await _owned(store, principal, run_id)
+
+
+@router.get("/{run_id}/logs", response_model=RunLogs, summary="A run's log lines", responses=_ERRORS)
+async def run_logs(run_id: str, principal: EvaluatorDep, store: StoreDep) -> RunLogs:
+    await _owned(store, principal, run_id)
+    return RunLogs(run_id=run_id, logs=await store.logs(run_id))
+
+
+@router.post(
+    "/{run_id}/stop", response_model=RunStatus, summary="Stop a run (idempotent, any state)", responses=_ERRORS
+)
+async def stop_run(run_id: str, principal: EvaluatorDep, store: StoreDep) -> RunStatus:
+    status = await _owned(store, principal, run_id)
+    if status.status in TERMINAL_RUN_STATES:
+        return status
+    await store.request_stop(run_id)
+    if status.status == "PENDING":
+        status.status, status.message = "STOPPED", "stopped before it started"
+        await store.save(status)
+    status.stop_requested = True
+    return status

@@ -1,0 +1,93 @@
+"""Drives explore-train runs inside the orchestrator process, so they outlive API requests and
+resume after a restart: a task that takes the lease of each PENDING or RUNNING run in Redis, one run at
+a time, and drives it (loop.py). A run whose process died (kill -9) keeps its state in Redis; its lease
+expires after ``lease_s`` and the next process to look takes it over from the last completed step.
+
+Errors that a restart of another service causes (connection refused, 5xx) retry the step, which is
+idempotent; anything else fails the run with the reason.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import time
+import traceback
+import uuid
+
+import httpx
+
+from services.common.errors import ApiError
+from services.orchestrator.loop import ExploreTrainRun, RunDeps, RunStopped
+
+log = logging.getLogger("ifr.orchestrator.runs")
+TRANSIENT_RETRIES = 120
+
+
+def _transient(exc: BaseException) -> bool:
+    return isinstance(exc, httpx.HTTPError) or (isinstance(exc, ApiError) and exc.status >= 500)
+
+
+class RunWorker:
+    def __init__(self, deps: RunDeps, *, lease_s: float, poll_s: float) -> None:
+        self.deps = deps
+        self.lease_s = lease_s
+        self.poll_s = poll_s
+        self.token = uuid.uuid4().hex
+        self.wake = asyncio.Event()
+
+    async def serve(self) -> None:
+        while True:
+            for run_id in await self.deps.store.active():
+                if await self.deps.store.take_lease(run_id, self.token, self.lease_s):
+                    await self._drive_leased(run_id)
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(self.wake.wait(), self.poll_s)
+            self.wake.clear()
+
+    async def _drive_leased(self, run_id: str) -> None:
+        drive = asyncio.create_task(self.drive(run_id))
+        try:
+            while not drive.done():
+                await asyncio.wait({drive}, timeout=self.lease_s / 3)
+                if not drive.done() and not await self.deps.store.take_lease(run_id, self.token, self.lease_s):
+                    log.warning("lost the lease of run %s; leaving it to its new holder", run_id)
+                    drive.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await drive
+        finally:
+            await self.deps.store.release_lease(run_id, self.token)
+
+    async def drive(self, run_id: str) -> None:
+        status = await self.deps.store.get(run_id)
+        if status is None or status.status not in {"PENDING", "RUNNING"}:
+            return
+        run = ExploreTrainRun(self.deps, status)
+        resumed = status.status == "RUNNING"
+        status.status = "RUNNING"
+        status.started_at = status.started_at or time.time()
+        await run.save()
+        await run.log(f"{'resumed' if resumed else 'started'} at {status.phase} of loop {status.loop}")
+        failures = 0
+        while True:
+            try:
+                await run.drive()
+                status.status, status.message = "SUCCEEDED", None
+                break
+            except RunStopped:
+                status.status, status.message = "STOPPED", "stopped on request"
+                break
+            except Exception as exc:  # noqa: BLE001 - the run records why it ended
+                if _transient(exc) and failures < TRANSIENT_RETRIES:
+                    failures += 1
+                    await run.log(f"retrying {status.phase}: {exc.__class__.__name__}: {exc}")
+                    await asyncio.sleep(min(5.0, 0.5 * failures))
+                    continue
+                log.exception("run %s failed", run_id)
+                status.status, status.message = "FAILED", f"{exc.__class__.__name__}: {exc}"
+                await run.log("".join(traceback.format_exception_only(exc)).strip())
+                break
+        status.finished_at = time.time()
+        await run.save()
+        await run.log(f"{status.status}")
