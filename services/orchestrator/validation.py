@@ -1,5 +1,6 @@
 """Validation F1 of a model version on held-out training-split scenes: the paper's test-time rule
-(``services.common.adaptation.decide``) with rows read from the ground truth (the orchestrator holds
+(``services.common.adaptation.decide``) at a fixed budget (the paper's F1 at 20 %), rows read from the
+ground truth (the orchestrator holds
 an evaluator token), scored with ``services.common.scoring`` over all N x N entries, averaged over scenes.
 It spends no env budget: ground truth answers what an interaction would reveal."""
 
@@ -23,7 +24,8 @@ async def scene_scores(
     while True:
         answer = await model.posterior(scene_id=scene_id, observed=observed, model_version=version)
         belief = np.asarray(answer.posterior)
-        decision = decide(belief, observed.keys(), budget_left=budget - len(observed))
+        # the paper's headline setting: a fixed budget (stop_threshold 0 never stops early)
+        decision = decide(belief, observed.keys(), budget_left=budget - len(observed), stop_threshold=0.0)
         if decision.next_object is None:
             break
         observed[decision.next_object] = [int(j) for j in np.flatnonzero(truth[decision.next_object])]

@@ -1,0 +1,35 @@
+"""Fixtures of the orchestrator's integration tests: the real env, model and orchestrator services as
+processes on the test Redis, with a tiny network served on the env's 2048-point clouds."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from services.common.clients.orchestrator import OrchestratorClient
+
+ENV_POINTS = 2048
+TINY_SERVED = {"IFR_MODEL_INIT_PRESET": "tiny", "IFR_MODEL_INIT_OVERRIDES": f'{{"n_points": {ENV_POINTS}}}'}
+
+
+@pytest.fixture
+def stack(start_service, tmp_path: Path):  # noqa: ANN201 - (env, model, orchestrator) ServiceHandles
+    env = start_service("env")
+    model = start_service("model", extra_env={**TINY_SERVED, "IFR_MODEL_JOB_THREADS": "1"})
+    orch = start_service(
+        "orchestrator",
+        extra_env={
+            "IFR_ORCH_POLICY_STORE": str(tmp_path / "policies"),
+            "IFR_ORCH_RUN_LEASE_S": "2",
+            "IFR_ORCH_RUN_POLL_S": "0.2",
+        },
+    )
+    return env, model, orch
+
+
+@pytest.fixture
+def orchestrator(stack, tokens: dict[str, str]) -> Iterator[OrchestratorClient]:
+    with OrchestratorClient(stack[2].url, tokens["evaluator"]) as client:
+        yield client

@@ -1,0 +1,74 @@
+"""Explore-train runs end to end through real processes (env, model, orchestrator) and Redis: a
+tiny run raises validation F1 over the random init, and a kill -9 of the orchestrator mid-loop loses
+and duplicates no replay record."""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+
+import redis as redis_sync
+
+from services.common.clients.orchestrator import OrchestratorClient
+from services.common.replay import ReplayRecord, stream_key
+from services.common.schemas.runs import RunRequest, RunStatus
+
+TINY_RUN = dict(
+    room_types=["bathroom"], loops=2, interactions_per_loop=80, max_train_scenes=8, validation_scenes=3,
+    epochs=4, seed=0,
+)
+
+
+def wait_run(client: OrchestratorClient, run_id: str, until, timeout: float = 150.0) -> RunStatus:  # noqa: ANN001
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        status = client.run(run_id)
+        if until(status):
+            return status
+        if status.status in {"FAILED", "STOPPED"}:
+            raise AssertionError(f"run ended {status.status}: {status.message}\n{client.run_logs(run_id).logs}")
+        time.sleep(0.2)
+    raise AssertionError(f"run {run_id} timed out: {client.run(run_id)}\n{client.run_logs(run_id).logs}")
+
+
+def replay_records(redis_url: str, stream: str) -> list[ReplayRecord]:
+    client = redis_sync.Redis.from_url(redis_url)
+    entries = client.xrange(stream_key(stream))
+    client.close()
+    return [ReplayRecord.model_validate_json(fields[b"record"]) for _, fields in entries]
+
+
+def test_a_tiny_run_raises_validation_f1_over_the_random_init(orchestrator, redis_url) -> None:
+    status = orchestrator.start_run(RunRequest(run_id="tiny", **TINY_RUN))
+    assert status.status == "PENDING"
+    assert orchestrator.start_run(RunRequest(run_id="tiny", **TINY_RUN)).created_at == status.created_at
+    done = wait_run(orchestrator, "tiny", lambda s: s.status == "SUCCEEDED")
+    assert [s.loop for s in done.loops] == [0, 1]
+    assert done.baseline_f1 is not None and done.validation_f1 is not None
+    assert done.validation_f1 > done.baseline_f1, done.loops
+    records = replay_records(redis_url, done.replay_stream)
+    assert len(records) == done.interactions_total == sum(s.interactions for s in done.loops)
+    assert {r.loop for r in records} == {0, 1} and all(r.run_id == "tiny" for r in records)
+    assert len({r.record_id for r in records}) == len(records)
+    assert {r.policy_version for r in records} == {"p0", "p1"}
+    assert all(r.belief_before is not None and r.reward is not None for r in records)
+    assert done.loops[0].policy["losses/approx_kl"] is not None
+    assert "validation F1" in orchestrator.run_logs("tiny").logs
+
+
+def test_kill_9_of_the_orchestrator_mid_loop_resumes_without_losing_a_record(stack, orchestrator, redis_url) -> None:
+    _, _, orch = stack
+    orchestrator.start_run(RunRequest(run_id="crash", **{**TINY_RUN, "loops": 1, "interactions_per_loop": 60}))
+    wait_run(orchestrator, "crash", lambda s: s.phase == "EXPLORE" and s.interactions_spent >= 10)
+    os.kill(orch.pid, signal.SIGKILL)
+    orch.pid = 0
+    stream = "run.crash"
+    before = replay_records(redis_url, stream)
+    assert 0 < len(before) < 60
+    orch.start()
+    done = wait_run(orchestrator, "crash", lambda s: s.status == "SUCCEEDED")
+    after = replay_records(redis_url, stream)
+    assert [r.record_id for r in after[: len(before)]] == [r.record_id for r in before]  # none lost
+    assert len({r.record_id for r in after}) == len(after) == done.interactions_total  # none twice
+    assert "resumed at EXPLORE of loop 0" in orchestrator.run_logs("crash").logs
