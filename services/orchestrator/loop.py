@@ -132,7 +132,9 @@ class ExploreTrainRun:
     async def baseline(self) -> None:
         _, validation = await self.scenes()
         if self.status.model_version is None:
-            self.status.model_version = (await self.deps.model.prior(scene_id=validation[0])).model_version
+            pinned = self.status.request.base_version
+            answer = await self.deps.model.prior(scene_id=validation[0], model_version=pinned)
+            self.status.model_version = answer.model_version
         self.status.policy_version = self.status.policy_version or "p0"
         f1, mcc = await self._validate(self.status.model_version)
         self.status.baseline_f1 = f1

@@ -15,8 +15,13 @@ from services.common.replay import ReplayRecord, stream_key
 from services.common.schemas.runs import RunRequest, RunStatus
 
 TINY_RUN = dict(
-    room_types=["bathroom"], loops=2, interactions_per_loop=80, max_train_scenes=8, validation_scenes=3,
-    epochs=4, seed=0,
+    room_types=["bathroom"],
+    loops=2,
+    interactions_per_loop=80,
+    max_train_scenes=8,
+    validation_scenes=3,
+    epochs=4,
+    seed=0,
 )
 
 

@@ -32,6 +32,9 @@ class RunRequest(BaseModel):
         "gae", description="'gae': discounted PPO with GAE and entropy; 'release': discount 0, no entropy, 10% random"
     )
     seed: int = 0
+    base_version: str | None = Field(
+        None, description="explore the first loop with (and train from) this model version; default: the served one"
+    )
     net_preset: str | None = Field(
         None, description="train from a random init of this NetConfig preset; default: from the served version"
     )

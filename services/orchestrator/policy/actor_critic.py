@@ -7,6 +7,7 @@ Node inputs are what the belief gives (row and column statistics, the diagonal, 
 encoder's per-object features, zero-padded or cut to ``feat_dim`` (the encoder is retrained every loop,
 so its features change meaning anyway; a fixed width keeps one policy across net presets).
 Scenes of different sizes are padded to the largest in a batch; pads have no edges and no actions.
+Each GCN layer adds a self term (``own``), so a node keeps its identity on a dense graph.
 The networks never see numpy: ``collate`` converts once.
 """
 
@@ -109,17 +110,19 @@ class ActorCritic(nn.Module):
     def __init__(self, config: PolicyConfig | None = None) -> None:
         super().__init__()
         self.config = c = config or PolicyConfig()
-        self.gcn = nn.ModuleList(
-            [GCNLayer(c.in_dim, c.hidden), GCNLayer(c.hidden, c.hidden), GCNLayer(c.hidden, c.hidden)]
-        )
+        widths = (c.in_dim, c.hidden, c.hidden, c.hidden)
+        self.gcn = nn.ModuleList([GCNLayer(a, b) for a, b in zip(widths[:-1], widths[1:], strict=True)])
+        # a self term per layer (like SR-Net's self branch): over a dense belief graph, propagation alone
+        # averages every node towards the mean and the per-object logits become equal
+        self.own = nn.ModuleList([nn.Linear(a, b, bias=False) for a, b in zip(widths[:-1], widths[1:], strict=True)])
         self.object_head = _mlp((2 * c.hidden, *c.head_hidden, 1))
         self.stop_head = _mlp((2 * c.hidden, *c.head_hidden, 1))
         self.value_head = _mlp((c.hidden, c.head_hidden[0], 1))
 
     def forward(self, batch: Batch) -> tuple[Tensor, Tensor]:
         h = batch.x
-        for layer in self.gcn:
-            h = torch.relu(layer(h, norm=batch.norm))
+        for layer, own in zip(self.gcn, self.own, strict=True):
+            h = torch.relu(layer(h, norm=batch.norm) + own(h))
         mask = batch.node_mask.unsqueeze(-1).float()
         mean_h = (h * mask).sum(1) / mask.sum(1).clamp(min=1.0)  # [B, hidden]
         per_object = self.object_head(torch.cat([h, mean_h.unsqueeze(1).expand_as(h)], -1)).squeeze(-1)
