@@ -44,7 +44,7 @@ def wait(client: OrchestratorClient, run_id: str) -> RunStatus:
 
 
 def report(status: RunStatus) -> None:
-    print(f"\n{status.run_id}: {status.status} {status.message or ''}; baseline F1 {status.baseline_f1:.3f}")
+    print(f"\n{status.run_id}: {status.status} {status.message or ''}; baseline F1 {status.baseline_f1 or 0:.3f}")
     print("loop  inter  scenes  explore_s  ms/inter  train_s  update_s  mean_reward  val_F1  val_MCC")
     for s in status.loops:
         per = 1000 * s.explore_s / max(1, s.interactions)

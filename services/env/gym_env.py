@@ -11,10 +11,17 @@ Spaces. A scene has a variable number of objects N; everything is padded to ``ma
   revealed), ``action_mask`` [M + 1] (int8), ``budget_left`` [1] (int64). Point clouds are large and
   fixed per episode: they are in ``info["scene"]`` (a ``SceneView``) at reset and in ``env.scene``.
 
-Reward (reference notes §2): with a belief provider, ``2 * max_j |r_ij - e_ij| + 1 * 1[any_j e_ij] - 1``
-on the belief BEFORE row i is revealed; repeats, stops and no-ops give 0. Without one the reward is 0.
-Budget exhaustion is ``truncated``; ``reset(seed=...)`` picks the scene with the env's seeded RNG (or
-``options={"scene_id": ...}``), so equal seeds give equal episodes in both flavours.
+Reward (reference notes §2, ``services.common.reward``): with a belief provider,
+``2 * max_j |r_ij - e_ij| + 1 * 1[any_j e_ij] - 1`` on the belief BEFORE row i is revealed; repeats,
+stops and no-ops give 0. Without one the reward is 0. ``ModelBeliefProvider`` takes the belief from the
+model service (its posteriors API), so the reward is the paper's, and gives the encoder's per-object
+features: with ``feature_dim`` > 0 they are in ``obs["features"]`` [M, feature_dim] (padded or cut).
+
+Masks: ``action_masks()`` (sb3-contrib MaskablePPO's hook) is ``obs["action_mask"]`` as bool; once the
+budget is spent it is all false. Budget exhaustion is ``truncated``; ``reset(seed=...)`` picks the scene
+with the env's seeded RNG (or ``options={"scene_id": ...}``), so equal seeds give equal episodes in both
+flavours. Registered as ``ifr/InteractiveRelation-v0``: ``gymnasium.make(ENV_ID, data_dir=...)`` (in
+process) or ``gymnasium.make(ENV_ID, env_url=..., token=...)`` (remote); see ``make_env``.
 """
 
 from __future__ import annotations
@@ -32,13 +39,16 @@ from gymnasium import spaces
 
 from services.common.budget import interaction_budget
 from services.common.clients.env import EnvClient
+from services.common.clients.model import ModelClient
 from services.common.errors import ApiError
+from services.common.reward import exploration_reward
 from services.common.schemas.episodes import InteractionResult, StateChange
 from services.common.schemas.scenes import SceneView
 from services.env.benchmark.store import BenchmarkStore
 from services.env.scenes import SceneCache
 
-ALPHA, BETA, GAMMA = 2.0, 1.0, 1.0  # the paper's reward weights (notes §2)
+ENV_ID = "ifr/InteractiveRelation-v0"
+FEATURE_BOUND = 1e4  # encoder features are finite activations; a bound keeps the Box finite for check_env
 ROOM_BOUND_M = 100.0  # |centre| and scale bounds in metres: far beyond any room, finite for check_env
 
 
@@ -56,10 +66,31 @@ BeliefProvider = Callable[[BeliefInput], np.ndarray]
 """Returns the belief r as float [N, N] in [0, 1] (only row ``object_id`` is used)."""
 
 
-def exploration_reward(belief_row: np.ndarray, revealed_row: np.ndarray) -> float:
-    """``alpha * max_j |r_ij - e_ij| + beta * 1[any_j e_ij] - gamma`` for one revealed row."""
-    surprise = float(np.max(np.abs(belief_row.astype(np.float64) - revealed_row))) if revealed_row.size else 0.0
-    return ALPHA * surprise + BETA * float(revealed_row.any()) - GAMMA
+class ModelBeliefProvider:
+    """Beliefs from the model service: the posterior given the rows revealed so far (the prior before
+    any), and the encoder's per-object features, one call each. ``by_scene_id``: the model service
+    fetches the scene from the env service (remote flavour); else the clouds go inline."""
+
+    def __init__(self, client: ModelClient, *, model_version: str | None = None, by_scene_id: bool = True) -> None:
+        self.client = client
+        self.model_version = model_version
+        self.by_scene_id = by_scene_id
+
+    def _scene(self, scene: SceneView) -> dict[str, Any]:
+        if self.by_scene_id:
+            return {"scene_id": scene.scene_id}
+        return {"scene": {"points": scene.points, "centres": scene.centres, "scales": scene.scales}}
+
+    def __call__(self, query: BeliefInput) -> np.ndarray:
+        observed = {
+            int(i): [int(j) for j in np.flatnonzero(query.observed[i])] for i in np.flatnonzero(query.interacted)
+        }
+        answer = self.client.posterior(**self._scene(query.scene), observed=observed, model_version=self.model_version)
+        return np.asarray(answer.posterior, dtype=np.float32)
+
+    def features(self, scene: SceneView) -> np.ndarray:
+        answer = self.client.prior(**self._scene(scene), model_version=self.model_version, return_features=True)
+        return np.asarray(answer.features, dtype=np.float32)
 
 
 class EpisodeBackend(Protocol):
@@ -188,8 +219,10 @@ class InteractiveRelationEnv(gym.Env):
         max_objects: int = 128,
         scene_ids: Sequence[str] | None = None,
         belief_provider: BeliefProvider | None = None,
+        feature_dim: int = 0,
     ) -> None:
         self.backend = backend
+        self.feature_dim = feature_dim
         self.max_objects = m = max_objects
         self.scene_ids = list(scene_ids) if scene_ids is not None else backend.scene_ids()
         if not self.scene_ids:
@@ -206,6 +239,11 @@ class InteractiveRelationEnv(gym.Env):
                 "last_row": spaces.MultiBinary(m),
                 "action_mask": spaces.MultiBinary(m + 1),
                 "budget_left": spaces.Box(0, m, (1,), np.int64),
+                **(
+                    {"features": spaces.Box(-FEATURE_BOUND, FEATURE_BOUND, (m, feature_dim), np.float32)}
+                    if feature_dim
+                    else {}
+                ),
             }
         )
         self.scene: SceneView | None = None
@@ -213,6 +251,7 @@ class InteractiveRelationEnv(gym.Env):
         self._interacted = np.zeros(0, dtype=bool)
         self._last_row = np.zeros(0, dtype=bool)
         self._budget_left = 0
+        self._features = np.zeros((0, feature_dim), dtype=np.float32)
 
     @classmethod
     def in_process(
@@ -270,6 +309,12 @@ class InteractiveRelationEnv(gym.Env):
         self._interacted = np.zeros(n, dtype=bool)
         self._last_row = np.zeros(n, dtype=bool)
         self._budget_left = budget
+        self._features = np.zeros((n, self.feature_dim), dtype=np.float32)
+        features = getattr(self.belief_provider, "features", None)
+        if self.feature_dim and features is not None:
+            given = np.clip(features(view), -FEATURE_BOUND, FEATURE_BOUND)
+            width = min(self.feature_dim, given.shape[1])
+            self._features[:, :width] = given[:, :width]
         return self._obs(), {"scene_id": scene_id, "scene": view, "budget": budget}
 
     def step(self, action: Any) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
@@ -298,6 +343,10 @@ class InteractiveRelationEnv(gym.Env):
         info = {"changed": result.changed, "repeated": result.repeated}
         return self._obs(), reward, False, result.truncated, info
 
+    def action_masks(self) -> np.ndarray:
+        """bool [M + 1]: untouched objects and stop; all false once the budget is spent (sb3-contrib)."""
+        return self._action_mask().astype(bool)
+
     def close(self) -> None:
         self.backend.close()
         super().close()
@@ -315,19 +364,30 @@ class InteractiveRelationEnv(gym.Env):
         scales[:n] = self.scene.scales
         observed = np.zeros((m, m), dtype=np.int8)
         observed[:n, :n] = self._observed
-        action_mask = np.zeros(m + 1, dtype=np.int8)
-        action_mask[:n] = ~self._interacted
-        action_mask[m] = 1
-        return {
+        out = {
             "centres": centres,
             "scales": scales,
             "object_mask": _padded(np.ones(n, dtype=bool), m),
             "interacted": _padded(self._interacted, m),
             "observed": observed,
             "last_row": _padded(self._last_row, m),
-            "action_mask": action_mask,
+            "action_mask": self._action_mask(),
             "budget_left": np.array([self._budget_left], dtype=np.int64),
         }
+        if self.feature_dim:
+            features = np.zeros((m, self.feature_dim), dtype=np.float32)
+            features[:n] = self._features
+            out["features"] = features
+        return out
+
+    def _action_mask(self) -> np.ndarray:
+        assert self.scene is not None
+        m, n = self.max_objects, self.scene.num_objects
+        action_mask = np.zeros(m + 1, dtype=np.int8)
+        if self._budget_left > 0:
+            action_mask[:n] = ~self._interacted
+            action_mask[m] = 1
+        return action_mask
 
 
 def _padded(values: np.ndarray, size: int) -> np.ndarray:
@@ -340,3 +400,30 @@ def _budget_spec(budget: int | None, budget_fraction: float | None) -> tuple[int
     if budget is None and budget_fraction is None:
         return None, 0.1
     return budget, budget_fraction
+
+
+def make_env(
+    *,
+    data_dir: str | Path | None = None,
+    env_url: str | None = None,
+    token: str | None = None,
+    model_url: str | None = None,
+    model_version: str | None = None,
+    **kwargs: Any,
+) -> InteractiveRelationEnv:
+    """The entry point of ``gymnasium.make(ENV_ID, ...)``: remote with ``env_url`` (and ``token``), else
+    in process on ``data_dir``; with ``model_url`` the model service is the belief provider (and the
+    feature source: ``feature_dim`` defaults to 64 then). Other kwargs go to the flavour's constructor."""
+    if model_url is not None:
+        provider = ModelBeliefProvider(
+            ModelClient(model_url, token), model_version=model_version, by_scene_id=env_url is not None
+        )
+        kwargs.setdefault("belief_provider", provider)
+        kwargs.setdefault("feature_dim", 64)
+    if env_url is not None:
+        return InteractiveRelationEnv.remote(env_url, token, **kwargs)
+    return InteractiveRelationEnv.in_process(data_dir, **kwargs)
+
+
+if ENV_ID not in gym.registry:
+    gym.register(id=ENV_ID, entry_point=make_env)

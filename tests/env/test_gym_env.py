@@ -1,17 +1,21 @@
 """The Gymnasium env: both flavours pass check_env, play the same episode observation by observation,
-truncate on budget exhaustion, and pay the paper's reward when given a belief."""
+truncate on budget exhaustion, and pay the paper's reward when given a belief; the model service as
+the belief provider (real processes) gives that reward and per-object features; MaskablePPO's
+``action_masks()`` is all false once the budget is spent; ``gymnasium.make`` builds it."""
 
 from __future__ import annotations
 
+import gymnasium
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
 from services.common.clients.env import EnvClient
+from services.common.clients.model import ModelClient
 from services.common.errors import ApiError
 from services.env.benchmark import dynamics
 from services.env.benchmark.store import BenchmarkStore
-from services.env.gym_env import BeliefInput, InteractiveRelationEnv, exploration_reward
+from services.env.gym_env import ENV_ID, BeliefInput, InteractiveRelationEnv, ModelBeliefProvider, exploration_reward
 
 MAX_OBJECTS = 96
 
@@ -133,3 +137,59 @@ def test_reset_is_deterministic_and_padding_actions_are_no_ops(
     after, reward, terminated, truncated, step_info = env.step(n)  # an index beyond the scene's objects
     assert step_info["invalid_action"] and reward == 0.0 and not (terminated or truncated)
     np.testing.assert_array_equal(after["budget_left"], obs["budget_left"])
+
+
+def test_action_masks_follow_the_budget_and_are_all_false_once_it_is_spent(
+    store: BenchmarkStore, scene_id: str
+) -> None:
+    env = _local(store, [scene_id], budget=2)
+    obs, _ = env.reset(seed=0)
+    masks = env.action_masks()
+    assert masks.dtype == bool and masks.shape == (MAX_OBJECTS + 1,)
+    np.testing.assert_array_equal(masks, obs["action_mask"].astype(bool))
+    env.step(0)
+    assert not env.action_masks()[0] and env.action_masks()[MAX_OBJECTS]
+    obs, _, _, truncated, _ = env.step(1)
+    assert truncated and not env.action_masks().any() and not obs["action_mask"].any()
+
+
+def test_gymnasium_make_builds_the_registered_env(store: BenchmarkStore, small_scene_ids: list[str]) -> None:
+    env = gymnasium.make(ENV_ID, data_dir=store.data_dir, scene_ids=small_scene_ids, max_objects=MAX_OBJECTS, budget=2)
+    obs, info = env.reset(seed=3)
+    assert info["scene_id"] in small_scene_ids and obs["action_mask"][MAX_OBJECTS] == 1
+    assert env.unwrapped.action_masks().any()  # type: ignore[attr-defined]
+    env.close()
+
+
+TINY_SERVED = {"IFR_MODEL_INIT_PRESET": "tiny", "IFR_MODEL_INIT_OVERRIDES": '{"n_points": 2048}'}
+
+
+def test_the_model_service_is_the_belief_provider_and_gives_features(
+    start_service, tokens: dict, small_scene_ids: list[str]
+) -> None:
+    env_service = start_service("env")
+    model_service = start_service("model", extra_env=TINY_SERVED)
+    token = tokens["participant"]
+    with EnvClient(env_service.url, token) as env_client, ModelClient(model_service.url, token) as model:
+        provider = ModelBeliefProvider(model)
+        env = InteractiveRelationEnv.remote(
+            env_client,
+            scene_ids=small_scene_ids,
+            max_objects=MAX_OBJECTS,
+            budget=3,
+            belief_provider=provider,
+            feature_dim=24,
+        )
+        check_env(env, skip_render_check=True)
+        obs, info = env.reset(seed=0)
+        n = info["scene"].num_objects
+        feats = model.prior(scene_id=info["scene_id"], return_features=True).features
+        assert feats is not None and feats.shape == (n, 16)  # the tiny encoder's width, padded to 24
+        np.testing.assert_allclose(obs["features"][:n, :16], feats, rtol=1e-6)
+        assert not obs["features"][:, 16:].any() and not obs["features"][n:].any()
+        prior = model.posterior(scene_id=info["scene_id"]).posterior
+        obs, reward, *_ = env.step(0)
+        row = np.zeros(n, dtype=bool)
+        row[np.flatnonzero(obs["observed"][0, :n])] = True
+        assert reward == pytest.approx(exploration_reward(prior[0], row), abs=1e-6)
+        env.close()
