@@ -6,6 +6,7 @@ import typer
 
 from services.cli import demo, stack, status, tokens
 from services.cli.data import app as data_app
+from services.cli.run import app as run_app
 
 app = typer.Typer(help="IFR-Explore: environment, model and orchestrator services.", no_args_is_help=True)
 app.command("status")(status.status)
@@ -16,6 +17,7 @@ app.command("demo")(demo.demo)
 app.add_typer(tokens.app, name="token")
 
 app.add_typer(data_app, name="data")
+app.add_typer(run_app, name="run")
 
 if __name__ == "__main__":
     app()

@@ -1,0 +1,135 @@
+"""``ifr run start|status|logs|stop``: explore-train runs on the orchestrator, with a progress bar over
+the run's interactions (loops x interactions per loop). The command mints an evaluator token with the
+stack's secret, like ``ifr demo``."""
+
+from __future__ import annotations
+
+import time
+
+import typer
+from tqdm import tqdm
+
+from services.cli.context import environment, service_urls
+from services.common.auth import issue_token
+from services.common.clients.orchestrator import OrchestratorClient
+from services.common.errors import ApiError
+from services.common.schemas.runs import TERMINAL_RUN_STATES, RunRequest, RunStatus
+
+app = typer.Typer(help="Explore-train runs (PPO exploration, then BR/SR training, per loop).", no_args_is_help=True)
+
+
+def _client() -> OrchestratorClient:
+    secret = environment().get("IFR_AUTH_SECRET")
+    if not secret:
+        typer.echo("no IFR_AUTH_SECRET (environment or var/stack.env): run `make up` first", err=True)
+        raise typer.Exit(2)
+    return OrchestratorClient(
+        service_urls()["orchestrator"], issue_token(secret, "cli", ["evaluator"], ttl_seconds=86400)
+    )
+
+
+def _line(status: RunStatus) -> str:
+    f1 = f"{status.validation_f1:.3f}" if status.validation_f1 is not None else "-"
+    base = f"{status.baseline_f1:.3f}" if status.baseline_f1 is not None else "-"
+    return f"loop {status.loop + 1}/{status.request.loops} {status.phase}, val F1 {f1} (start {base})"
+
+
+def _done_interactions(status: RunStatus) -> int:
+    finished = sum(s.interactions for s in status.loops if s.loop < status.loop)
+    return finished + status.interactions_spent  # the loop in progress keeps its count after EXPLORE
+
+
+def follow(client: OrchestratorClient, run_id: str, poll_s: float = 1.0) -> RunStatus:
+    """A progress bar until the run ends; returns its last status."""
+    status = client.run(run_id)
+    total = status.request.loops * status.request.interactions_per_loop
+    with tqdm(total=total, unit="interaction", desc=run_id) as bar:
+        while True:
+            bar.n = min(total, _done_interactions(status))
+            bar.set_postfix_str(_line(status))
+            bar.refresh()
+            if status.status in TERMINAL_RUN_STATES:
+                return status
+            time.sleep(poll_s)
+            status = client.run(run_id)
+
+
+def _report(status: RunStatus, as_json: bool) -> None:
+    if as_json:
+        typer.echo(status.model_dump_json(indent=2))
+        return
+    typer.echo(f"{status.run_id}: {status.status}{' - ' + status.message if status.message else ''}; {_line(status)}")
+    eta = f", ETA {status.eta_s:.0f} s" if status.eta_s is not None and status.status == "RUNNING" else ""
+    typer.echo(f"interactions {status.interactions_total} so far{eta}; model {status.model_version}")
+    for s in status.loops:
+        f1 = f"{s.validation_f1:.3f}" if s.validation_f1 is not None else "-"
+        typer.echo(
+            f"  loop {s.loop}: {s.interactions} interactions in {s.scenes} scenes, "
+            f"mean reward {s.mean_reward:.3f}, val F1 {f1}"
+        )
+
+
+@app.command("start")
+def start(
+    room_type: list[str] = typer.Option(["bathroom"], "--room-type", help="repeat for several room types"),
+    loops: int = typer.Option(5),
+    interactions: int = typer.Option(1000, help="interactions per loop, over the training scenes"),
+    policy: str = typer.Option("ppo", help="ppo | random"),
+    ppo_setting: str = typer.Option("gae", help="gae | release (discount 0, no entropy, 10% random)"),
+    seed: int = typer.Option(0),
+    net_preset: str | None = typer.Option(None, help="train from a random init of this preset"),
+    epochs: int = typer.Option(8),
+    run_id: str | None = typer.Option(None, help="client-chosen id (idempotent)"),
+    wait: bool = typer.Option(True, help="show a progress bar until the run ends"),
+) -> None:
+    """Start an explore-train run."""
+    try:
+        request = RunRequest(
+            run_id=run_id,
+            room_types=room_type,
+            loops=loops,
+            interactions_per_loop=interactions,  # type: ignore[arg-type]
+            policy=policy,
+            ppo_setting=ppo_setting,
+            seed=seed,
+            net_preset=net_preset,
+            epochs=epochs,  # type: ignore[arg-type]
+        )
+    except ValueError as exc:
+        typer.echo(str(exc), err=True)
+        raise typer.Exit(2) from None
+    with _client() as client:
+        status = client.start_run(request)
+        typer.echo(f"run {status.run_id}: {status.status}")
+        if wait:
+            status = follow(client, status.run_id)
+            _report(status, False)
+            raise typer.Exit(0 if status.status == "SUCCEEDED" else 1)
+
+
+@app.command("status")
+def status_(
+    run_id: str, as_json: bool = typer.Option(False, "--json"), wait: bool = typer.Option(False, "--follow")
+) -> None:
+    """A run's state, loop, interactions, figures and ETA."""
+    with _client() as client:
+        try:
+            status = follow(client, run_id) if wait else client.run(run_id)
+        except ApiError as exc:
+            typer.echo(exc.message, err=True)
+            raise typer.Exit(1) from None
+        _report(status, as_json)
+
+
+@app.command("logs")
+def logs(run_id: str) -> None:
+    """A run's log lines."""
+    with _client() as client:
+        typer.echo(client.run_logs(run_id).logs)
+
+
+@app.command("stop")
+def stop(run_id: str) -> None:
+    """Stop a run (idempotent)."""
+    with _client() as client:
+        typer.echo(f"{run_id}: {client.stop_run(run_id).status}, stop requested")
