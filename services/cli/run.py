@@ -84,16 +84,18 @@ def start(
 ) -> None:
     """Start an explore-train run."""
     try:
-        request = RunRequest(
-            run_id=run_id,
-            room_types=room_type,
-            loops=loops,
-            interactions_per_loop=interactions,  # type: ignore[arg-type]
-            policy=policy,
-            ppo_setting=ppo_setting,
-            seed=seed,
-            net_preset=net_preset,
-            epochs=epochs,  # type: ignore[arg-type]
+        request = RunRequest.model_validate(
+            dict(
+                run_id=run_id,
+                room_types=room_type,
+                loops=loops,
+                interactions_per_loop=interactions,
+                policy=policy,
+                ppo_setting=ppo_setting,
+                seed=seed,
+                net_preset=net_preset,
+                epochs=epochs,
+            )
         )
     except ValueError as exc:
         typer.echo(str(exc), err=True)

@@ -37,10 +37,10 @@ class ReplayRecord(BaseModel):
     policy_version: str | None = None
     model_version: str | None = None
     recorded_at: float = Field(default_factory=time.time)
-    run_id: str | None = Field(None, description="the explore-train run that made this interaction")
-    loop: int | None = Field(None, ge=0, description="the run's loop (0-based)")
+    run_id: str | None = Field(default=None, description="the explore-train run that made this interaction")
+    loop: int | None = Field(default=None, ge=0, description="the run's loop (0-based)")
     belief_before: list[float] | None = Field(
-        None, description="r_i. [num_objects]: the belief row before the row was revealed (the reward's input)"
+        default=None, description="r_i. [num_objects]: the belief row before the row was revealed (the reward's input)"
     )
 
     @property

@@ -70,7 +70,7 @@ class SceneTrajectory:
     def to_bytes(self) -> bytes:
         """safetensors: beliefs [T, N, N], touched [T, N], actions, logprobs, values, rewards, dones [T]."""
         ts = self.transitions
-        arrays = {
+        arrays: dict[str, np.ndarray] = {
             "beliefs": np.stack([t.belief for t in ts]).astype(np.float32),
             "touched": np.stack([t.touched for t in ts]).astype(np.uint8),
             "actions": np.array([t.action for t in ts], np.int64),

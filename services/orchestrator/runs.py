@@ -87,7 +87,7 @@ class RunStore:
                 pipe.srem(ACTIVE_RUNS, status.run_id)
             await pipe.execute()
 
-    async def list(self, limit: int = 50) -> list[RunStatus]:
+    async def recent(self, limit: int = 50) -> list[RunStatus]:
         ids: Any = await self.redis.zrevrange(ALL_RUNS, 0, limit - 1)
         runs = [await self.get(i.decode()) for i in ids]
         return [r for r in runs if r is not None]

@@ -20,28 +20,32 @@ class RunRequest(BaseModel):
     the training scenes, train BR then SR on all replay so far, promote, update the policy)."""
 
     run_id: str | None = Field(
-        None,
+        default=None,
         pattern=r"^[a-z0-9][a-z0-9._-]{0,47}$",
         description="client-chosen id: resubmitting the same id returns the same run",
     )
-    room_types: list[RoomTypeName] = Field(["bathroom"], min_length=1, description="one room type, or several")
-    loops: int = Field(5, ge=1, le=100)
-    interactions_per_loop: int = Field(1000, ge=1, le=1_000_000, description="spread over the training scenes")
-    policy: Literal["ppo", "random"] = Field("ppo", description="'random': uniform picks, never updated")
+    room_types: list[RoomTypeName] = Field(default=["bathroom"], min_length=1, description="one room type, or several")
+    loops: int = Field(default=5, ge=1, le=100)
+    interactions_per_loop: int = Field(default=1000, ge=1, le=1_000_000, description="spread over the training scenes")
+    policy: Literal["ppo", "random"] = Field(default="ppo", description="'random': uniform picks, never updated")
     ppo_setting: Literal["gae", "release"] = Field(
-        "gae", description="'gae': discounted PPO with GAE and entropy; 'release': discount 0, no entropy, 10% random"
+        default="gae",
+        description="'gae': discounted PPO with GAE and entropy; 'release': discount 0, no entropy, 10% random",
     )
     seed: int = 0
     base_version: str | None = Field(
-        None, description="explore the first loop with (and train from) this model version; default: the served one"
+        default=None,
+        description="explore the first loop with (and train from) this model version; default: the served one",
     )
     net_preset: str | None = Field(
-        None, description="train from a random init of this NetConfig preset; default: from the served version"
+        default=None, description="train from a random init of this NetConfig preset; default: from the served version"
     )
-    epochs: int = Field(8, ge=1, le=1000, description="training epochs per loop (BR, then SR)")
-    max_train_scenes: int | None = Field(None, ge=1, description="use only this many training scenes per room type")
-    validation_scenes: int = Field(10, ge=1, le=100, description="training-split scenes held out per room type")
-    validation_budget_fraction: float = Field(0.2, gt=0.0, le=1.0, description="adaptation budget when scoring")
+    epochs: int = Field(default=8, ge=1, le=1000, description="training epochs per loop (BR, then SR)")
+    max_train_scenes: int | None = Field(
+        default=None, ge=1, description="use only this many training scenes per room type"
+    )
+    validation_scenes: int = Field(default=10, ge=1, le=100, description="training-split scenes held out per room type")
+    validation_budget_fraction: float = Field(default=0.2, gt=0.0, le=1.0, description="adaptation budget when scoring")
 
 
 class LoopSummary(BaseModel):
@@ -50,7 +54,7 @@ class LoopSummary(BaseModel):
     scenes: int
     mean_reward: float = Field(description="mean reward per decision (stops count 0)")
     model_version: str | None = None
-    model_loss: float | None = Field(None, description="the training job's last epoch loss")
+    model_loss: float | None = Field(default=None, description="the training job's last epoch loss")
     validation_f1: float | None = None
     validation_mcc: float | None = None
     policy: dict[str, float] = Field(default_factory=dict, description="PPO's losses/* and charts/* figures")
@@ -70,20 +74,20 @@ class RunStatus(BaseModel):
     finished_at: float | None = None
     stop_requested: bool = False
     phase: Phase = "BASELINE"
-    loop: int = Field(0, description="the loop in progress (0-based)")
-    interactions_spent: int = Field(0, description="in the loop in progress")
-    interactions_total: int = Field(0, description="over the whole run")
+    loop: int = Field(default=0, description="the loop in progress (0-based)")
+    interactions_spent: int = Field(default=0, description="in the loop in progress")
+    interactions_total: int = Field(default=0, description="over the whole run")
     replay_stream: str
-    model_version: str | None = Field(None, description="the version the loop in progress explores with")
+    model_version: str | None = Field(default=None, description="the version the loop in progress explores with")
     policy_version: str | None = None
-    job_id: str | None = Field(None, description="the model-service training job of the loop in progress")
+    job_id: str | None = Field(default=None, description="the model-service training job of the loop in progress")
     job_attempt: int = 0
-    candidate_version: str | None = Field(None, description="the version that job wrote, to be promoted")
-    baseline_f1: float | None = Field(None, description="validation F1 of the version the run started from")
-    validation_f1: float | None = Field(None, description="after the last finished loop")
-    mean_reward: float | None = Field(None, description="of the last finished loop")
+    candidate_version: str | None = Field(default=None, description="the version that job wrote, to be promoted")
+    baseline_f1: float | None = Field(default=None, description="validation F1 of the version the run started from")
+    validation_f1: float | None = Field(default=None, description="after the last finished loop")
+    mean_reward: float | None = Field(default=None, description="of the last finished loop")
     loops: list[LoopSummary] = Field(default_factory=list)
-    eta_s: float | None = Field(None, description="estimated seconds to the end")
+    eta_s: float | None = Field(default=None, description="estimated seconds to the end")
 
 
 class RunPage(BaseModel):

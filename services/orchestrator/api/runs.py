@@ -46,7 +46,7 @@ async def start_run(
 
 @router.get("", response_model=RunPage, summary="Runs, newest first", responses=_ERRORS)
 async def list_runs(principal: EvaluatorDep, store: StoreDep, limit: int = 50) -> RunPage:
-    runs = await store.list(max(1, min(limit, 500)))
+    runs = await store.recent(max(1, min(limit, 500)))
     return RunPage(items=[r for r in runs if may_access(principal, r.owner)])
 
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import os
-from dataclasses import fields
 from pathlib import Path
 
 from safetensors import safe_open
@@ -26,8 +25,8 @@ def load_policy(path: Path) -> ActorCritic:
     with safe_open(str(path), framework="pt") as handle:
         metadata = handle.metadata() or {}
     raw = json.loads(metadata["ifr.policy_config"])
-    known = {f.name for f in fields(PolicyConfig)}
-    config = PolicyConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in raw.items() if k in known})
+    hidden = tuple(int(w) for w in raw["head_hidden"])
+    config = PolicyConfig(hidden=int(raw["hidden"]), feat_dim=int(raw["feat_dim"]), head_hidden=(hidden[0], hidden[1]))
     agent = ActorCritic(config)
     agent.load_state_dict(load_file(str(path)))
     return agent
