@@ -169,11 +169,11 @@ async def play_scene(ctx: RolloutContext, scene_id: str, scene_index: int, episo
         )
         await append_replay_once(ctx.redis, ctx.replay_stream, record)
         trajectory.transitions.append(
-            Transition(belief, touched, decision.action, decision.logprob, decision.value, reward, result.truncated)
+            Transition(belief, touched, decision.action, decision.logprob, decision.value, reward, False)
         )
         observed[decision.action] = changed
         step += 1
-        if result.truncated:
+        if result.truncated and step >= len(forced):  # a replayed history runs to its end first
             break
     if trajectory.transitions:
         trajectory.transitions[-1].done = True
