@@ -5,15 +5,17 @@
 
 Starts a private redis-server and the three services (``python -m services.X``, fresh model store: a
 random-init version), then runs one explore-train run per PPO setting, every run starting from that
-same random-init version (``base_version``) with the same seed, and prints per loop: interactions,
-exploration time (env + posteriors + policy, per interaction), training-job time, policy-update
-time, mean reward and validation F1. Figures, not assertions; the load average is printed with them.
+same version (``base_version``: the served random init, or ``--base-version`` of ``--model-store``)
+with the same seed (``--no-train``: the policies alone, against that fixed model), and prints per
+loop: interactions, exploration time (env + posteriors + policy, per interaction), training-job time,
+policy-update time, mean reward and validation F1. Figures, not assertions; the load average is printed with them.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import shutil
 import sys
 import tempfile
 import time
@@ -64,12 +66,17 @@ def main() -> None:
     parser.add_argument("--preset", default=None, help="IFR_MODEL_INIT_PRESET of the served random init")
     parser.add_argument("--max-train-scenes", type=int, default=None)
     parser.add_argument("--data-dir", default=os.environ.get("IFR_DATA_DIR", "var/data"))
+    parser.add_argument("--no-train", action="store_true", help="explore + policy updates only, fixed model")
+    parser.add_argument("--model-store", default=None, help="copy this model store in (default: a fresh one)")
+    parser.add_argument("--base-version", default=None, help="the version every run starts from (default: served)")
     args = parser.parse_args()
     root = Path(tempfile.mkdtemp(prefix="ifr-bench-orch-"))
     base = {**os.environ, "IFR_DATA_DIR": str(Path(args.data_dir).resolve()), "IFR_REDIS_PORT": str(free_port())}
     for var in ("IFR_ENV_PORT", "IFR_MODEL_PORT", "IFR_ORCH_PORT"):
         base[var] = str(free_port())
     base["IFR_ORCH_POLICY_STORE"] = str(root / "policies")
+    if args.model_store:
+        shutil.copytree(args.model_store, root / "models", ignore=shutil.ignore_patterns("cache"))
     if args.preset:
         base["IFR_MODEL_INIT_PRESET"] = args.preset
     stack = LocalStack(root, base_env=base)
@@ -78,7 +85,7 @@ def main() -> None:
         secret = stack.secrets()["IFR_AUTH_SECRET"]
         token = issue_token(secret, "bench", ["evaluator"])
         with ModelClient(urls["model"], token) as model:
-            served = model.models().serving
+            served = args.base_version or model.models().serving
         print(f"load average at start: {os.getloadavg()}; served random init {served}", flush=True)
         results = []
         with OrchestratorClient(urls["orchestrator"], token) as client:

@@ -186,7 +186,7 @@ class ExploreTrainRun:
             f"loop {status.loop}: explored {summary.interactions} interactions in {summary.scenes} scenes, "
             f"mean reward {summary.mean_reward:.3f} ({summary.explore_s:.1f} s)"
         )
-        status.phase = "TRAIN"
+        status.phase = "TRAIN" if status.request.train else "UPDATE_POLICY"
 
     async def train(self) -> None:
         status = self.status

@@ -15,9 +15,15 @@ TINY_SERVED = {"IFR_MODEL_INIT_PRESET": "tiny", "IFR_MODEL_INIT_OVERRIDES": f'{{
 
 
 @pytest.fixture
-def stack(start_service, tmp_path: Path):  # noqa: ANN201 - (env, model, orchestrator) ServiceHandles
+def served_model() -> dict[str, str]:
+    """How the model service's random init is configured (a test may override this fixture)."""
+    return TINY_SERVED
+
+
+@pytest.fixture
+def stack(start_service, tmp_path: Path, served_model: dict[str, str]):  # noqa: ANN201 - 3 ServiceHandles
     env = start_service("env")
-    model = start_service("model", extra_env={**TINY_SERVED, "IFR_MODEL_JOB_THREADS": "1"})
+    model = start_service("model", extra_env={**served_model, "IFR_MODEL_JOB_THREADS": "1"})
     orch = start_service(
         "orchestrator",
         extra_env={

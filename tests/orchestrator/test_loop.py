@@ -8,11 +8,17 @@ import os
 import signal
 import time
 
+import pytest
 import redis as redis_sync
 
 from services.common.clients.orchestrator import OrchestratorClient
 from services.common.replay import ReplayRecord, stream_key
 from services.common.schemas.runs import RunRequest, RunStatus
+from services.model.nets.config import NetConfig
+
+# The tiny test network cannot tell a switch from a towel on 2,048-point clouds (its validation F1
+# stays at the random init's, whose picks hit triggers by chance); the CPU preset learns in two loops.
+HAS_CPU_PRESET = hasattr(NetConfig, "cpu")
 
 TINY_RUN = dict(
     room_types=["bathroom"],
@@ -44,10 +50,13 @@ def replay_records(redis_url: str, stream: str) -> list[ReplayRecord]:
     return [ReplayRecord.model_validate_json(fields[b"record"]) for _, fields in entries]
 
 
+@pytest.mark.skipif(not HAS_CPU_PRESET, reason="needs the model service's CPU preset (issue 9, model half)")
+@pytest.mark.parametrize("served_model", [{"IFR_MODEL_INIT_PRESET": "cpu"}])
 def test_a_tiny_run_raises_validation_f1_over_the_random_init(orchestrator, redis_url) -> None:
-    status = orchestrator.start_run(RunRequest(run_id="tiny", **TINY_RUN))
+    spec = {**TINY_RUN, "interactions_per_loop": 150, "max_train_scenes": 30, "validation_scenes": 5, "epochs": 8}
+    status = orchestrator.start_run(RunRequest(run_id="tiny", **spec))
     assert status.status == "PENDING"
-    assert orchestrator.start_run(RunRequest(run_id="tiny", **TINY_RUN)).created_at == status.created_at
+    assert orchestrator.start_run(RunRequest(run_id="tiny", **spec)).created_at == status.created_at
     done = wait_run(orchestrator, "tiny", lambda s: s.status == "SUCCEEDED")
     assert [s.loop for s in done.loops] == [0, 1]
     assert done.baseline_f1 is not None and done.validation_f1 is not None

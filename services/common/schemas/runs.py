@@ -41,6 +41,9 @@ class RunRequest(BaseModel):
         default=None, description="train from a random init of this NetConfig preset; default: from the served version"
     )
     epochs: int = Field(default=8, ge=1, le=1000, description="training epochs per loop (BR, then SR)")
+    train: bool = Field(
+        default=True, description="false: explore and update the policy only, against the fixed first version"
+    )
     max_train_scenes: int | None = Field(
         default=None, ge=1, description="use only this many training scenes per room type"
     )

@@ -20,14 +20,15 @@ from services.orchestrator.policy.actor_critic import ActorCritic, BeliefState, 
 
 @dataclass(frozen=True)
 class PPOConfig:
-    learning_rate: float = 3e-4
-    """Adam step size (the release: 1e-5)."""
+    learning_rate: float = 1e-3
+    """Adam step size (the release: 1e-5). A loop gives one buffer of ~1,000 decisions, so the
+    policy gets few updates per run: CleanRL's 3e-4 left approx_kl at ~1e-6 after a loop."""
     gamma: float = 0.99
     """discount over a scene's decisions (the release: 0, a one-step bandit)."""
     gae_lambda: float = 0.95
     """GAE's lambda."""
-    update_epochs: int = 4
-    """passes over the buffer per update (the release: 10)."""
+    update_epochs: int = 10
+    """passes over the buffer per update (the release's 10)."""
     num_minibatches: int = 4
     """minibatches per pass."""
     norm_adv: bool = True
@@ -116,14 +117,13 @@ def ppo_update(agent: ActorCritic, buffer: RolloutBuffer, config: PPOConfig, *, 
     # flatten the batch (already flat: one env)
     b_logprobs, b_advantages, b_returns, b_values = buffer.logprobs, advantages, returns, buffer.values
     batch_size = len(buffer)
-    minibatch_size = max(1, batch_size // config.num_minibatches)
     rng = np.random.default_rng(seed)
     clipfracs: list[float] = []
     stats: dict[str, float] = {}
     for _epoch in range(config.update_epochs):
         b_inds = rng.permutation(batch_size)
-        for start in range(0, batch_size, minibatch_size):
-            mb_inds = b_inds[start : start + minibatch_size]
+        # near-equal minibatches: a remainder of one would skip advantage normalisation
+        for mb_inds in np.array_split(b_inds, min(config.num_minibatches, batch_size)):
             mb_batch = collate([buffer.obs[i] for i in mb_inds], agent.config.feat_dim)
             mb_actions = action_index([buffer.actions[i] for i in mb_inds], mb_batch)
             _, newlogprob, entropy, newvalue = agent.get_action_and_value(mb_batch, mb_actions)
