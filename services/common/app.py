@@ -111,9 +111,7 @@ def _document_parsed_bodies(app: FastAPI, routers: Sequence[APIRouter]) -> None:
 
 
 def _ops_router(
-    service: str,
-    version: str,
-    checks: dict[str, ReadyCheck],
+    service: str, version: str, checks: dict[str, ReadyCheck],
     ready_info: Callable[[FastAPI], dict[str, Any]] | None,
 ) -> APIRouter:
     router = APIRouter(tags=["operations"])

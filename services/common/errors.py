@@ -42,7 +42,9 @@ class ErrorResponse(BaseModel):
 class ApiError(Exception):
     """Raise in a route (or receive from a client) for any non-2xx outcome."""
 
-    def __init__(self, status: int, code: str, message: str, details: list[ErrorDetail] | None = None) -> None:
+    def __init__(
+        self, status: int, code: str, message: str, details: list[ErrorDetail] | None = None
+    ) -> None:
         super().__init__(f"{status} {code}: {message}")
         self.status = status
         self.code = code
@@ -72,10 +74,7 @@ _DEFAULT_CODES = {
 
 
 def error_response(
-    status: int,
-    code: str,
-    message: str,
-    details: list[ErrorDetail] | None = None,
+    status: int, code: str, message: str, details: list[ErrorDetail] | None = None,
     headers: dict[str, str] | None = None,
 ) -> JSONResponse:
     body = ErrorResponse(

@@ -49,7 +49,9 @@ class RequestContextMiddleware:
             log.exception("unhandled error on %s %s: %s", scope.get("method"), scope.get("path"), exc)
             if status["sent"]:
                 raise
-            response = error_response(500, "internal_error", "internal error; quote the request id when reporting it")
+            response = error_response(
+                500, "internal_error", "internal error; quote the request id when reporting it"
+            )
             await response(scope, receive, send_with_id)
         finally:
             route, method = _route_template(scope), scope.get("method", "")
@@ -104,7 +106,9 @@ class BodyLimitMiddleware:
             await self._refuse(scope, receive, send)
 
     async def _refuse(self, scope: Scope, receive: Receive, send: Send) -> None:
-        response = error_response(413, "payload_too_large", f"request body exceeds the limit of {self.max_bytes} bytes")
+        response = error_response(
+            413, "payload_too_large", f"request body exceeds the limit of {self.max_bytes} bytes"
+        )
         await response(scope, receive, send)
 
 

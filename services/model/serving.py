@@ -181,10 +181,7 @@ class ModelServing:
             return await anyio.to_thread.run_sync(self.load_blocking, version)
         except UnknownVersion:
             raise ApiError.for_field(
-                404,
-                "unknown_model_version",
-                "model_version",
-                f"no model version {version!r} in the store",
+                404, "unknown_model_version", "model_version", f"no model version {version!r} in the store",
                 detail="not in the store",
             ) from None
 

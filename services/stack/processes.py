@@ -17,11 +17,7 @@ def spawn(argv: Sequence[str], *, env: Mapping[str, str], log_path: Path, pid_pa
     log_path.parent.mkdir(parents=True, exist_ok=True)
     with open(log_path, "ab") as log:
         proc = subprocess.Popen(
-            list(argv),
-            env=dict(env),
-            stdout=log,
-            stderr=subprocess.STDOUT,
-            stdin=subprocess.DEVNULL,
+            list(argv), env=dict(env), stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
             start_new_session=True,  # a Ctrl-C in the terminal that ran `make up` must not kill the stack
         )
     if pid_path is not None:

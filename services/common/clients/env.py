@@ -64,11 +64,7 @@ class _Calls:
 
 class EnvClient(ServiceClient):
     def list_scenes(
-        self,
-        *,
-        split: str | None = None,
-        room_type: str | None = None,
-        limit: int | None = None,
+        self, *, split: str | None = None, room_type: str | None = None, limit: int | None = None,
         page_token: str | None = None,
     ) -> ScenePage:
         return self.call(_Calls.list_scenes(split, room_type, limit, page_token))
@@ -91,11 +87,7 @@ class EnvClient(ServiceClient):
         return self.call(_Calls.ground_truth(scene_id))
 
     def create_episode(
-        self,
-        scene_id: str,
-        *,
-        budget: int | None = None,
-        budget_fraction: float | None = None,
+        self, scene_id: str, *, budget: int | None = None, budget_fraction: float | None = None,
         replay_stream: str | None = None,
     ) -> Episode:
         return self.call(_Calls.create_episode(scene_id, budget, budget_fraction, replay_stream))
@@ -112,11 +104,7 @@ class EnvClient(ServiceClient):
 
 class AsyncEnvClient(AsyncServiceClient):
     async def list_scenes(
-        self,
-        *,
-        split: str | None = None,
-        room_type: str | None = None,
-        limit: int | None = None,
+        self, *, split: str | None = None, room_type: str | None = None, limit: int | None = None,
         page_token: str | None = None,
     ) -> ScenePage:
         return await self.call(_Calls.list_scenes(split, room_type, limit, page_token))
@@ -140,11 +128,7 @@ class AsyncEnvClient(AsyncServiceClient):
         return await self.call(_Calls.ground_truth(scene_id))
 
     async def create_episode(
-        self,
-        scene_id: str,
-        *,
-        budget: int | None = None,
-        budget_fraction: float | None = None,
+        self, scene_id: str, *, budget: int | None = None, budget_fraction: float | None = None,
         replay_stream: str | None = None,
     ) -> Episode:
         return await self.call(_Calls.create_episode(scene_id, budget, budget_fraction, replay_stream))

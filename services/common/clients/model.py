@@ -89,11 +89,7 @@ class Calls:
 
 class ModelClient(ServiceClient):
     def prior(
-        self,
-        *,
-        scene_id: str | None = None,
-        scene: Scene | None = None,
-        model_version: str | None = None,
+        self, *, scene_id: str | None = None, scene: Scene | None = None, model_version: str | None = None,
         return_features: bool = False,
     ) -> PriorResponse:
         return self.call(Calls.prior(scene_id, scene, model_version, return_features))
@@ -153,11 +149,7 @@ class AsyncModelClient(AsyncServiceClient):
     """The asyncio twin of ``ModelClient`` (the orchestrator's evaluation loops use it)."""
 
     async def prior(
-        self,
-        *,
-        scene_id: str | None = None,
-        scene: Scene | None = None,
-        model_version: str | None = None,
+        self, *, scene_id: str | None = None, scene: Scene | None = None, model_version: str | None = None,
         return_features: bool = False,
     ) -> PriorResponse:
         return await self.call(Calls.prior(scene_id, scene, model_version, return_features))

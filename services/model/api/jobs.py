@@ -51,10 +51,7 @@ async def submit(
             base = serving.current.version
         elif not serving.store.exists(base):
             raise ApiError.for_field(
-                404,
-                "unknown_model_version",
-                "base_version",
-                f"no model version {base!r} in the store",
+                404, "unknown_model_version", "base_version", f"no model version {base!r} in the store",
                 detail="not in the store",
             )
     job_id = body.job_id or uuid.uuid4().hex
