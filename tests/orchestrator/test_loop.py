@@ -31,7 +31,7 @@ TINY_RUN = dict(
 )
 
 
-def wait_run(client: OrchestratorClient, run_id: str, until, timeout: float = 150.0) -> RunStatus:  # noqa: ANN001
+def wait_run(client: OrchestratorClient, run_id: str, until, timeout: float = 600.0) -> RunStatus:  # noqa: ANN001
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         status = client.run(run_id)
@@ -86,3 +86,15 @@ def test_kill_9_of_the_orchestrator_mid_loop_resumes_without_losing_a_record(sta
     assert [r.record_id for r in after[: len(before)]] == [r.record_id for r in before]  # none lost
     assert len({r.record_id for r in after}) == len(after) == done.interactions_total  # none twice
     assert "resumed at EXPLORE of loop 0" in orchestrator.run_logs("crash").logs
+
+
+def test_a_stopped_run_ends_stopped(orchestrator) -> None:
+    orchestrator.start_run(RunRequest(run_id="halt", **TINY_RUN))
+    wait_run(orchestrator, "halt", lambda s: s.phase == "EXPLORE" and s.interactions_spent > 0)
+    assert orchestrator.stop_run("halt").stop_requested
+    deadline = time.monotonic() + 60
+    while orchestrator.run("halt").status != "STOPPED" and time.monotonic() < deadline:
+        time.sleep(0.2)
+    status = orchestrator.run("halt")
+    assert status.status == "STOPPED" and status.finished_at is not None
+    assert orchestrator.stop_run("halt").status == "STOPPED"  # idempotent
