@@ -75,7 +75,7 @@ def start(
     loops: int = typer.Option(5),
     interactions: int = typer.Option(1000, help="interactions per loop, over the training scenes"),
     policy: str = typer.Option("ppo", help="ppo | random"),
-    ppo_setting: str = typer.Option("gae", help="gae | release (discount 0, no entropy, 10% random)"),
+    ppo_setting: str = typer.Option("release", help="release (discount 0, no entropy, 10% random) | gae"),
     seed: int = typer.Option(0),
     net_preset: str | None = typer.Option(None, help="train from a random init of this preset"),
     epochs: int = typer.Option(8),

@@ -29,8 +29,9 @@ class RunRequest(BaseModel):
     interactions_per_loop: int = Field(default=1000, ge=1, le=1_000_000, description="spread over the training scenes")
     policy: Literal["ppo", "random"] = Field(default="ppo", description="'random': uniform picks, never updated")
     ppo_setting: Literal["gae", "release"] = Field(
-        default="gae",
-        description="'gae': discounted PPO with GAE and entropy; 'release': discount 0, no entropy, 10% random",
+        default="release",
+        description="'release' (the default: it won, see the README): discount 0, no entropy, 10% random "
+        "actions; 'gae': discounted PPO (0.99) with GAE (0.95) and an entropy bonus (0.01)",
     )
     seed: int = 0
     base_version: str | None = Field(

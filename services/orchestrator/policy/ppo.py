@@ -50,7 +50,8 @@ class PPOConfig:
 
     @classmethod
     def release(cls) -> PPOConfig:
-        """The release's three choices that make it a bandit: discount 0, no entropy, 10 % random."""
+        """The release's three choices that make it a bandit: discount 0, no entropy, 10 % random.
+        The runs' default: on bathroom it beat the discounted setting (README, orchestrator section)."""
         return replace(cls(), gamma=0.0, ent_coef=0.0, random_action_prob=0.1)
 
     def to_dict(self) -> dict[str, object]:
