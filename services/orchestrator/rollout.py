@@ -114,6 +114,37 @@ async def _history(ctx: RolloutContext, episode_id: str) -> list[int]:
     return [i.object_id for i in sorted(episode.interactions, key=lambda i: i.step)]
 
 
+async def _record(
+    ctx: RolloutContext,
+    scene_id: str,
+    episode_id: str,
+    step: int,
+    object_id: int,
+    changed: list[int],
+    belief: np.ndarray,
+) -> float:
+    """The interaction's reward (on the belief row before it) and its replay record, written once."""
+    row = np.zeros(belief.shape[0], dtype=bool)
+    row[changed] = True
+    reward = exploration_reward(belief[object_id], row)
+    record = ReplayRecord(
+        scene_id=scene_id,
+        episode_id=episode_id,
+        step=step,
+        object_id=object_id,
+        num_objects=belief.shape[0],
+        changed=changed,
+        reward=reward,
+        policy_version=ctx.policy_version,
+        model_version=ctx.model_version,
+        run_id=ctx.run_id,
+        loop=ctx.loop,
+        belief_before=[float(v) for v in belief[object_id]],
+    )
+    await append_replay_once(ctx.redis, ctx.replay_stream, record)
+    return reward
+
+
 async def play_scene(ctx: RolloutContext, scene_id: str, scene_index: int, episode_id: str) -> SceneTrajectory:
     """Play ``scene_id`` in ``episode_id`` (created by the caller with the scene's share of the loop's
     budget) until the policy stops or the budget is spent."""
@@ -150,24 +181,7 @@ async def play_scene(ctx: RolloutContext, scene_id: str, scene_index: int, episo
                 raise
             break
         changed = sorted(c.object_id for c in result.changed)
-        row = np.zeros(belief.shape[0], dtype=bool)
-        row[changed] = True
-        reward = exploration_reward(belief[decision.action], row)
-        record = ReplayRecord(
-            scene_id=scene_id,
-            episode_id=episode_id,
-            step=result.step,
-            object_id=decision.action,
-            num_objects=belief.shape[0],
-            changed=changed,
-            reward=reward,
-            policy_version=ctx.policy_version,
-            model_version=ctx.model_version,
-            run_id=ctx.run_id,
-            loop=ctx.loop,
-            belief_before=[float(v) for v in belief[decision.action]],
-        )
-        await append_replay_once(ctx.redis, ctx.replay_stream, record)
+        reward = await _record(ctx, scene_id, episode_id, result.step, decision.action, changed, belief)
         trajectory.transitions.append(
             Transition(belief, touched, decision.action, decision.logprob, decision.value, reward, False)
         )
