@@ -134,4 +134,6 @@ def logs(run_id: str) -> None:
 def stop(run_id: str) -> None:
     """Stop a run (idempotent)."""
     with _client() as client:
-        typer.echo(f"{run_id}: {client.stop_run(run_id).status}, stop requested")
+        status = client.stop_run(run_id)
+        ended = status.status in TERMINAL_RUN_STATES and not status.stop_requested
+        typer.echo(f"{run_id}: {status.status}" + (" (had ended)" if ended else ", stop requested"))
