@@ -86,7 +86,7 @@ def main() -> None:
         token = issue_token(secret, "bench", ["evaluator"])
         with ModelClient(urls["model"], token) as model:
             served = args.base_version or model.models().serving
-        print(f"load average at start: {os.getloadavg()}; served random init {served}", flush=True)
+        print(f"load average at start: {os.getloadavg()}; runs start from {served}", flush=True)
         results = []
         with OrchestratorClient(urls["orchestrator"], token) as client:
             for setting in args.settings.split(","):
@@ -95,10 +95,11 @@ def main() -> None:
                     room_types=[args.room_type],
                     loops=args.loops,
                     interactions_per_loop=args.interactions,
-                    ppo_setting=setting,
-                    epochs=args.epochs,  # type: ignore[arg-type]
+                    ppo_setting=setting,  # type: ignore[arg-type]
+                    epochs=args.epochs,
                     base_version=served,
                     max_train_scenes=args.max_train_scenes,
+                    train=not args.no_train,
                 )
                 client.start_run(request)
                 results.append(wait(client, request.run_id or ""))
