@@ -120,9 +120,10 @@ class SceneCache:
                 self._scenes.move_to_end(scene_id)
             return loaded
 
-    def load(self, scene_id: str) -> LoadedScene:
+    def load(self, scene_id: str, limited: bool = True) -> LoadedScene:
         """The scene, loading it on a miss; KeyError for an unknown id. Concurrent misses on one scene
-        (a burst of requests on a cold replica) load it once: the others wait for that load."""
+        (a burst of requests on a cold replica) load it once: the others wait for that load. A build
+        on behalf of a ``limited`` caller counts against the build limit."""
         loaded = self.get(scene_id)
         if loaded is not None:
             return loaded
@@ -132,19 +133,19 @@ class SceneCache:
             with scene_lock:
                 loaded = self.get(scene_id)
                 if loaded is None:
-                    self._may_build(scene_id)
+                    self._may_build(scene_id, limited)
                     loaded = self._insert(scene_id, LoadedScene(self.store.load(scene_id)))
         finally:
             with self._lock:
                 self._loading.pop(scene_id, None)
         return loaded
 
-    def _may_build(self, scene_id: str) -> None:
+    def _may_build(self, scene_id: str, limited: bool) -> None:
         """KeyError for an id outside the benchmark; TooManyRequests (429) when the scene is not built
         yet and the build limit is spent: a client walking the ids must not make the service build the
         whole benchmark (seconds of CPU and megabytes of disk each). `ifr data generate` builds ahead."""
         self.store.parse(scene_id)
-        if self.build_limit is None or self.store.scene_path(scene_id).exists():
+        if not limited or self.build_limit is None or self.store.scene_path(scene_id).exists():
             return
         with self._lock:
             wait = self.build_limit.wait_s("builds")

@@ -28,3 +28,13 @@ def test_built_scenes_are_served_whatever_the_limit(api, redis_url, auth_secret,
     settings = EnvSettings(redis_url=redis_url, auth_secret=auth_secret, data_dir=data_dir, scene_builds_per_hour=0)
     with TestClient(create_app(settings)) as api:
         assert api.get(f"/v1/scenes/{scene_id}", headers=auth["participant"]).status_code == 200
+
+
+def test_evaluators_build_what_they_ask_for(redis_url, auth_secret, auth, tmp_path: Path) -> None:
+    """The orchestrator and evaluations (evaluator tokens) walk whole splits: the limit is for participants."""
+    settings = EnvSettings(redis_url=redis_url, auth_secret=auth_secret, data_dir=tmp_path, scene_builds_per_hour=0)
+    with TestClient(create_app(settings)) as api:
+        assert api.get("/v1/scenes/bathroom-train-0000", headers=auth["participant"]).status_code == 429
+        assert api.get("/v1/scenes/bathroom-train-0000", headers=auth["evaluator"]).status_code == 200
+        assert api.get("/v1/scenes/bathroom-train-0000/ground-truth", headers=auth["admin"]).status_code == 200
+    assert list(tmp_path.rglob("bathroom-train-0000.safetensors"))

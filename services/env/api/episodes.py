@@ -58,7 +58,7 @@ async def create_episode(
 ) -> Episode:
     if body.replay_stream is not None and not principal.has("evaluator"):
         raise ApiError(403, "insufficient_scope", "naming a replay stream needs the 'evaluator' scope")
-    loaded = await load_scene(scenes, body.scene_id)
+    loaded = await load_scene(scenes, body.scene_id, principal)
     budget = body.resolve_budget(loaded.num_objects)
     if settings.max_budget is not None and budget > settings.max_budget:
         raise ApiError(422, "budget_too_large", f"budget {budget} exceeds this service's {settings.max_budget}")
@@ -93,7 +93,7 @@ async def interact(
             "unknown_object",
             f"object_id {object_id} is not in scene {facts.scene_id} (ids 0..{facts.num_objects - 1})",
         )
-    loaded = await load_scene(scenes, facts.scene_id)
+    loaded = await load_scene(scenes, facts.scene_id, principal)
     changed_json, changed_ids = loaded.row(object_id)
     record = None
     if facts.replay_stream is not None:

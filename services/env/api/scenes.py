@@ -55,9 +55,9 @@ async def list_scenes(
     responses={**BINARY_RESPONSE_DOC, **_ERRORS},
 )
 async def get_scene(
-    request: Request, _: ParticipantDep, scenes: ScenesDep, scene_id: str, format: str = _FORMAT
+    request: Request, principal: ParticipantDep, scenes: ScenesDep, scene_id: str, format: str = _FORMAT
 ) -> Response:
-    loaded = await load_scene(scenes, scene_id)
+    loaded = await load_scene(scenes, scene_id, principal)
     return respond(request, loaded.view())
 
 
@@ -68,7 +68,7 @@ async def get_scene(
     responses={**BINARY_RESPONSE_DOC, **_ERRORS, 403: {"model": ErrorResponse}},
 )
 async def get_ground_truth(
-    request: Request, _: EvaluatorDep, scenes: ScenesDep, scene_id: str, format: str = _FORMAT
+    request: Request, principal: EvaluatorDep, scenes: ScenesDep, scene_id: str, format: str = _FORMAT
 ) -> Response:
-    loaded = await load_scene(scenes, scene_id)
+    loaded = await load_scene(scenes, scene_id, principal)
     return respond(request, ground_truth(loaded.scene))
