@@ -30,7 +30,7 @@ class ModelSettings(ServiceSettings):
     feature_cache_entries: int = Field(512, ge=0, description="(version, scene) encodings kept in memory")
     loaded_versions: int = Field(3, ge=1, description="model versions kept in memory (sessions pin theirs)")
     serve_random_init: bool = Field(True, description="on an empty store, serve a random-init version")
-    init_preset: Literal["paper", "tiny"] = Field("paper", description="NetConfig of that random init")
+    init_preset: Literal["cpu", "paper", "tiny"] = Field("cpu", description="NetConfig of that random init")
     init_overrides: dict[str, Any] = Field(default_factory=dict, description="NetConfig fields to change")
     job_threads: int | None = Field(None, ge=1, description="torch threads of a training worker")
     job_heartbeat_ttl_s: float = Field(

@@ -27,13 +27,9 @@ _VERSION = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,127}$")
 
 
 def net_config_from(preset: str, overrides: dict[str, Any]) -> NetConfig:
-    """``NetConfig.tiny(**overrides)`` or the paper's ``NetConfig`` with ``overrides``; ValueError
-    for an unknown preset or field (a typo must not pass silently)."""
-    if preset == "tiny":
-        return NetConfig.tiny(**overrides)
-    if preset != "paper":
-        raise ValueError(f"preset must be 'tiny' or 'paper', got {preset!r}")
-    return NetConfig.from_dict({**NetConfig().to_dict(), **overrides})
+    """A preset (``cpu`` | ``paper`` | ``tiny``) with ``overrides``; ValueError for an unknown preset
+    or field (a typo must not pass silently)."""
+    return NetConfig.preset(preset, **overrides)
 
 
 class UnknownVersion(KeyError):
@@ -49,6 +45,8 @@ class VersionMeta:
     job_id: str | None = None
     config: dict[str, Any] = field(default_factory=dict)
     metrics: dict[str, float] = field(default_factory=dict)
+    card: dict[str, Any] | None = None
+    """the model card (ModelCard's fields): how the version was made, on what, with which scores."""
 
 
 def new_version_name(prefix: str) -> str:

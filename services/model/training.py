@@ -1,7 +1,16 @@
 """Training of BR-Prior-Net and SR-Net on explored trajectories (reference notes §3).
 
-Pure functions over in-memory data: the job runner feeds them from Redis, reports progress through
-`on_epoch`, stops them through `should_stop`, and saves the bundle. Deterministic for a seed.
+Pure functions over in-memory data (`TrainingData`): the job worker feeds them from Redis, reports
+progress through `on_epoch`, stops them through `should_stop`, and saves the bundle. Deterministic
+for a seed.
+
+Where the CPU time goes, and why it is spent this way: a BR step takes every observed pair of
+`scenes_per_step` scenes and encodes each distinct cloud among them once, so one encoding buys all
+of an object's pairs (the paper's 64-pair batches re-encode objects per batch). SR trains on the
+features of the BR encoder, frozen: they are computed once per job (one forward pass over the
+pool instead of a backward pass through PointNet++ every step), and the R^b that SR's edges start
+from stays the one BR-Prior-Net serves (the encoder is shared: SR's loss would otherwise move R^b
+with no BR loss watching it).
 """
 
 from __future__ import annotations
@@ -16,19 +25,21 @@ import torch.nn.functional as F
 from torch import Tensor
 
 from services.model.datasets import (
-    SceneTensors,
+    CloudPool,
+    Episode,
+    SceneRows,
+    TrainingData,
     Trajectory,
-    br_batches,
-    heldout_split,
+    scene_steps,
     sr_batch,
-    to_tensors,
 )
-from services.model.nets.br_prior import BRPriorNet
 from services.model.nets.bundle import ModelBundle
 from services.model.nets.edges import edges_from_config, write_observed_rows
 from services.model.nets.fast import FastEncoder
 
-__all__ = ["EpochReport", "Trajectory", "train_br", "train_sr", "weighted_bce"]
+__all__ = ["PRECISIONS", "EpochReport", "TrainingData", "Trajectory", "train_br", "train_sr", "weighted_bce"]
+
+PRECISIONS = ("float32", "bfloat16")
 
 
 @dataclass
@@ -39,6 +50,11 @@ class EpochReport:
     loss: float  # mean training loss of the epoch
     heldout_precision: float  # at tau on held-out observed rows; 0.0 when undefined
     heldout_recall: float
+
+    @property
+    def heldout_f1(self) -> float:
+        p, r = self.heldout_precision, self.heldout_recall
+        return 2 * p * r / (p + r) if p + r > 0 else 0.0
 
 
 def weighted_bce(logits: Tensor, target: Tensor, pos_weight: float, mask: Tensor | None = None) -> Tensor:
@@ -51,10 +67,9 @@ def weighted_bce(logits: Tensor, target: Tensor, pos_weight: float, mask: Tensor
     return (loss * mask).sum() / mask.sum().clamp(min=1)
 
 
-def _precision_recall(tp: float, fp: float, fn: float) -> tuple[float, float]:
-    precision = tp / (tp + fp) if tp + fp > 0 else 0.0
-    recall = tp / (tp + fn) if tp + fn > 0 else 0.0
-    return precision, recall
+def _precision_recall(counts: Tensor) -> tuple[float, float]:
+    tp, fp, fn = counts.tolist()
+    return (tp / (tp + fp) if tp + fp > 0 else 0.0), (tp / (tp + fn) if tp + fn > 0 else 0.0)
 
 
 def _counts(prob: Tensor, target: Tensor, tau: float) -> Tensor:
@@ -64,39 +79,57 @@ def _counts(prob: Tensor, target: Tensor, tau: float) -> Tensor:
     return torch.tensor([(pred & pos).sum(), (pred & ~pos).sum(), (~pred & pos).sum()], dtype=torch.float64)
 
 
-def _split(trajectories: list[Trajectory], bundle: ModelBundle) -> tuple[list[SceneTensors], list[SceneTensors]]:
-    if not trajectories:
-        raise ValueError("no trajectories to train on")
-    scenes = [to_tensors(t, bundle.config) for t in trajectories]
-    train_ids, held_ids = heldout_split(trajectories)
-    if not any(scenes[k].rows.numel() and scenes[k].n >= 2 for k in train_ids):
-        raise ValueError("no observed rows of scenes with two or more objects to train on")
-    held = [scenes[k] for k in held_ids] or [scenes[k] for k in train_ids]
-    return [scenes[k] for k in train_ids], held
-
-
-def _br_logits(net: BRPriorNet, scene: SceneTensors, trig: Tensor, resp: Tensor) -> Tensor:
-    """Encode the batch's distinct objects once, then the pair head. -> logits [P]."""
-    objs, inverse = torch.unique(torch.cat([trig, resp]), return_inverse=True)
-    feats = net.encode(scene.xyz[objs], scene.nbhd.select(objs))
-    p = trig.shape[0]
-    return net.head(feats[inverse[:p]], feats[inverse[p:]], trig == resp)
-
-
-def _br_loss(net: BRPriorNet, scene: SceneTensors, trig: Tensor, resp: Tensor, target: Tensor, pw: float) -> Tensor:
-    return weighted_bce(_br_logits(net, scene, trig, resp), target, pw)
-
-
 @torch.no_grad()
-def _br_heldout(bundle: ModelBundle, scenes: list[SceneTensors]) -> tuple[float, float]:
+def pool_features(bundle: ModelBundle, pool: CloudPool, clouds: Tensor | None = None) -> Tensor:
+    """Eval-mode features of pool clouds (all, or `clouds` [U'] long) -> [U or U', F] float32."""
     bundle.br.eval()
     enc = FastEncoder(bundle.br.encoder, dtype=torch.float32)
+    if clouds is None:
+        return enc(pool.xyz, pool.nbhd)
+    return enc(pool.xyz[clouds], pool.nbhd.select(clouds))
+
+
+def _pairs(scenes: list[SceneRows], offsets: list[int]) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+    """Every observed pair of a step's scenes: (trigger, responder) as rows of the step's object
+    list (scene k's objects start at offsets[k]), same-object flags and targets, each [P]."""
+    trig, resp, target = [], [], []
+    for scene, off in zip(scenes, offsets, strict=True):
+        m, n = scene.obs.shape
+        trig.append(scene.rows.repeat_interleave(n) + off)
+        resp.append(torch.arange(n).repeat(m) + off)
+        target.append(scene.obs.reshape(-1))
+    t, r = torch.cat(trig), torch.cat(resp)
+    return t, r, t == r, torch.cat(target)
+
+
+def _br_loss(bundle: ModelBundle, pool: CloudPool, scenes: list[SceneRows], precision: str, pairs: Tensor) -> Tensor:
+    """Weighted BCE of one optimiser step; `pairs` [P'] selects among the step's observed pairs."""
+    offsets = np.cumsum([0] + [s.n for s in scenes[:-1]]).tolist()
+    objects = torch.cat([s.clouds for s in scenes])
+    trig, resp, same, target = (x[pairs] for x in _pairs(scenes, offsets))
+    used = torch.unique(torch.cat([trig, resp]))
+    clouds, inverse = torch.unique(objects[used], return_inverse=True)  # each distinct cloud once
+    slot = torch.full((objects.shape[0],), -1, dtype=torch.long)
+    slot[used] = inverse
+    with torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bfloat16"):
+        feats = bundle.br.encode(pool.xyz[clouds], pool.nbhd.select(clouds))
+    feats = feats.float()
+    logits = bundle.br.head(feats[slot[trig]], feats[slot[resp]], same)
+    return weighted_bce(logits, target, bundle.config.pos_weight)
+
+
+def _br_heldout(bundle: ModelBundle, pool: CloudPool, scenes: list[SceneRows]) -> tuple[float, float]:
+    clouds = torch.unique(torch.cat([s.clouds for s in scenes]))
+    feats = pool_features(bundle, pool, clouds)
+    slot = torch.full((pool.size,), -1, dtype=torch.long)
+    slot[clouds] = torch.arange(clouds.shape[0])
     counts = torch.zeros(3, dtype=torch.float64)
-    for s in scenes:
-        if s.rows.numel():
-            prob = torch.sigmoid(bundle.br.pairs(enc(s.xyz, s.nbhd)))[s.rows]
-            counts += _counts(prob, s.obs, bundle.config.tau)
-    return _precision_recall(*counts.tolist())
+    with torch.no_grad():
+        for s in scenes:
+            if s.rows.numel():
+                prob = torch.sigmoid(bundle.br.pairs(feats[slot[s.clouds]]))[s.rows]
+                counts += _counts(prob, s.obs, bundle.config.tau)
+    return _precision_recall(counts)
 
 
 def _fit(
@@ -124,17 +157,26 @@ def _fit(
             opt.step()
             losses.append(loss.item())
         net.eval()
-        reports.append(_report(stage, epoch, epochs, losses, heldout(), on_epoch))
+        pr = heldout()
+        reports.append(EpochReport(stage, epoch, epochs, float(np.mean(losses)) if losses else float("nan"), *pr))
+        if on_epoch is not None:
+            on_epoch(reports[-1])
     return reports
+
+
+def _data(bundle: ModelBundle, data: TrainingData | list[Trajectory]) -> TrainingData:
+    return data if isinstance(data, TrainingData) else TrainingData.build(data, bundle.config)
 
 
 def train_br(
     bundle: ModelBundle,
-    trajectories: list[Trajectory],
+    data: TrainingData | list[Trajectory],
     *,
     epochs: int,
     seed: int,
-    batch_size: int = 64,
+    scenes_per_step: int = 1,
+    batch_size: int | None = None,
+    precision: str = "float32",
     lr: float = 1e-3,
     weight_decay: float = 1e-4,
     on_epoch: Callable[[EpochReport], None] | None = None,
@@ -142,36 +184,35 @@ def train_br(
 ) -> list[EpochReport]:
     """Train BR-Prior-Net on all observed rows (r^b_ij -> e_ij) in place; -> one report per epoch.
 
-    Batches hold up to batch_size observed pairs of one scene, whose objects are encoded once.
-    Stops early (before the next batch) when should_stop() is true; that epoch is not reported.
+    One optimiser step per `scenes_per_step` scenes, on all their observed pairs (or chunks of at
+    most `batch_size` pairs, each its own step); `precision` "bfloat16" runs the encoder under CPU
+    autocast. Stops early (before the next step) when should_stop() is true; that epoch is not reported.
     """
-    train, held = _split(trajectories, bundle)
-    net, cfg = bundle.br, bundle.config
+    if precision not in PRECISIONS:
+        raise ValueError(f"precision must be one of {PRECISIONS}, got {precision!r}")
+    data = _data(bundle, data)
     rng = np.random.default_rng(seed)
 
     def batches() -> Iterator[Callable[[], Tensor]]:
-        for scene, trig, resp, target in br_batches(train, batch_size, rng):
-            if trig.shape[0] >= 2 and torch.unique(torch.cat([trig, resp])).numel() >= 2:  # BatchNorm needs 2
-                yield partial(_br_loss, net, scene, trig, resp, target, cfg.pos_weight)
+        for scenes in scene_steps(data.scenes, scenes_per_step, rng):
+            total = sum(s.rows.numel() * s.n for s in scenes)
+            order = torch.from_numpy(rng.permutation(total))
+            for chunk in torch.tensor_split(order, max(1, -(-total // (batch_size or total)))):
+                if chunk.numel() >= 2:  # BatchNorm needs two
+                    yield partial(_br_loss, bundle, data.pool, scenes, precision, chunk)
 
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)
-        opt = torch.optim.Adam(net.parameters(), lr=lr, weight_decay=weight_decay)
-        reports = _fit("br", net, opt, epochs, batches, lambda: _br_heldout(bundle, held), on_epoch, should_stop)
+        opt = torch.optim.Adam(bundle.br.parameters(), lr=lr, weight_decay=weight_decay)
+        held = partial(_br_heldout, bundle, data.pool, data.held_scenes)
+        reports = _fit("br", bundle.br, opt, epochs, batches, held, on_epoch, should_stop)
     bundle.trained = bundle.trained or bool(reports)
     return reports
 
 
-def _report(stage, epoch, epochs, losses, pr, on_epoch) -> EpochReport:
-    rep = EpochReport(stage, epoch, epochs, float(np.mean(losses)) if losses else float("nan"), pr[0], pr[1])
-    if on_epoch is not None:
-        on_epoch(rep)
-    return rep
-
-
 @dataclass
-class _SRScene:
-    """What SR training needs of a scene: frozen BR outputs and the batch of prefix graphs."""
+class _SRGraphs:
+    """What SR training needs of an episode: frozen BR outputs and the batch of prefix graphs."""
 
     feats: Tensor  # [N, F]
     centres: Tensor
@@ -182,46 +223,42 @@ class _SRScene:
 
 
 @torch.no_grad()
-def _sr_scenes(bundle: ModelBundle, scenes: list[SceneTensors]) -> list[_SRScene]:
-    bundle.br.eval()
-    enc = FastEncoder(bundle.br.encoder, dtype=torch.float32)
+def _sr_graphs(bundle: ModelBundle, feats: Tensor, episodes: list[Episode]) -> list[_SRGraphs]:
     out = []
-    for s in scenes:
-        m, n = s.obs.shape
-        if m == 0:
-            continue
-        feats = enc(s.xyz, s.nbhd)
-        rb = torch.sigmoid(bundle.br.pairs(feats))
-        written, supervised, rows_full = sr_batch(s)
-        prior = edges_from_config(rb, s.centres, bundle.config)
+    for ep in episodes:
+        m, n = ep.obs.shape
+        f = feats[ep.clouds]
+        rb = torch.sigmoid(bundle.br.pairs(f))
+        written, supervised, rows_full = sr_batch(ep)
+        prior = edges_from_config(rb, ep.centres, bundle.config)
         edges = write_observed_rows(prior.expand(m, n, n), written, rows_full.expand(m, n, n))
         sup = supervised[:, :, None].expand(m, n, n)
-        out.append(_SRScene(feats, s.centres, s.scales, edges, sup, rows_full.expand(m, n, n)))
+        out.append(_SRGraphs(f, ep.centres, ep.scales, edges, sup, rows_full.expand(m, n, n)))
     return out
 
 
-def _sr_logits(bundle: ModelBundle, sc: _SRScene) -> Tensor:
-    m = sc.edges.shape[0]
-    return bundle.sr(sc.feats.expand(m, -1, -1), sc.centres.expand(m, -1, -1), sc.scales.expand(m, -1), sc.edges)
+def _sr_logits(bundle: ModelBundle, g: _SRGraphs) -> Tensor:
+    m = g.edges.shape[0]
+    return bundle.sr(g.feats.expand(m, -1, -1), g.centres.expand(m, -1, -1), g.scales.expand(m, -1), g.edges)
 
 
-def _sr_loss(bundle: ModelBundle, sc: _SRScene) -> Tensor:
-    return weighted_bce(_sr_logits(bundle, sc), sc.target, bundle.config.pos_weight, sc.supervised)
+def _sr_loss(bundle: ModelBundle, g: _SRGraphs) -> Tensor:
+    return weighted_bce(_sr_logits(bundle, g), g.target, bundle.config.pos_weight, g.supervised)
 
 
 @torch.no_grad()
-def _sr_heldout(bundle: ModelBundle, scenes: list[_SRScene]) -> tuple[float, float]:
+def _sr_heldout(bundle: ModelBundle, graphs: list[_SRGraphs]) -> tuple[float, float]:
     bundle.sr.eval()
     counts = torch.zeros(3, dtype=torch.float64)
-    for sc in scenes:
-        prob = torch.sigmoid(_sr_logits(bundle, sc))
-        counts += _counts(prob[sc.supervised], sc.target[sc.supervised], bundle.config.tau)
-    return _precision_recall(*counts.tolist())
+    for g in graphs:
+        prob = torch.sigmoid(_sr_logits(bundle, g))
+        counts += _counts(prob[g.supervised], g.target[g.supervised], bundle.config.tau)
+    return _precision_recall(counts)
 
 
 def train_sr(
     bundle: ModelBundle,
-    trajectories: list[Trajectory],
+    data: TrainingData | list[Trajectory],
     *,
     epochs: int,
     seed: int,
@@ -230,26 +267,25 @@ def train_sr(
     on_epoch: Callable[[EpochReport], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
 ) -> list[EpochReport]:
-    """Train SR-Net in place on SR-Prior and SR-Posterior targets, one scene per step.
+    """Train SR-Net in place on SR-Prior and SR-Posterior targets, one episode per step.
 
-    The BR net is frozen: its features and prior are computed once. Per trajectory one batch of m
-    graphs: graph 0 has no rows written (SR-Prior target: every observed row), graph t the rows of
-    the first t interactions (SR-Posterior target: rows t+1..m). Edges follow the config's edge
-    init; BCE with positives weighted by config.pos_weight.
+    The BR net is frozen (see the module docstring): its features and prior are computed once. Per
+    episode one batch of m graphs: graph 0 has no rows written (SR-Prior target: every observed
+    row), graph t the rows of the first t interactions (SR-Posterior target: rows t+1..m). Edges
+    follow the config's edge init; BCE with positives weighted by config.pos_weight.
     """
-    train_t, held_t = _split(trajectories, bundle)
-    train, held = _sr_scenes(bundle, train_t), _sr_scenes(bundle, held_t)
-    net = bundle.sr
+    data = _data(bundle, data)
+    feats = pool_features(bundle, data.pool)
+    train, held = _sr_graphs(bundle, feats, data.episodes), _sr_graphs(bundle, feats, data.held_episodes)
     rng = np.random.default_rng(seed)
 
     def batches() -> Iterator[Callable[[], Tensor]]:
         for k in rng.permutation(len(train)):
-            sc = train[int(k)]
-            yield partial(_sr_loss, bundle, sc)
+            yield partial(_sr_loss, bundle, train[int(k)])
 
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)
-        opt = torch.optim.Adam(net.parameters(), lr=lr, weight_decay=weight_decay)
-        reports = _fit("sr", net, opt, epochs, batches, lambda: _sr_heldout(bundle, held), on_epoch, should_stop)
+        opt = torch.optim.Adam(bundle.sr.parameters(), lr=lr, weight_decay=weight_decay)
+        reports = _fit("sr", bundle.sr, opt, epochs, batches, partial(_sr_heldout, bundle, held), on_epoch, should_stop)
     bundle.trained = bundle.trained or bool(reports)
     return reports

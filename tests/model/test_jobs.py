@@ -64,6 +64,7 @@ def test_tiny_job_end_to_end_lowers_the_loss(jobs_client, tokens, play_replay, e
         "seed": 0,
         "net_config": TINY,
         "lr": 3e-3,
+        "batch_size": 64,  # three training scenes: whole-scene steps would be three per epoch
     }
     submitted = jobs_client.post("/v1/jobs", json=spec, headers=bearer(ev))
     assert submitted.status_code == 202, submitted.text
@@ -214,15 +215,42 @@ def test_a_crashed_service_leaves_no_job_running(start_service, tokens, play_rep
     assert job.status == "FAILED" and job.message == ORPHAN_MESSAGE
 
 
-def test_job_on_replay_the_real_env_service_wrote(jobs_client, tokens, play_replay, scene_ids) -> None:
+def wait_log(client: TestClient, token: str, job_id: str, text: str, timeout: float = 60.0) -> str:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        logs = client.get(f"/v1/jobs/{job_id}/logs", headers=bearer(token)).json()["logs"]
+        if text in logs:
+            return logs
+        time.sleep(0.05)
+    raise AssertionError(f"job {job_id} never logged {text!r}")
+
+
+def test_job_on_replay_the_real_env_service_wrote(jobs_client, tokens, play_replay, scene_ids, redis_url) -> None:
     """The whole loop with the real env service: its episodes append the replay stream, the job's
-    worker reads it and fetches the scenes' 2048-point clouds back from it."""
+    worker reads it through the consumer group and fetches the scenes' 2048-point clouds back from
+    it; it acknowledges what it trained on, and a record appended during the job is left new."""
+    import redis as redis_sync
+
+    from services.common.replay import stream_key
+    from services.model.jobs.replay_source import GROUP
+
     replay = play_replay("real-loop", scene_ids[:2])
     ev = tokens["evaluator"]
     spec = {"job_id": "real", "kind": "both", "replay_stream": "real-loop", "epochs": 2, "net_config": TINY}
     assert jobs_client.post("/v1/jobs", json=spec, headers=bearer(ev)).status_code == 202
+    wait_log(jobs_client, ev, "real", "replay up to ")
+    direct = redis_sync.Redis.from_url(redis_url)
+    key = stream_key("real-loop")
+    ((_, fields),) = direct.xrange(key, count=1)
+    late = direct.xadd(key, fields).decode()  # during the job: not the job's to acknowledge
     job = wait_status(jobs_client, ev, "real", TERMINAL)
     assert job["status"] == "SUCCEEDED", jobs_client.get("/v1/jobs/real/logs", headers=bearer(ev)).json()
+    assert job["version"] == job["result_version"] and job["replay_upto"] < late
+    assert job["replay_records"] == job["replay_acknowledged"] == replay.records
+    (group,) = direct.xinfo_groups(key)
+    assert group["name"].decode() == GROUP and group["pending"] == 0
+    assert group["last-delivered-id"].decode() == job["replay_upto"] and group["lag"] == 1
+    direct.close()
     assert replay.log_line in jobs_client.get("/v1/jobs/real/logs", headers=bearer(ev)).json()["logs"]
     # a robot session on an env scene, by id, with the trained version
     session = jobs_client.post(

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 import torch
 
-from services.model.datasets import heldout_split, sr_batch, to_tensors
+from services.model.datasets import TrainingData, heldout_scenes, sr_batch
 from services.model.nets.bundle import ModelBundle
 from services.model.nets.config import NetConfig
 from services.model.training import EpochReport, train_br, train_sr
@@ -25,20 +25,40 @@ def trajectories():
     return [trajectory(f"scene-{k}", n_objects=6 + k % 5, n_points=TINY.n_points, seed=k) for k in range(7)]
 
 
-def test_heldout_split_is_deterministic(trajectories):
-    train, held = heldout_split(trajectories)
-    assert len(held) == 1 and sorted(train + held) == list(range(7))
-    assert heldout_split(list(trajectories)) == (train, held)
+def test_heldout_scenes_are_deterministic_and_keep_a_scene_on_one_side(trajectories):
+    ids = [t.scene_id for t in trajectories]
+    held = heldout_scenes(ids)
+    assert len(held) == 1 and set(held) <= set(ids)
+    assert heldout_scenes(list(reversed(ids))) == held
+    # a second episode of a held-out scene is held out with it, for BR and for SR
+    k = ids.index(held[0])
+    again = trajectory(held[0] + "/episode-2", len(trajectories[k].points), TINY.n_points, seed=k)
+    data = TrainingData.build([*trajectories, again], TINY)
+    assert [s.scene_id for s in data.held_scenes] == held
+    assert [e.scene_id for e in data.held_episodes] == held * 2
+    assert held[0] not in {s.scene_id for s in data.scenes} | {e.scene_id for e in data.episodes}
+
+
+def test_identical_clouds_are_pooled_and_rows_of_a_scene_merged():
+    first = trajectory("room", n_objects=5, n_points=TINY.n_points, seed=3)
+    second = trajectory("room/episode-2", n_objects=5, n_points=TINY.n_points, seed=3)
+    second.steps = second.steps[:1] + [(4, np.zeros(5, dtype=bool))]
+    data = TrainingData.build([first, second], TINY)
+    distinct = {c.tobytes() for c in first.points}
+    assert data.pool.size == len(distinct)  # both episodes' clouds stored (and sampled) once
+    (scene,) = data.scenes
+    acted = sorted({i for i, _ in first.steps} | {4})
+    assert scene.rows.tolist() == acted and len(data.episodes) == 2
 
 
 def test_sr_batch_prefix_targets(trajectories):
-    scene = to_tensors(trajectories[0], TINY)
-    written, supervised, rows_full = sr_batch(scene)
+    episode = TrainingData.build(trajectories[:1], TINY).episodes[0]
+    written, supervised, rows_full = sr_batch(episode)
     m = len(trajectories[0].steps)
-    assert written.shape == supervised.shape == (m, scene.n)
+    assert written.shape == supervised.shape == (m, episode.n)
     assert not written[0].any() and supervised[0].sum() == m  # graph 0: SR-Prior, every row supervised
     assert written[m - 1].sum() == m - 1 and supervised[m - 1].sum() == 1
-    assert torch.equal(rows_full[scene.rows], scene.obs)
+    assert torch.equal(rows_full[episode.rows], episode.obs)
 
 
 def test_train_br_lowers_loss_and_is_deterministic(trajectories):

@@ -122,14 +122,22 @@ class JobRequest(BaseModel):
     replay_stream: str = Field(pattern=r"^[a-z0-9][a-z0-9._-]{0,63}$", description="ifr:replay:<name>")
     epochs: int = Field(8, ge=1, le=1000)
     seed: int = 0
-    batch_size: int = Field(64, ge=1, le=65536, description="BR pairs per batch")
+    batch_size: int | None = Field(
+        None, ge=1, le=1 << 20, description="at most this many BR pairs per optimiser step (None: all of the step's)"
+    )
+    scenes_per_step: int = Field(
+        1, ge=1, le=1024, description="scenes per BR optimiser step: all their observed pairs, each cloud encoded once"
+    )
+    precision: Literal["float32", "bfloat16"] = Field(
+        "float32", description="compute dtype of the encoder during BR training (bfloat16: CPU autocast)"
+    )
     lr: float = Field(1e-3, gt=0.0, le=1.0)
     weight_decay: float = Field(1e-4, ge=0.0, le=1.0)
     base_version: str | None = Field(None, description="start from this version; default: the promoted")
     net_config: dict[str, Any] | None = Field(
         None,
-        description="start from a random init of NetConfig.tiny() / NetConfig() with these fields "
-        "(key 'preset': 'tiny' | 'paper'); excludes base_version",
+        description="start from a random init of a preset with these fields (key 'preset': 'cpu' "
+        "(default) | 'paper' | 'tiny'); excludes base_version",
     )
 
     @model_validator(mode="after")
@@ -161,6 +169,12 @@ class JobStatus(BaseModel):
     progress: EpochProgress | None = Field(None, description="the last finished epoch")
     history: list[EpochProgress] = Field(default_factory=list, description="every finished epoch")
     result_version: str | None = Field(None, description="the model version the job wrote")
+    version: str | None = Field(None, description="the same as result_version: what to promote on SUCCEEDED")
+    replay_upto: str | None = Field(None, description="newest replay entry id the job trained on (SUCCEEDED)")
+    replay_records: int | None = Field(None, description="replay records the job trained on: all up to replay_upto")
+    replay_acknowledged: int | None = Field(
+        None, description="consumer-group entries it acknowledged (new ones, and any an earlier job left)"
+    )
 
 
 class JobPage(BaseModel):
@@ -173,6 +187,18 @@ class JobLogs(BaseModel):
     logs: str
 
 
+class ModelCard(BaseModel):
+    """What a user needs to trust a version: how it was trained, on which data, with what result."""
+
+    training_command: str | None = Field(None, description="the command (or job request) that trained it")
+    data_version: str | None = Field(None, description="benchmark version and seed of the training scenes")
+    code_version: str | None = Field(None, description="git commit of the code that trained it")
+    heldout: dict[str, float] = Field(default_factory=dict, description="held-out scores (F1, MCC, ...)")
+    replay: dict[str, Any] | None = Field(None, description="stream, newest entry id and records trained on")
+    weights_dtype: str | None = Field(None, description="dtype of the stored weights (float16 for shipped ones)")
+    notes: str | None = None
+
+
 class ModelVersion(BaseModel):
     version: str
     trained: bool
@@ -182,6 +208,7 @@ class ModelVersion(BaseModel):
     job_id: str | None = None
     config: dict[str, Any] = Field(description="the NetConfig of the version")
     metrics: dict[str, float] = Field(default_factory=dict, description="last held-out figures")
+    card: ModelCard | None = Field(None, description="how the version was made; None for a random init")
 
 
 class ModelPage(BaseModel):

@@ -1,7 +1,8 @@
 """Job records in Redis: one hash per job, an index sorted by creation time, a capped log list.
 
     ifr:model:job:<id>        hash: request, base, owner, status, message, created_at, started_at,
-                              finished_at, stop_requested, progress, history, result_version, runner
+                              finished_at, stop_requested, progress, history, result_version, runner,
+                              replay_upto, replay_records, replay_acknowledged (what a SUCCEEDED job used)
     ifr:model:jobs            zset: job id -> created_at (listing, and the order jobs run in)
     ifr:model:job:<id>:logs   list of log lines (the last LOG_LINES)
     ifr:model:runner:<id>     a runner's heartbeat (expires when its process is gone)
@@ -98,6 +99,10 @@ class JobRecords:
             progress=EpochProgress(**progress) if progress else None,
             history=[EpochProgress(**h) for h in json.loads(data.get("history") or "[]")],
             result_version=data.get("result_version") or None,
+            version=data.get("result_version") or None,
+            replay_upto=data.get("replay_upto") or None,
+            replay_records=int(data["replay_records"]) if data.get("replay_records") else None,
+            replay_acknowledged=int(data["replay_acknowledged"]) if data.get("replay_acknowledged") else None,
         )
 
     async def transition(self, job_id: str, allowed: list[str], status: str, **fields: str) -> bool:

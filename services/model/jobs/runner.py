@@ -231,7 +231,13 @@ class JobRunner:
         stop_requested = data.get("stop_requested") == "1"
         kind = verdict["event"] if verdict else None
         if kind == "done":
-            await self.records.finish(job_id, "SUCCEEDED", result_version=str(verdict["version"]))  # type: ignore[index]
+            assert verdict is not None
+            replay = {
+                "replay_upto": str(verdict.get("replay_upto") or ""),
+                "replay_records": str(verdict.get("replay_records", "")),
+                "replay_acknowledged": str(verdict.get("acked", "")),
+            }
+            await self.records.finish(job_id, "SUCCEEDED", result_version=str(verdict["version"]), **replay)
         elif stop_requested:
             await self.records.finish(job_id, "STOPPED", "stopped on request")
         elif kind == "stopped":

@@ -23,14 +23,20 @@ from typing import Any
 import numpy as np
 
 from services.common.redis_client import open_redis
-from services.common.replay import ReplayRecord, group_trajectories, read_replay
+from services.common.replay import ReplayRecord, group_trajectories
 from services.common.schemas.models import JobRequest
-from services.model.datasets import Trajectory
+from services.model.datasets import NeighbourhoodFiles, TrainingData, Trajectory
+from services.model.jobs import replay_source
+from services.model.jobs.replay_source import ReplaySnapshot
 from services.model.nets.bundle import ModelBundle
+from services.model.nets.config import DEFAULT_PRESET
 from services.model.scene_source import EnvScenes
 from services.model.serving import SceneArrays
 from services.model.store import ModelStore, VersionMeta, net_config_from, new_version_name
 from services.model.training import EpochReport, train_br, train_sr
+
+NEIGHBOURHOODS_DIR = "cache/neighbourhoods"
+"""Under the store: neighbourhoods of every cloud a job has trained on, reused by the next loop's job."""
 
 
 @dataclass
@@ -65,15 +71,29 @@ def _on_sigterm(*_: object) -> None:
     _stop = True
 
 
-async def load_trajectories(task: WorkerTask, stream: str) -> list[Trajectory]:
-    """The replay stream's episodes with their scenes' clouds from the env service."""
+async def claim_replay(task: WorkerTask, stream: str) -> ReplaySnapshot:
+    """All replay so far, new entries delivered to this job through the consumer group."""
     redis = open_redis(task.redis_url)
     try:
-        records = await read_replay(redis, stream)
+        snapshot = await replay_source.claim(redis, stream, consumer=task.job_id)
     finally:
         await redis.aclose()
-    if not records:
+    if not snapshot.records:
         raise SetupError(f"replay stream {stream!r} is empty or does not exist")
+    _log(f"replay up to {snapshot.upto}: {len(snapshot.records)} records, {snapshot.delivered} new to the group")
+    return snapshot
+
+
+async def acknowledge_replay(task: WorkerTask, snapshot: ReplaySnapshot) -> int:
+    redis = open_redis(task.redis_url)
+    try:
+        return await replay_source.acknowledge(redis, snapshot)
+    finally:
+        await redis.aclose()
+
+
+async def load_trajectories(task: WorkerTask, records: list[ReplayRecord]) -> list[Trajectory]:
+    """The records' episodes with their scenes' clouds from the env service."""
     groups = group_trajectories(records)
     env = EnvScenes(task.env_url, task.auth_secret)
     scenes: dict[str, SceneArrays] = {}
@@ -105,7 +125,7 @@ def starting_bundle(task: WorkerTask, request: JobRequest, store: ModelStore) ->
     if request.net_config is not None:
         spec = dict(request.net_config)
         try:
-            config = net_config_from(str(spec.pop("preset", "paper")), spec)
+            config = net_config_from(str(spec.pop("preset", DEFAULT_PRESET)), spec)
         except (TypeError, ValueError) as exc:
             raise SetupError(f"net_config: {exc}") from None
         return ModelBundle.random_init(config, seed=request.seed)
@@ -114,7 +134,7 @@ def starting_bundle(task: WorkerTask, request: JobRequest, store: ModelStore) ->
     return store.load(task.base)
 
 
-def train(bundle: ModelBundle, trajectories: list[Trajectory], request: JobRequest) -> list[EpochReport]:
+def train(bundle: ModelBundle, data: TrainingData, request: JobRequest) -> list[EpochReport]:
     def on_epoch(report: EpochReport) -> None:
         _emit("epoch", **{k: float(v) if isinstance(v, np.floating) else v for k, v in vars(report).items()})
         _log(
@@ -132,10 +152,32 @@ def train(bundle: ModelBundle, trajectories: list[Trajectory], request: JobReque
     )
     reports: list[EpochReport] = []
     if request.kind in ("br", "both"):
-        reports += train_br(bundle, trajectories, batch_size=request.batch_size, **common)
+        reports += train_br(
+            bundle,
+            data,
+            scenes_per_step=request.scenes_per_step,
+            batch_size=request.batch_size,
+            precision=request.precision,
+            **common,
+        )
     if request.kind in ("sr", "both") and not _stop:
-        reports += train_sr(bundle, trajectories, **common)
+        reports += train_sr(bundle, data, **common)
     return reports
+
+
+def final_metrics(reports: list[EpochReport]) -> dict[str, float]:
+    """The last epoch's loss and held-out figures, and each stage's last held-out F1."""
+    if not reports:
+        return {}
+    last = reports[-1]
+    metrics = {
+        "loss": float(last.loss),
+        "heldout_precision": float(last.heldout_precision),
+        "heldout_recall": float(last.heldout_recall),
+    }
+    for report in reports:  # later epochs overwrite earlier ones
+        metrics[f"{report.stage}_heldout_f1"] = float(report.heldout_f1)
+    return metrics
 
 
 def run(task: WorkerTask) -> None:
@@ -143,27 +185,21 @@ def run(task: WorkerTask) -> None:
     store = ModelStore(Path(task.store))
     try:
         bundle = starting_bundle(task, request, store)
-        trajectories = asyncio.run(load_trajectories(task, request.replay_stream))
+        snapshot = asyncio.run(claim_replay(task, request.replay_stream))
+        trajectories = asyncio.run(load_trajectories(task, snapshot.records))
+        started = time.perf_counter()
+        data = TrainingData.build(trajectories, bundle.config, NeighbourhoodFiles(store.root / NEIGHBOURHOODS_DIR))
+        _log(f"{data.pool.size} distinct clouds sampled and grouped in {time.perf_counter() - started:.1f} s")
     except SetupError as exc:
         _emit("failed", message=f"setup failed: {exc}")
         return
     except Exception as exc:
         _emit("failed", message=f"setup failed: {exc.__class__.__name__}: {exc}")
         return
-    reports = train(bundle, trajectories, request)
+    reports = train(bundle, data, request)
     if _stop:
         _emit("stopped")
         return
-    last = reports[-1] if reports else None
-    metrics = (
-        {}
-        if last is None
-        else {
-            "loss": float(last.loss),
-            "heldout_precision": float(last.heldout_precision),
-            "heldout_recall": float(last.heldout_recall),
-        }
-    )
     meta = VersionMeta(
         version=new_version_name("job"),
         trained=True,
@@ -171,11 +207,18 @@ def run(task: WorkerTask) -> None:
         parent=None if request.net_config is not None else task.base,
         job_id=task.job_id,
         config=bundle.config.to_dict(),
-        metrics=metrics,
+        metrics=(metrics := final_metrics(reports)),
+        card={
+            "heldout": {k: v for k, v in metrics.items() if k.startswith("heldout") or k.endswith("_f1")},
+            "training_command": f"POST /v1/jobs {request.model_dump_json(exclude_none=True)}",
+            "replay": {"stream": snapshot.stream, "upto": snapshot.upto, "records": len(snapshot.records)},
+        },
     )
     bundle.extra = {"job_id": task.job_id}
     store.add(bundle, meta)
-    _emit("done", version=meta.version)
+    acked = asyncio.run(acknowledge_replay(task, snapshot))
+    _log(f"acknowledged {acked} replay entries up to {snapshot.upto}")
+    _emit("done", version=meta.version, replay_upto=snapshot.upto, replay_records=len(snapshot.records), acked=acked)
 
 
 def main() -> None:

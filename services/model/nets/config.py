@@ -1,7 +1,9 @@
 """One dataclass with every hyperparameter of the model service's networks and losses.
 
-The defaults are the paper's configuration (reference notes §2-§3); `NetConfig.tiny()` is a
-reduced one for fast tests. The config travels with the weights (config.json of a bundle).
+The defaults are the paper's configuration (reference notes §2-§3); `NetConfig.cpu()` is the preset
+this project trains and serves by default (same structure and input, sized for 2 CPU cores; see its
+docstring for the measurement); `NetConfig.tiny()` is a reduced one for fast tests. The config
+travels with the weights (config.json of a bundle); `preset(name)` names all three.
 """
 
 from __future__ import annotations
@@ -10,6 +12,8 @@ from dataclasses import asdict, dataclass, fields
 from typing import Any
 
 EDGE_INITS = ("br_prior", "all_ones", "distance_only", "prior_only")
+PRESETS = ("cpu", "paper", "tiny")
+DEFAULT_PRESET = "cpu"
 
 
 @dataclass(frozen=True)
@@ -67,6 +71,45 @@ class NetConfig:
     def z_dim(self) -> int:
         """SR node embedding width: self branch + GCN branch (16 + 16 = 32)."""
         return self.sr_self[-1] + self.sr_gcn[-1]
+
+    @classmethod
+    def cpu(cls, **overrides: Any) -> NetConfig:
+        """The CPU preset: the paper's 2,048-point input, 4 SA levels and 64-d feature, with 128/32/8/1
+        centres, 16 neighbours and half the widths.
+
+        Chosen by measurement (training throughput, forward + backward on real bathroom objects, 2
+        threads, float32 / bfloat16 autocast, objects/s): paper 2.8 / 7.8; 512 centres K=64 half
+        width 7.4 / 16; 512 K=32 half 23 / 40; 256 K=32 half 60 / 90; 256 K=16 quarter 312 / 421;
+        128 K=32 quarter 298 / 432; 128 K=16 half 296 / 459. The default schedule needs ~300
+        objects/s to fit its 12 minutes; among the configurations that do, this one keeps the most
+        width (its twice-as-wide sibling is `NetConfig.cpu_wide()`; bench/bench_train.py compares
+        their held-out F1).
+        """
+        base: dict[str, Any] = dict(
+            sa_npoints=(128, 32, 8, 1),
+            sa_nsample=16,
+            sa_mlps=((32, 32, 64), (64, 64, 128), (128, 128, 256), (256, 256, 256)),
+        )
+        base.update(overrides)
+        return cls(**base)
+
+    @classmethod
+    def cpu_wide(cls, **overrides: Any) -> NetConfig:
+        """The CPU preset at twice its widths (the paper's widths): the accuracy check of `cpu()`."""
+        return cls.cpu(**{"sa_mlps": NetConfig().sa_mlps, **overrides})
+
+    @classmethod
+    def preset(cls, name: str, **overrides: Any) -> NetConfig:
+        """``cpu`` | ``paper`` | ``tiny`` with fields overridden; ValueError for an unknown name or
+        field (a typo must not pass silently)."""
+        if name not in PRESETS:
+            raise ValueError(f"preset must be one of {PRESETS}, got {name!r}")
+        names = {f.name for f in fields(cls)}
+        unknown = set(overrides) - names
+        if unknown:
+            raise ValueError(f"unknown NetConfig fields: {sorted(unknown)}")
+        base = {"cpu": cls.cpu, "tiny": cls.tiny, "paper": cls}[name]()
+        return cls.from_dict({**base.to_dict(), **overrides})
 
     @classmethod
     def tiny(cls, **overrides: Any) -> NetConfig:
