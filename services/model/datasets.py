@@ -128,19 +128,11 @@ class SceneRows:
 
 
 @dataclass
-class Episode:
-    """SR data of one trajectory: rows [m] in the order acted on, obs [m, N]; geometry of its scene."""
+class Episode(SceneRows):
+    """SR data of one trajectory: rows in the order acted on (repeats kept); its scene's geometry."""
 
-    scene_id: str
-    clouds: Tensor  # [N] long
     centres: Tensor  # [N, 3]
     scales: Tensor  # [N]
-    rows: Tensor
-    obs: Tensor
-
-    @property
-    def n(self) -> int:
-        return int(self.clouds.shape[0])
 
 
 @dataclass
@@ -203,14 +195,8 @@ def _episode(traj: Trajectory, clouds: Tensor) -> Episode:
         if traj.steps
         else torch.zeros(0, n)
     )
-    return Episode(
-        traj.scene_id,
-        clouds,
-        torch.from_numpy(np.asarray(traj.centres, dtype=np.float32)),
-        torch.from_numpy(np.asarray(traj.scales, dtype=np.float32)),
-        rows,
-        obs,
-    )
+    centres = torch.from_numpy(np.asarray(traj.centres, dtype=np.float32))
+    return Episode(traj.scene_id, clouds, rows, obs, centres, torch.from_numpy(np.asarray(traj.scales, np.float32)))
 
 
 def _merge_rows(episodes: list[Episode]) -> dict[str, SceneRows]:
