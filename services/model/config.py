@@ -1,8 +1,10 @@
 """Settings of the model service: ``IFR_MODEL_*`` first, then the shared ``IFR_*`` names.
 
-A fresh install (an empty model store) serves a randomly initialised version, saved into the store,
-promoted and marked ``trained: false`` everywhere it is reported, unless ``serve_random_init`` is
-off: then /readyz stays 503 and says how to train and promote a version.
+A fresh install (a model store with no promoted version) serves the shipped trained model
+(``shipped_dir``, see services/model/shipped.py) when the repository has one; otherwise a randomly
+initialised version, saved into the store, promoted and marked ``trained: false`` everywhere it is
+reported, unless ``serve_random_init`` is off: then /readyz stays 503 and says how to train and
+promote a version.
 """
 
 from __future__ import annotations
@@ -29,6 +31,9 @@ class ModelSettings(ServiceSettings):
     session_ttl_s: int = Field(3600, ge=1, description="idle time after which a robot session expires")
     feature_cache_entries: int = Field(512, ge=0, description="(version, scene) encodings kept in memory")
     loaded_versions: int = Field(3, ge=1, description="model versions kept in memory (sessions pin theirs)")
+    shipped_dir: Path | None = Field(
+        Path(__file__).resolve().parent / "shipped", description="the shipped trained model; None: never use it"
+    )
     serve_random_init: bool = Field(True, description="on an empty store, serve a random-init version")
     init_preset: Literal["cpu", "paper", "tiny"] = Field("cpu", description="NetConfig of that random init")
     init_overrides: dict[str, Any] = Field(default_factory=dict, description="NetConfig fields to change")

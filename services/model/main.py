@@ -19,6 +19,7 @@ import anyio
 from fastapi import FastAPI
 
 from services.common.app import ReadyCheck, ServiceLifespan, create_service_app
+from services.model import shipped
 from services.model.api import jobs, models, priors, sessions
 from services.model.config import ModelSettings
 from services.model.jobs.records import JobRecords
@@ -38,11 +39,20 @@ NO_MODEL = (
 
 
 def initial_version(store: ModelStore, settings: ModelSettings) -> str | None:
-    """The promoted version; on an empty store a random init (saved, promoted, trained=False) if the
-    settings allow it, else None."""
+    """The promoted version; on a store with none promoted, the shipped model (services/model/shipped,
+    installed and promoted, trained=True) when present, else a random init (saved, promoted,
+    trained=False) if the settings allow it, else None."""
     promoted = store.promoted()
-    if promoted is not None or not settings.serve_random_init:
+    if promoted is not None:
         return promoted
+    if shipped.present(settings.shipped_dir):
+        assert settings.shipped_dir is not None
+        version = shipped.install(store, settings.shipped_dir)
+        store.promote(version)
+        log.info("fresh model store: serving the shipped trained model %s", version)
+        return version
+    if not settings.serve_random_init:
+        return None
     config = net_config_from(settings.init_preset, dict(settings.init_overrides))
     meta = VersionMeta(version=new_version_name("init"), trained=False, created_at=time.time(), config=config.to_dict())
     store.add(ModelBundle.random_init(config, seed=0), meta)

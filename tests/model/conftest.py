@@ -29,6 +29,7 @@ def model_settings(redis_url: str, auth_secret: str, tmp_path: Path) -> ModelSet
         require_env=False,
         env_url="http://127.0.0.1:9",  # nothing listens there: a stray env call fails loudly
         init_preset="tiny",
+        shipped_dir=None,  # a fresh store here is a tiny random init, whatever the repository ships
         threads=1,
         job_threads=1,
         max_objects=80,

@@ -82,16 +82,22 @@ def save_bundle(bundle: ModelBundle, directory: Path) -> None:
         raise
 
 
-def load_bundle(directory: Path) -> ModelBundle:
-    """Read a bundle written by save_bundle; networks come back in eval mode. Strict on keys."""
-    directory = Path(directory)
-    config = NetConfig.from_dict(json.loads((directory / CONFIG).read_text()))
-    meta = json.loads((directory / META).read_text())
-    tensors = load_file(str(directory / WEIGHTS))
+def networks_from(config: NetConfig, tensors: dict[str, torch.Tensor]) -> tuple[BRPriorNet, SRNet]:
+    """BR-Prior-Net and SR-Net in eval mode from a state_dict() of a bundle (float32). Strict on keys."""
+    tensors = {k: v.float() if v.is_floating_point() else v for k, v in tensors.items()}
     br, sr = BRPriorNet(config), SRNet(config)
     br.load_state_dict({k[3:]: v for k, v in tensors.items() if k.startswith("br.")}, strict=True)
     sr.load_state_dict({k[3:]: v for k, v in tensors.items() if k.startswith("sr.")}, strict=True)
     br.eval()
     sr.eval()
+    return br, sr
+
+
+def load_bundle(directory: Path) -> ModelBundle:
+    """Read a bundle written by save_bundle; networks come back in eval mode. Strict on keys."""
+    directory = Path(directory)
+    config = NetConfig.from_dict(json.loads((directory / CONFIG).read_text()))
+    meta = json.loads((directory / META).read_text())
+    br, sr = networks_from(config, load_file(str(directory / WEIGHTS)))
     extra = {k: v for k, v in meta.items() if k not in ("version", "trained", "saved_at")}
     return ModelBundle(config, br, sr, str(meta["version"]), bool(meta["trained"]), extra)
