@@ -108,7 +108,7 @@ class NetConfig:
         unknown = set(overrides) - names
         if unknown:
             raise ValueError(f"unknown NetConfig fields: {sorted(unknown)}")
-        base = {"cpu": cls.cpu, "tiny": cls.tiny, "paper": cls}[name]()
+        base = cls.cpu() if name == "cpu" else cls.tiny() if name == "tiny" else cls()
         return cls.from_dict({**base.to_dict(), **overrides})
 
     @classmethod
