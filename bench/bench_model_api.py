@@ -1,9 +1,10 @@
 """Model service over HTTP against the in-process Predictor, side by side in one run.
 
-    .venv/bin/python bench/bench_model_api.py [--objects 70] [--repeats 7] [--threads 2] [--preset paper]
+    .venv/bin/python bench/bench_model_api.py [--objects 70] [--repeats 7] [--threads 2] [--presets cpu,paper]
 
-Starts a private redis-server and a real model service (``python -m services.model``, fresh store:
-a random-init version of the chosen preset), then measures with the binary encoding:
+Per preset, starts a private redis-server and a real model service (``python -m services.model``,
+fresh store, no shipped model: a random-init version of the preset), then measures with the
+binary encoding:
   (a) scene prior of a new scene (every request encodes its N objects), end to end over HTTP;
   (b) the same scene again (the encoder-feature cache answers);
   (c) a robot-session posterior update (POST an observation): round trip, and server side from the
@@ -97,6 +98,7 @@ def start_stack(root: Path, args: argparse.Namespace) -> tuple[RedisServer, int,
         IFR_MODEL_REQUIRE_ENV="false",
         IFR_MODEL_THREADS=str(args.threads),
         IFR_MODEL_INIT_PRESET=args.preset,
+        IFR_MODEL_SHIPPED_DIR=str(root / "no-shipped-model"),
         IFR_LOG_LEVEL="WARNING",
         PYTHONUNBUFFERED="1",
     )
@@ -168,7 +170,7 @@ def report(http: dict[str, list[float]], local: dict[str, list[float]], server: 
     for name, a, b in rows:
         print(f"{name:44s}{a * ms:10.1f}ms{b * ms:12.1f}ms{a / b:8.2f}")
     print(f"{'scene prior, server side (mean, all)':44s}{server['prior'] * ms:10.1f}ms")
-    print("targets: scene prior <= 500 ms p50 over HTTP; posterior update < 10 ms p50 server side")
+    print("targets: scene prior p50 over HTTP <= 50 ms (cpu preset), <= 500 ms (paper); posterior < 10 ms server side")
 
 
 def main() -> None:
@@ -176,8 +178,13 @@ def main() -> None:
     parser.add_argument("--objects", type=int, default=70)
     parser.add_argument("--repeats", type=int, default=7)
     parser.add_argument("--threads", type=int, default=2)
-    parser.add_argument("--preset", choices=["paper", "tiny"], default="paper")
+    parser.add_argument("--presets", default="cpu,paper", help="comma-separated: cpu, paper, tiny")
     args = parser.parse_args()
+    for preset in args.presets.split(","):
+        run_preset(argparse.Namespace(**{**vars(args), "preset": preset}))
+
+
+def run_preset(args: argparse.Namespace) -> None:
     with tempfile.TemporaryDirectory(prefix="bench-model-api-") as tmp:
         root = Path(tmp)
         redis, pid, url, secret = start_stack(root, args)
