@@ -1,6 +1,6 @@
 """Model-service networks: the fast CPU path against a straightforward eager port, in one run.
 
-    .venv/bin/python bench/bench_model.py [--objects 70] [--repeats 7] [--threads 2] [--bundle DIR]
+    .venv/bin/python bench/bench_model.py [--objects 70] [--repeats 7] [--threads 2] [--preset cpu|paper] [--bundle DIR]
 
 Prints (a) scene prior for one scene (encode + N^2 pair head + SR-Net), reference vs fast, with a
 breakdown; (b) a posterior update with features cached; (c) BR-Net training throughput in
@@ -274,14 +274,15 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--train-batch", type=int, default=16)
     ap.add_argument("--train-steps", type=int, default=4)
+    ap.add_argument("--preset", default="cpu", choices=["cpu", "paper"], help="ignored with --bundle")
     ap.add_argument("--bundle", type=Path, default=None, help="a saved bundle instead of a calibrated random init")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
-    config = NetConfig()
+    config = load_bundle(args.bundle).config if args.bundle else NetConfig.preset(args.preset)
     points, centres, scales = scene(args.objects, config.n_points)
     bundle = load_bundle(args.bundle) if args.bundle else calibrated_bundle(config, points)
     print(
-        f"# {args.objects} objects x {config.n_points} points, paper widths, {args.threads} threads, "
+        f"# {args.objects} objects x {config.n_points} points, preset {args.preset}, {args.threads} threads, "
         f"torch {torch.__version__}, bundle {bundle.version}, load average {os.getloadavg()[0]:.2f}"
     )
     run = Run(args, config, bundle, points, centres, scales)
