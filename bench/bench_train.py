@@ -120,35 +120,36 @@ def baseline_rates(config: NetConfig, trajs: list[Trajectory], args) -> tuple[fl
     return br_per_object, (time.perf_counter() - started) / clouds.numel()
 
 
+def scene_probabilities(bundle: ModelBundle, scene: Scene) -> tuple[torch.Tensor, torch.Tensor]:
+    """R^b and the SR-Prior R^s of a whole scene, [N, N] each."""
+    scales = np.asarray(scene.scales, np.float32).reshape(-1)
+    whole = Trajectory(scene.scene_id, scene.points, scene.centres, scales, [(0, scene.adjacency()[0])])
+    data = TrainingData.build([whole], bundle.config)
+    feats = pool_features(bundle, data.pool)[data.episodes[0].clouds]
+    rb = torch.sigmoid(bundle.br.pairs(feats))
+    centres = torch.from_numpy(np.asarray(scene.centres, np.float32))
+    edges = edges_from_config(rb, centres, bundle.config)
+    rs = torch.sigmoid(bundle.sr(feats[None], centres[None], torch.from_numpy(scales)[None], edges[None]))[0]
+    return rb, rs
+
+
 @torch.no_grad()
 def heldout_f1(bundle: ModelBundle, scenes: list[Scene]) -> dict[str, float]:
-    """F1 at tau against the ground truth of whole test scenes: R^b and the SR-Prior graph R^s."""
-    tau = bundle.config.tau
-    counts = {"rb": np.zeros(3), "rs": np.zeros(3)}
+    """F1 against the ground truth of whole test scenes, of R^b and the SR-Prior graph R^s, at tau
+    (the service's decision) and at 0.5."""
+    counts = {f"{name}@{t}": np.zeros(3) for name in ("rb", "rs") for t in (bundle.config.tau, 0.5)}
     for scene in scenes:
-        data = TrainingData.build(
-            [
-                Trajectory(
-                    scene.scene_id,
-                    scene.points,
-                    scene.centres,
-                    np.asarray(scene.scales, np.float32).reshape(-1),
-                    [(0, scene.adjacency()[0])],
-                )
-            ],
-            bundle.config,
-        )
-        feats = pool_features(bundle, data.pool)[data.episodes[0].clouds]
-        rb = torch.sigmoid(bundle.br.pairs(feats))
-        centres = torch.from_numpy(np.asarray(scene.centres, np.float32))
-        scales = torch.from_numpy(np.asarray(scene.scales, np.float32).reshape(-1))
-        edges = edges_from_config(rb, centres, bundle.config)
-        rs = torch.sigmoid(bundle.sr(feats[None], centres[None], scales[None], edges[None]))[0]
+        rb, rs = scene_probabilities(bundle, scene)
         truth = torch.from_numpy(scene.adjacency())
-        for name, prob in (("rb", rb), ("rs", rs)):
-            pred = prob > tau
-            counts[name] += [(pred & truth).sum(), (pred & ~truth).sum(), (~pred & truth).sum()]
-    return {name: float(2 * tp / max(2 * tp + fp + fn, 1)) for name, (tp, fp, fn) in counts.items()}
+        for key in counts:
+            name, t = key.split("@")
+            pred = (rb if name == "rb" else rs) > float(t)
+            counts[key] += [(pred & truth).sum(), (pred & ~truth).sum(), (~pred & truth).sum()]
+    return {key: float(2 * tp / max(2 * tp + fp + fn, 1)) for key, (tp, fp, fn) in counts.items()}
+
+
+def f1_text(f1: dict[str, float]) -> str:
+    return ", ".join(f"{k.replace('rs', 'SR-Prior').replace('rb', 'R^b')} {v:.3f}" for k, v in f1.items())
 
 
 def run_schedule(config: NetConfig, loops: list[list[Trajectory]], files: NeighbourhoodFiles, args, quiet=False):
@@ -205,10 +206,8 @@ def main() -> None:
         print(f"total training time: {total:.1f} s ({total / 60:.1f} min), load average {os.getloadavg()[0]:.2f}")
         f1 = heldout_f1(bundle, tests)
         f1_half = heldout_f1(halved(bundle), tests)
-        print(
-            f"held-out F1 at tau on {len(tests)} {args.room} test scenes: SR-Prior {f1['rs']:.3f}, R^b {f1['rb']:.3f} "
-            f"(float16 weights: {f1_half['rs']:.3f}, {f1_half['rb']:.3f})"
-        )
+        print(f"held-out F1 on {len(tests)} {args.room} test scenes: {f1_text(f1)}")
+        print(f"the same with float16-rounded weights: {f1_text(f1_half)}")
         if args.baseline != "none":
             print_baseline(args, loops, figures, total)
         if args.compare_wide:
@@ -233,11 +232,9 @@ def compare_wide(args, loops, files: NeighbourhoodFiles, tests: list[Scene]) -> 
         bundle, _ = run_schedule(config, loops, files, args, quiet=True)
         results[name] = (heldout_f1(bundle, tests), time.perf_counter() - started)
     (narrow, t_n), (wide, t_w) = results["cpu"], results["cpu_wide"]
-    print(
-        f"equal data ({len(loops)} loops): cpu SR-Prior F1 {narrow['rs']:.3f} R^b {narrow['rb']:.3f} in {t_n:.0f} s; "
-        f"cpu_wide {wide['rs']:.3f} / {wide['rb']:.3f} in {t_w:.0f} s; gain {wide['rs'] - narrow['rs']:+.3f} / "
-        f"{wide['rb'] - narrow['rb']:+.3f}"
-    )
+    print(f"equal data ({len(loops)} loops): cpu in {t_n:.0f} s: {f1_text(narrow)}")
+    print(f"equal data ({len(loops)} loops): cpu_wide in {t_w:.0f} s: {f1_text(wide)}")
+    print("cpu_wide gain: " + ", ".join(f"{k} {wide[k] - narrow[k]:+.3f}" for k in narrow))
 
 
 if __name__ == "__main__":
