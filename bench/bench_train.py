@@ -11,8 +11,8 @@ loops), BR-Prior-Net on every observed row, SR-Net on prior and posterior target
 starting from the previous loop's version. Prints per-loop time and objects/s (objects of the
 step's scenes per second of BR training), the total, and the baseline preset's cost for the same
 schedule estimated from a timed slice (a few BR steps and one pool encoding), as a ratio. Then
-held-out F1 (at tau, of the SR-Prior graph and of R^b) on test scenes of the room type, with float32
-and with float16-rounded weights (what a shipped model serves). `--compare-wide L` also trains the
+held-out F1 (at tau and at 0.5, of the SR-Prior graph and of R^b) and average precision on test
+scenes of the room type, with float32 and with float16-rounded weights (what a shipped model serves). `--compare-wide L` also trains the
 preset and its twice-as-wide sibling (NetConfig.cpu_wide) from scratch on the first L loops' replay
 and prints both held-out F1s. Figures, not assertions; note the load average printed.
 """
@@ -136,16 +136,35 @@ def scene_probabilities(bundle: ModelBundle, scene: Scene) -> tuple[torch.Tensor
 @torch.no_grad()
 def heldout_f1(bundle: ModelBundle, scenes: list[Scene]) -> dict[str, float]:
     """F1 against the ground truth of whole test scenes, of R^b and the SR-Prior graph R^s, at tau
-    (the service's decision) and at 0.5."""
+    (the service's decision) and at 0.5; and each one's average precision."""
     counts = {f"{name}@{t}": np.zeros(3) for name in ("rb", "rs") for t in (bundle.config.tau, 0.5)}
+    ranked: dict[str, list[np.ndarray]] = {"rb": [], "rs": [], "truth": []}
     for scene in scenes:
         rb, rs = scene_probabilities(bundle, scene)
         truth = torch.from_numpy(scene.adjacency())
+        ranked["rb"].append(rb.numpy().ravel())
+        ranked["rs"].append(rs.numpy().ravel())
+        ranked["truth"].append(truth.numpy().ravel())
         for key in counts:
             name, t = key.split("@")
             pred = (rb if name == "rb" else rs) > float(t)
             counts[key] += [(pred & truth).sum(), (pred & ~truth).sum(), (~pred & truth).sum()]
-    return {key: float(2 * tp / max(2 * tp + fp + fn, 1)) for key, (tp, fp, fn) in counts.items()}
+    out = {key: float(2 * tp / max(2 * tp + fp + fn, 1)) for key, (tp, fp, fn) in counts.items()}
+    truth_all = np.concatenate(ranked["truth"])
+    for name in ("rb", "rs"):
+        out[f"{name} AP"] = average_precision(np.concatenate(ranked[name]), truth_all)
+    return out
+
+
+def average_precision(scores: np.ndarray, truth: np.ndarray) -> float:
+    """Area under the precision-recall curve over all pairs (threshold-free: shows learning before
+    any probability crosses tau); a constant predictor scores the positive rate."""
+    order = np.argsort(-scores, kind="stable")
+    hits = truth[order].astype(np.float64)
+    if not hits.sum():
+        return 0.0
+    precision = np.cumsum(hits) / np.arange(1, len(hits) + 1)
+    return float((precision * hits).sum() / hits.sum())
 
 
 def f1_text(f1: dict[str, float]) -> str:
