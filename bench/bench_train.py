@@ -12,7 +12,8 @@ starting from the previous loop's version. Prints per-loop time and objects/s (o
 step's scenes per second of BR training), the total, and the baseline preset's cost for the same
 schedule estimated from a timed slice (a few BR steps and one pool encoding), as a ratio. Then
 held-out F1 (at tau and at 0.5, of the SR-Prior graph and of R^b) and average precision on test
-scenes of the room type, with float32 and with float16-rounded weights (what a shipped model serves). `--compare-wide L` also trains the
+scenes of the room type, with float32 and with float16-rounded weights (what a shipped model serves).
+`--compare-wide L` also trains the
 preset and its twice-as-wide sibling (NetConfig.cpu_wide) from scratch on the first L loops' replay
 and prints both held-out F1s. Figures, not assertions; note the load average printed.
 """

@@ -300,6 +300,7 @@ class ExploreTrainRun:
             kind="both",
             replay_stream=status.replay_stream,
             epochs=request.epochs,
+            precision=request.precision,
             seed=request.seed + status.loop,
             **start,  # type: ignore[arg-type]
         )

@@ -42,6 +42,11 @@ class RunRequest(BaseModel):
         default=None, description="train from a random init of this NetConfig preset; default: from the served version"
     )
     epochs: int = Field(default=8, ge=1, le=1000, description="training epochs per loop (BR, then SR)")
+    precision: Literal["float32", "bfloat16"] = Field(
+        default="bfloat16",
+        description="the training jobs' arithmetic: bfloat16 autocast fits the default schedule in about 15 min "
+        "on 2 cores (README, Speed); float32 is about twice as slow",
+    )
     train: bool = Field(
         default=True, description="false: explore and update the policy only, against the fixed first version"
     )
