@@ -6,6 +6,7 @@ scored against the ground truth (which only the evaluator token of this command 
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import httpx
@@ -13,16 +14,19 @@ import numpy as np
 import typer
 
 from services.cli.context import environment, service_urls
+from services.cli.run import follow
 from services.common.auth import issue_token
 from services.common.budget import DEFAULT_BUDGET_FRACTION
 from services.common.clients.env import EnvClient
 from services.common.clients.model import ModelClient
+from services.common.clients.orchestrator import OrchestratorClient
 from services.common.errors import ApiError
+from services.common.schemas.runs import RunRequest
 from services.common.scoring import Scores, score_graph
 
 
 def _line(name: str, s: Scores) -> str:
-    return f"{name:<28}{s.precision:>10.3f}{s.recall:>8.3f}{s.f1:>8.3f}{s.mcc:>8.3f}{s.predicted:>7}/{s.actual}"
+    return f"{name:<34}{s.precision:>10.3f}{s.recall:>8.3f}{s.f1:>8.3f}{s.mcc:>8.3f}{s.predicted:>7}/{s.actual}"
 
 
 def demo(
@@ -31,7 +35,12 @@ def demo(
         DEFAULT_BUDGET_FRACTION, help="interactions allowed, as a fraction of the objects"
     ),
     out: Path = typer.Option(Path("var/demo"), help="where the scene picture goes"),
+    live: bool = typer.Option(True, help="also run a short live explore-train run on bathroom training scenes"),
+    live_interactions: int = typer.Option(300, min=10, help="interactions of the live run"),
+    test_scenes: int = typer.Option(10, min=1, help="bathroom test scenes scored before and after the live run"),
 ) -> None:
+    """(1) a test scene played like a robot with the served model, next to its random init; (2) a short
+    live explore-train run, with bathroom test F1 before and after it."""
     env_vars = environment()
     secret = env_vars.get("IFR_AUTH_SECRET")
     if not secret:
@@ -42,44 +51,113 @@ def demo(
     try:
         with EnvClient(urls["env"], token) as env, ModelClient(urls["model"], token, timeout=120) as model:
             scene_id = scene_id or env.list_scenes(split="test", room_type="bedroom", limit=1).items[0].scene_id
-            _play(env, model, scene_id, budget_fraction)
+            served, init = _versions(model)
+            typer.echo(f"(1) a test scene through a robot session: the served model {served}, then its random init")
+            _play(env, model, scene_id, budget_fraction, served, verbose=True)
+            if init is not None:
+                _play(env, model, scene_id, budget_fraction, init, verbose=False)
+            if live:
+                with OrchestratorClient(urls["orchestrator"], token, timeout=60) as orchestrator:
+                    _live_run(env, model, orchestrator, live_interactions, test_scenes, budget_fraction)
     except ApiError as exc:
         typer.echo(f"demo failed: {exc}", err=True)
         raise typer.Exit(1) from None
     except httpx.TransportError as exc:
-        typer.echo(f"the stack does not answer at {urls['env']} and {urls['model']} ({exc.__class__.__name__}): "
-                   "start it with `make up`", err=True)
+        typer.echo(f"the stack does not answer ({exc.__class__.__name__}): start it with `make up`", err=True)
         raise typer.Exit(1) from None
     _picture(scene_id, out, env_vars)
 
 
-def _play(env: EnvClient, model: ModelClient, scene_id: str, budget_fraction: float) -> None:
+def _versions(model: ModelClient) -> tuple[str, str | None]:
+    """The served version and the newest random init of the store (the baseline), if any."""
+    versions = model.models(limit=500).items
+    served = next(v for v in versions if v.promoted)
+    inits = [v for v in versions if not v.trained and v.version != served.version]
+    return served.version, (inits[-1].version if inits else None)
+
+
+def _play(
+    env: EnvClient,
+    model: ModelClient,
+    scene_id: str,
+    budget_fraction: float,
+    version: str,
+    verbose: bool,
+    report: bool = True,
+) -> Scores:
+    """One scene through a robot session pinned to ``version``; the score after adaptation. ``verbose``
+    prints every touch, ``report`` the prior's and the posterior's scores."""
     truth = env.ground_truth(scene_id)
-    session = model.create_session(scene_id=scene_id, budget_fraction=budget_fraction)
+    session = model.create_session(scene_id=scene_id, budget_fraction=budget_fraction, model_version=version)
     prior = np.asarray(session.belief) > 0.5
     episode = env.create_episode(scene_id, budget_fraction=budget_fraction)
-    typer.echo(
-        f"scene {scene_id}: {truth.num_objects} objects, {len(truth.relations)} relations; "
-        f"budget {episode.budget}; model {session.model_version} (trained: {session.trained})"
-    )
     categories = {o.id: o.category for o in truth.objects}
+    if verbose:
+        typer.echo(
+            f"scene {scene_id}: {truth.num_objects} objects, {len(truth.relations)} relations; "
+            f"budget {episode.budget}; model {session.model_version} (trained: {session.trained})"
+        )
     while not session.stop and session.next_object is not None:
         i = session.next_object
         result = env.interact(episode.episode_id, i)
         changed = [c.object_id for c in result.changed]
-        typer.echo(
-            f"  touch {i:>3} ({categories[i]:<16}) uncertainty {session.uncertainty:.3f} -> changed "
-            + (", ".join(f"{j} ({categories[j]})" for j in changed) or "nothing")
-        )
+        if verbose:
+            typer.echo(
+                f"  touch {i:>3} ({categories[i]:<16}) uncertainty {session.uncertainty:.3f} -> changed "
+                + (", ".join(f"{j} ({categories[j]})" for j in changed) or "nothing")
+            )
         session = model.observe(session.session_id, i, changed)
-    typer.echo(f"stopped: {session.reason} after {session.steps} interactions")
-    adjacency = np.asarray(truth.adjacency)
-    typer.echo(f"{'':<28}{'precision':>10}{'recall':>8}{'F1':>8}{'MCC':>8}  pred/true")
-    typer.echo(_line("prior only (R^s > 0.5)", score_graph(prior, adjacency)))
-    typer.echo(_line(f"after adaptation (R > {session.tau})", score_graph(np.asarray(session.graph), adjacency)))
-    if not session.trained:
-        typer.echo("the model is randomly initialised: train one with a job on replay data (POST /v1/jobs)")
     env.close_episode(episode.episode_id)
+    adjacency = np.asarray(truth.adjacency)
+    after = score_graph(np.asarray(session.graph), adjacency)
+    if verbose:
+        typer.echo(f"stopped: {session.reason} after {session.steps} interactions")
+        typer.echo(f"{'':<34}{'precision':>10}{'recall':>8}{'F1':>8}{'MCC':>8}  pred/true")
+    if report:
+        label = "trained" if session.trained else "random init"
+        typer.echo(_line(f"{label}: prior only (R^s > 0.5)", score_graph(prior, adjacency)))
+        typer.echo(_line(f"{label}: after {session.steps} interactions", after))
+    return after
+
+
+def _live_run(
+    env: EnvClient,
+    model: ModelClient,
+    orchestrator: OrchestratorClient,
+    interactions: int,
+    test_scenes: int,
+    budget_fraction: float,
+) -> None:
+    """A one-loop run from a random init of the CPU preset that leaves the served model alone."""
+    typer.echo(f"(2) a live explore-train run: {interactions} interactions on bathroom training scenes")
+    request = RunRequest(
+        run_id=f"demo-{int(time.time())}",
+        room_types=["bathroom"],
+        loops=1,
+        interactions_per_loop=interactions,
+        net_preset="cpu",
+        promote=False,
+        validation_scenes=5,
+    )
+    started = orchestrator.start_run(request)
+    status = follow(orchestrator, started.run_id)
+    if status.status != "SUCCEEDED" or status.model_version is None:
+        raise ApiError(500, "run_failed", f"run {status.run_id} ended {status.status}: {status.message}")
+    first = status.loops[0]
+    typer.echo(
+        f"run {status.run_id}: explore {first.explore_s:.0f} s, train {first.train_s:.0f} s, "
+        f"update {first.update_s:.0f} s; version {status.model_version}"
+    )
+    scenes = [s.scene_id for s in env.list_scenes(split="test", room_type="bathroom", limit=test_scenes).items]
+    _, init = _versions(model)
+    typer.echo(f"mean over {len(scenes)} bathroom test scenes, budget {budget_fraction:.0%} of the objects:")
+    for name, version in (("before (random init)", init), ("after the live run", status.model_version)):
+        if version is None:
+            continue
+        scores = [_play(env, model, s, budget_fraction, version, verbose=False, report=False) for s in scenes]
+        f1 = float(np.mean([s.f1 for s in scores]))
+        mcc = float(np.mean([s.mcc for s in scores]))
+        typer.echo(f"  {name:<22} F1 {f1:.3f}  MCC {mcc:.3f}   ({version})")
 
 
 def _picture(scene_id: str, out: Path, env_vars: dict[str, str]) -> None:

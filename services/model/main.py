@@ -41,24 +41,31 @@ NO_MODEL = (
 
 def initial_version(store: ModelStore, settings: ModelSettings) -> str | None:
     """The promoted version; on a store with none promoted, the shipped model (services/model/shipped,
-    installed and promoted, trained=True) when present, else a random init (saved, promoted,
-    trained=False) if the settings allow it, else None."""
+    installed and promoted, trained=True) when present, else a random init (promoted, trained=False) if
+    the settings allow it, else None. A fresh store always keeps a random init (unpromoted beside a
+    shipped model): the baseline `ifr demo` and evaluations compare the trained model with."""
     promoted = store.promoted()
     if promoted is not None:
         return promoted
     if shipped.present(settings.shipped_dir):
         assert settings.shipped_dir is not None
+        init = _random_init(store, settings)
         version = shipped.install(store, settings.shipped_dir)
         store.promote(version)
-        log.info("fresh model store: serving the shipped trained model %s", version)
+        log.info("fresh model store: serving the shipped trained model %s (random init %s kept)", version, init)
         return version
     if not settings.serve_random_init:
         return None
+    init = _random_init(store, settings)
+    store.promote(init)
+    log.warning("empty model store: serving random-init version %s (trained: false)", init)
+    return init
+
+
+def _random_init(store: ModelStore, settings: ModelSettings) -> str:
     config = net_config_from(settings.init_preset, dict(settings.init_overrides))
     meta = VersionMeta(version=new_version_name("init"), trained=False, created_at=time.time(), config=config.to_dict())
     store.add(ModelBundle.random_init(config, seed=0), meta)
-    store.promote(meta.version)
-    log.warning("empty model store: serving random-init version %s (trained: false)", meta.version)
     return meta.version
 
 

@@ -228,10 +228,12 @@ class ExploreTrainRun:
 
     async def promote(self) -> None:
         assert self.status.candidate_version is not None
-        await self.deps.admin.promote(self.status.candidate_version)
+        if self.status.request.promote:
+            await self.deps.admin.promote(self.status.candidate_version)
         self.status.model_version = self.status.candidate_version
         self._summary().model_version = self.status.model_version
-        await self.log(f"loop {self.status.loop}: promoted {self.status.model_version}")
+        verb = "promoted" if self.status.request.promote else "explores with (not promoted)"
+        await self.log(f"loop {self.status.loop}: {verb} {self.status.model_version}")
         self.status.phase = "UPDATE_POLICY"
 
     async def update_policy(self) -> None:

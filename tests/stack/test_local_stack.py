@@ -48,12 +48,15 @@ def test_up_brings_everything_to_ready_and_down_leaves_nothing(stack: LocalStack
     assert ok.exit_code == 0, ok.output
     assert ok.output.count("ready") >= 3 and "NOT" not in ok.output
 
-    # the main job: a test scene played like a robot would, scored, and drawn
+    # the main job: a test scene played like a robot would, scored, and drawn; then a (short) live run
     picture_dir = stack.root / "demo"
-    played = _cli(stack_env, "demo", "--out", str(picture_dir))
+    played = _cli(
+        stack_env, "demo", "--out", str(picture_dir), "--live-interactions", "40", "--test-scenes", "2"
+    )
     assert played.exit_code == 0, played.output
     touches = [line for line in played.output.splitlines() if line.strip().startswith("touch")]
-    assert touches and "stopped:" in played.output and "after adaptation" in played.output
+    assert touches and "stopped:" in played.output and "random init: after" in played.output
+    assert "before (random init)" in played.output and "after the live run" in played.output
     assert list(picture_dir.glob("*.png"))
 
     # Redis goes away: every service reports 503 with the reason, then recovers when it is back

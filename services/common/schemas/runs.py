@@ -47,6 +47,11 @@ class RunRequest(BaseModel):
         description="the training jobs' arithmetic: bfloat16 autocast fits the default schedule in about 15 min "
         "on 2 cores (README, Speed); float32 is about twice as slow",
     )
+    promote: bool = Field(
+        default=True,
+        description="false: the run's versions stay in the store unserved (explored with by pinning), so a "
+        "short run such as the demo's leaves the served model alone",
+    )
     train: bool = Field(
         default=True, description="false: explore and update the policy only, against the fixed first version"
     )
