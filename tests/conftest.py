@@ -71,6 +71,9 @@ def service_env(redis_url: str, auth_secret: str, data_dir: Path, tmp_path: Path
         IFR_AUTH_SECRET=auth_secret,
         IFR_DATA_DIR=str(data_dir),
         IFR_MODEL_STORE=str(tmp_path / "models"),
+        # a fresh store here is a random init of the test's preset, whatever the repository ships
+        # (tests/stack runs the stack as users do, shipped model included)
+        IFR_MODEL_SHIPPED_DIR=str(tmp_path / "no-shipped-model"),
         IFR_LOG_LEVEL="INFO",
         PYTHONUNBUFFERED="1",
         OMP_NUM_THREADS="1",

@@ -28,6 +28,7 @@ def client(redis_url: str, auth_secret: str, tmp_path: Path) -> Iterator[TestCli
         require_env=False,
         env_url="http://127.0.0.1:9",
         init_preset="tiny",
+        shipped_dir=None,  # a tiny random init, whatever the repository ships
         threads=1,
         job_threads=1,
     )
