@@ -142,7 +142,9 @@ def _live_run(
     started = orchestrator.start_run(request)
     status = follow(orchestrator, started.run_id)
     if status.status != "SUCCEEDED" or status.model_version is None:
-        raise ApiError(500, "run_failed", f"run {status.run_id} ended {status.status}: {status.message}")
+        # a run that did not succeed is the orchestrator's verdict, not an HTTP error: say it, exit 1
+        typer.echo(f"demo failed: run {status.run_id} ended {status.status}: {status.message}", err=True)
+        raise typer.Exit(1)
     first = status.loops[0]
     typer.echo(
         f"run {status.run_id}: explore {first.explore_s:.0f} s, train {first.train_s:.0f} s, "
