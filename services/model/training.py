@@ -35,11 +35,31 @@ from services.model.datasets import (
 )
 from services.model.nets.bundle import ModelBundle
 from services.model.nets.edges import edges_from_config, write_observed_rows
-from services.model.nets.fast import FastEncoder
+from services.model.nets.fast import FastEncoder, bf16_supported
 
-__all__ = ["PRECISIONS", "EpochReport", "TrainingData", "Trajectory", "train_br", "train_sr", "weighted_bce"]
+__all__ = [
+    "PRECISIONS",
+    "EpochReport",
+    "TrainingData",
+    "Trajectory",
+    "resolve_precision",
+    "train_br",
+    "train_sr",
+    "weighted_bce",
+]
 
-PRECISIONS = ("float32", "bfloat16")
+PRECISIONS = ("auto", "float32", "bfloat16")
+
+
+def resolve_precision(precision: str) -> str:
+    """"auto" -> "bfloat16" where the CPU multiplies bfloat16 natively (AMX / AVX512-BF16), else
+    "float32": emulated bfloat16 autocast trains the CPU preset 6-7x slower than float32 (31 against
+    230 objects/s, forward + backward, AVX2-only EPYC, 2 threads), native bf16 about 2x faster."""
+    if precision not in PRECISIONS:
+        raise ValueError(f"precision must be one of {PRECISIONS}, got {precision!r}")
+    if precision != "auto":
+        return precision
+    return "bfloat16" if bf16_supported() else "float32"
 
 
 @dataclass
@@ -188,8 +208,7 @@ def train_br(
     most `batch_size` pairs, each its own step); `precision` "bfloat16" runs the encoder under CPU
     autocast. Stops early (before the next step) when should_stop() is true; that epoch is not reported.
     """
-    if precision not in PRECISIONS:
-        raise ValueError(f"precision must be one of {PRECISIONS}, got {precision!r}")
+    precision = resolve_precision(precision)
     data = _data(bundle, data)
     rng = np.random.default_rng(seed)
 

@@ -108,3 +108,13 @@ def test_training_without_observations_is_an_error(trajectories):
         t.steps = []
     with pytest.raises(ValueError, match="no observed rows"):
         train_br(ModelBundle.random_init(TINY), empty, epochs=1, seed=0)
+
+
+def test_auto_precision_is_bfloat16_only_where_the_cpu_has_it_natively() -> None:
+    from services.model.nets.fast import bf16_supported
+    from services.model.training import resolve_precision
+
+    assert resolve_precision("auto") == ("bfloat16" if bf16_supported() else "float32")
+    assert resolve_precision("float32") == "float32" and resolve_precision("bfloat16") == "bfloat16"
+    with pytest.raises(ValueError, match="precision must be one of"):
+        resolve_precision("float16")

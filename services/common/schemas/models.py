@@ -152,8 +152,10 @@ class JobRequest(StrictModel):
     scenes_per_step: int = Field(
         1, ge=1, le=1024, description="scenes per BR optimiser step: all their observed pairs, each cloud encoded once"
     )
-    precision: Literal["float32", "bfloat16"] = Field(
-        "float32", description="compute dtype of the encoder during BR training (bfloat16: CPU autocast)"
+    precision: Literal["auto", "float32", "bfloat16"] = Field(
+        "auto",
+        description="compute dtype of the encoder during BR training: bfloat16 (CPU autocast), float32, or auto "
+        "(bfloat16 where the CPU has native bfloat16 matmuls, else float32)",
     )
     lr: float = Field(1e-3, gt=0.0, le=1.0)
     weight_decay: float = Field(1e-4, ge=0.0, le=1.0)

@@ -42,10 +42,11 @@ class RunRequest(BaseModel):
         default=None, description="train from a random init of this NetConfig preset; default: from the served version"
     )
     epochs: int = Field(default=8, ge=1, le=1000, description="training epochs per loop (BR, then SR)")
-    precision: Literal["float32", "bfloat16"] = Field(
-        default="bfloat16",
-        description="the training jobs' arithmetic: bfloat16 autocast fits the default schedule in about 15 min "
-        "on 2 cores (README, Speed); float32 is about twice as slow",
+    precision: Literal["auto", "float32", "bfloat16"] = Field(
+        default="auto",
+        description="the training jobs' arithmetic: auto = bfloat16 autocast where the model service's CPU "
+        "multiplies bfloat16 natively (AMX / AVX512-BF16: about 2x faster), else float32 (emulated bfloat16 "
+        "is 6-7x slower); README, Speed",
     )
     promote: bool = Field(
         default=True,

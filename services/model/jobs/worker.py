@@ -33,7 +33,7 @@ from services.model.nets.config import DEFAULT_PRESET
 from services.model.scene_source import EnvScenes
 from services.model.serving import SceneArrays
 from services.model.store import ModelStore, VersionMeta, net_config_from, new_version_name
-from services.model.training import EpochReport, train_br, train_sr
+from services.model.training import EpochReport, resolve_precision, train_br, train_sr
 
 NEIGHBOURHOODS_DIR = "cache/neighbourhoods"
 """Under the store: neighbourhoods of every cloud a job has trained on, reused by the next loop's job."""
@@ -152,12 +152,14 @@ def train(bundle: ModelBundle, data: TrainingData, request: JobRequest) -> list[
     )
     reports: list[EpochReport] = []
     if request.kind in ("br", "both"):
+        precision = resolve_precision(request.precision)
+        _log(f"BR precision {precision} (asked: {request.precision})")
         reports += train_br(
             bundle,
             data,
             scenes_per_step=request.scenes_per_step,
             batch_size=request.batch_size,
-            precision=request.precision,
+            precision=precision,
             **common,
         )
     if request.kind in ("sr", "both") and not _stop:

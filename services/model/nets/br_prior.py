@@ -11,18 +11,26 @@ from torch import Tensor, nn
 from services.model.nets.config import NetConfig
 from services.model.nets.pointnet2 import Neighbourhoods, PointNet2Encoder, bn_last
 
+LEAKY_SLOPE = 0.1
+
+
+def head_activation(name: str) -> nn.Module:
+    """The activation of a pair head (NetConfig.head_activation)."""
+    return nn.LeakyReLU(LEAKY_SLOPE) if name == "leaky_relu" else nn.ReLU()
+
 
 class PairHead(nn.Module):
-    """[f_i, f_j, 1(i == j)] (2F + 1) -> 64 -> 16 -> 4 -> 1 logit, BN + ReLU between.
+    """[f_i, f_j, 1(i == j)] (2F + 1) -> 64 -> 16 -> 4 -> 1 logit, BN + ReLU (or leaky) between.
 
     forward(f_i [P, F], f_j [P, F], same [P]) -> logits [P]
     all_pairs(feats [N, F]) -> logits [N, N], entry (i, j) for trigger i and responder j.
     The "same object" bit is what lets self-relations (a microwave's button opens its door) be learnt.
     """
 
-    def __init__(self, feat_dim: int, hidden: tuple[int, ...]) -> None:
+    def __init__(self, feat_dim: int, hidden: tuple[int, ...], activation: str = "relu") -> None:
         super().__init__()
         self.feat_dim = feat_dim
+        self.act = head_activation(activation)
         self.first = nn.Linear(2 * feat_dim + 1, hidden[0])
         self.rest = nn.ModuleList(nn.Linear(a, b) for a, b in zip(hidden[:-1], hidden[1:], strict=True))
         self.bns = nn.ModuleList(nn.BatchNorm1d(w) for w in hidden)
@@ -30,9 +38,9 @@ class PairHead(nn.Module):
 
     def _tail(self, h: Tensor) -> Tensor:
         """h: [..., hidden[0]] pre-BN first-layer output -> logits [...]."""
-        h = torch.relu(bn_last(self.bns[0], h))
+        h = self.act(bn_last(self.bns[0], h))
         for lin, bn in zip(self.rest, self.bns[1:], strict=True):
-            h = torch.relu(bn_last(bn, lin(h)))
+            h = self.act(bn_last(bn, lin(h)))
         return self.out(h).squeeze(-1)
 
     def forward(self, f_i: Tensor, f_j: Tensor, same: Tensor) -> Tensor:
@@ -62,7 +70,7 @@ class BRPriorNet(nn.Module):
         super().__init__()
         self.config = config
         self.encoder = PointNet2Encoder(config)
-        self.head = PairHead(config.feat_dim, config.pair_hidden)
+        self.head = PairHead(config.feat_dim, config.pair_hidden, config.head_activation)
 
     def encode(self, xyz: Tensor, nbhd: Neighbourhoods | None = None) -> Tensor:
         return self.encoder(xyz, nbhd)

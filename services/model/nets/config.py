@@ -12,6 +12,7 @@ from dataclasses import asdict, dataclass, fields
 from typing import Any
 
 EDGE_INITS = ("br_prior", "all_ones", "distance_only", "prior_only")
+HEAD_ACTIVATIONS = ("relu", "leaky_relu")
 PRESETS = ("cpu", "paper", "tiny")
 DEFAULT_PRESET = "cpu"
 
@@ -35,6 +36,13 @@ class NetConfig:
     # --- BR pair head on [f_i, f_j, 1(i == j)] ---
     pair_hidden: tuple[int, ...] = (64, 16, 4)
     """hidden widths (BN + ReLU after each), then a linear layer to one logit."""
+
+    head_activation: str = "relu"
+    """activation between the layers of both pair heads (BR's and SR's decoder): "relu" (the
+    paper's) or "leaky_relu" (slope 0.1). With ReLU a head can settle where every unit feeding
+    the output is off for the likeliest pairs, so they sit at sigmoid(output bias) and get no
+    gradient to leave it (the first shipped model: R^b capped at 0.309). A leaky unit still passes
+    gradient when off. Bundles saved before this field existed load as "relu", as they were trained."""
 
     # --- SR-Net (SR-Prior-Net = SR-Posterior-Net) ---
     context_hidden: int = 32
@@ -64,6 +72,8 @@ class NetConfig:
             raise ValueError("sa_npoints, sa_radii and sa_mlps need one entry per level")
         if self.edge_init not in EDGE_INITS:
             raise ValueError(f"edge_init must be one of {EDGE_INITS}, got {self.edge_init!r}")
+        if self.head_activation not in HEAD_ACTIVATIONS:
+            raise ValueError(f"head_activation must be one of {HEAD_ACTIVATIONS}, got {self.head_activation!r}")
         if self.sa_npoints[0] > self.n_points:
             raise ValueError("first level cannot keep more centres than the cloud has points")
 
@@ -83,9 +93,10 @@ class NetConfig:
         128 K=32 quarter 298 / 432; 128 K=16 half 296 / 459. The default schedule needs ~300
         objects/s to fit its 12 minutes; among the configurations that do, this one keeps the most
         width (its twice-as-wide sibling is `NetConfig.cpu_wide()`; bench/bench_train.py compares
-        their held-out F1).
+        their held-out F1). Its heads are leaky (see `head_activation`).
         """
         base: dict[str, Any] = dict(
+            head_activation="leaky_relu",
             sa_npoints=(128, 32, 8, 1),
             sa_nsample=16,
             sa_mlps=((32, 32, 64), (64, 64, 128), (128, 128, 256), (256, 256, 256)),

@@ -11,6 +11,7 @@ trains."""
 from __future__ import annotations
 
 import ctypes
+import functools
 import threading
 import weakref
 from collections.abc import Callable
@@ -60,12 +61,25 @@ def _max_pool(h: Tensor, k: int) -> Tensor:
 
 def _linear_relu(x: Tensor, w: Tensor, b: Tensor) -> Tensor:
     """relu(x w^T + b) in one oneDNN call (bias and ReLU fused into the matmul) when available."""
-    if _HAS_FUSED and x.dtype == torch.bfloat16:
+    if x.dtype == torch.bfloat16 and _fused_works():
         return torch.ops.mkldnn._linear_pointwise(x, w, b, "relu", [], "")
     return F.linear(x, w, b).relu_()
 
 
-_HAS_FUSED = hasattr(torch.ops.mkldnn, "_linear_pointwise")
+@functools.cache
+def _fused_works() -> bool:
+    """Whether oneDNN's fused bfloat16 linear runs here: it exists in every build but has no kernel
+    on CPUs without AVX512 ("could not create a primitive descriptor", seen on an AVX2-only EPYC)."""
+    if not hasattr(torch.ops.mkldnn, "_linear_pointwise"):
+        return False
+    x = torch.ones(2, 4, dtype=torch.bfloat16)
+    try:
+        torch.ops.mkldnn._linear_pointwise(
+            x, torch.ones(3, 4, dtype=torch.bfloat16), torch.zeros(3, dtype=torch.bfloat16), "relu", [], ""
+        )
+    except RuntimeError:
+        return False
+    return True
 
 
 def tune_allocator() -> bool:

@@ -9,17 +9,19 @@ from __future__ import annotations
 import torch
 from torch import Tensor, nn
 
+from services.model.nets.br_prior import head_activation
 from services.model.nets.config import NetConfig
 from services.model.nets.gcn import GCNLayer, gcn_norm
 
 
-def mlp(widths: tuple[int, ...], last_relu: bool) -> nn.Sequential:
-    """Linear layers widths[0] -> ... -> widths[-1] with ReLU between (and after the last if asked)."""
+def mlp(widths: tuple[int, ...], last_relu: bool, activation: str = "relu") -> nn.Sequential:
+    """Linear layers widths[0] -> ... -> widths[-1] with ReLU (or `activation`) between, and after
+    the last if asked."""
     layers: list[nn.Module] = []
     for k, (a, b) in enumerate(zip(widths[:-1], widths[1:], strict=True)):
         layers.append(nn.Linear(a, b))
         if last_relu or k < len(widths) - 2:
-            layers.append(nn.ReLU())
+            layers.append(head_activation(activation))
     return nn.Sequential(*layers)
 
 
@@ -40,7 +42,8 @@ class SRNet(nn.Module):
         self.gcn = nn.ModuleList(GCNLayer(a, b) for a, b in zip(widths[:-1], widths[1:], strict=True))
         z = config.z_dim
         self.dec_first = nn.Linear(2 * z + 1, config.sr_decoder[0])
-        self.dec_rest = mlp((*config.sr_decoder, 1), last_relu=False)
+        self.dec_act = head_activation(config.head_activation)
+        self.dec_rest = mlp((*config.sr_decoder, 1), last_relu=False, activation=config.head_activation)
 
     def embed(self, feats: Tensor, centres: Tensor, scales: Tensor, edges: Tensor) -> Tensor:
         """-> z: [B, N, z_dim]."""
@@ -62,7 +65,7 @@ class SRNet(nn.Module):
         a = z @ w[:, :zd].T + self.dec_first.bias
         b = z @ w[:, zd : 2 * zd].T
         h = a[..., :, None, :] + b[..., None, :, :] + edges[..., None] * w[:, 2 * zd]
-        return self.dec_rest(torch.relu(h)).squeeze(-1)
+        return self.dec_rest(self.dec_act(h)).squeeze(-1)
 
     def forward(self, feats: Tensor, centres: Tensor, scales: Tensor, edges: Tensor) -> Tensor:
         return self.decode(self.embed(feats, centres, scales, edges), edges)
