@@ -77,8 +77,16 @@ def start(
     policy: str = typer.Option("ppo", help="ppo | random"),
     ppo_setting: str = typer.Option("release", help="release (discount 0, no entropy, 10% random) | gae"),
     seed: int = typer.Option(0),
-    net_preset: str | None = typer.Option(None, help="train from a random init of this preset"),
+    net_preset: str | None = typer.Option(
+        None, help="train from a random init of this preset (loop 0 still explores with --base-version)"
+    ),
+    base_version: str | None = typer.Option(
+        None,
+        help="model version loop 0 explores with (default: the served one); a run from scratch names "
+        "the store's random init here (`ifr`-started stores keep one: GET /v1/models)",
+    ),
     epochs: int = typer.Option(8),
+    precision: str = typer.Option("auto", help="auto | float32 | bfloat16 (auto: bfloat16 where the CPU has it)"),
     run_id: str | None = typer.Option(None, help="client-chosen id (idempotent)"),
     wait: bool = typer.Option(True, help="show a progress bar until the run ends"),
 ) -> None:
@@ -94,7 +102,9 @@ def start(
                 ppo_setting=ppo_setting,
                 seed=seed,
                 net_preset=net_preset,
+                base_version=base_version,
                 epochs=epochs,
+                precision=precision,
             )
         )
     except ValueError as exc:

@@ -98,3 +98,23 @@ def test_a_stopped_run_ends_stopped(orchestrator) -> None:
     status = orchestrator.run("halt")
     assert status.status == "STOPPED" and status.finished_at is not None
     assert orchestrator.stop_run("halt").status == "STOPPED"  # idempotent
+
+
+@pytest.mark.parametrize(("victim", "phase"), [("env", "EXPLORE"), ("model", "TRAIN")])
+def test_kill_9_of_env_or_model_mid_run_is_survived_without_losing_a_record(
+    stack, orchestrator, redis_url, victim: str, phase: str
+) -> None:
+    """The env mid-exploration, the model service mid-training job: started again, the run goes on
+    from where it was and its replay holds each interaction once."""
+    handle = {"env": stack[0], "model": stack[1]}[victim]
+    run_id = f"kill-{victim}"
+    orchestrator.start_run(RunRequest(run_id=run_id, **{**TINY_RUN, "loops": 1, "interactions_per_loop": 60}))
+    wait_run(orchestrator, run_id, lambda s: s.phase == phase and (phase != "EXPLORE" or s.interactions_spent >= 10))
+    os.kill(handle.pid, signal.SIGKILL)
+    handle.pid = 0
+    time.sleep(1.0)  # the orchestrator meets a dead service, not just a slow one
+    handle.start()
+    done = wait_run(orchestrator, run_id, lambda s: s.status == "SUCCEEDED")
+    records = replay_records(redis_url, f"run.{run_id}")
+    assert len({r.record_id for r in records}) == len(records) == done.interactions_total == 60
+    assert done.validation_f1 is not None
