@@ -10,7 +10,6 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
-import time
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from typing import Any
@@ -25,11 +24,10 @@ from services.model.api.limits import InferenceLimits
 from services.model.config import ModelSettings
 from services.model.jobs.records import JobRecords
 from services.model.jobs.runner import JobRunner
-from services.model.nets.bundle import ModelBundle
 from services.model.scene_source import EnvScenes
 from services.model.serving import ModelServing
 from services.model.sessions import SessionStore
-from services.model.store import ModelStore, VersionMeta, net_config_from, new_version_name
+from services.model.store import ModelStore, net_config_from, random_init_version
 
 log = logging.getLogger("ifr.model")
 VERSION = "0.1.0"
@@ -64,9 +62,7 @@ def initial_version(store: ModelStore, settings: ModelSettings) -> str | None:
 
 def _random_init(store: ModelStore, settings: ModelSettings) -> str:
     config = net_config_from(settings.init_preset, dict(settings.init_overrides))
-    meta = VersionMeta(version=new_version_name("init"), trained=False, created_at=time.time(), config=config.to_dict())
-    store.add(ModelBundle.random_init(config, seed=0), meta)
-    return meta.version
+    return random_init_version(store, config, seed=0)[0].version
 
 
 async def _load_promoted(app: FastAPI, serving: ModelServing, settings: ModelSettings) -> None:

@@ -10,6 +10,7 @@ replica, a crash, a worker process) never sees half a version or half a pointer.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import re
@@ -30,6 +31,25 @@ def net_config_from(preset: str, overrides: dict[str, Any]) -> NetConfig:
     """A preset (``cpu`` | ``paper`` | ``tiny``) with ``overrides``; ValueError for an unknown preset
     or field (a typo must not pass silently)."""
     return NetConfig.preset(preset, **overrides)
+
+
+def random_init_version(store: ModelStore, config: NetConfig, seed: int = 0) -> tuple[VersionMeta, bool]:
+    """The store's version of ModelBundle.random_init(config, seed), made if missing -> (meta, made).
+
+    Named by a hash of config and seed, so everyone asking for the same init (the service at start,
+    a run from scratch) gets the same version, and a training job from that net_config and seed starts
+    from exactly its weights."""
+    digest = hashlib.sha256(json.dumps([config.to_dict(), seed], sort_keys=True).encode()).hexdigest()[:12]
+    version = f"init-{digest}"
+    if store.exists(version):
+        return store.meta(version), False
+    meta = VersionMeta(version=version, trained=False, created_at=time.time(), config=config.to_dict())
+    try:
+        return store.add(ModelBundle.random_init(config, seed=seed), meta), True
+    except OSError:  # a concurrent request made it first (the final rename found the directory)
+        if store.exists(version):
+            return store.meta(version), False
+        raise
 
 
 class UnknownVersion(KeyError):

@@ -132,7 +132,13 @@ class ExploreTrainRun:
     async def baseline(self) -> None:
         _, validation = await self.scenes()
         if self.status.model_version is None:
-            pinned = self.status.request.base_version
+            request = self.status.request
+            pinned = request.base_version
+            if pinned is None and request.net_preset is not None:
+                # from scratch: explore loop 0 with the init its first job trains from, not a served
+                # model that knows the rooms already
+                init = await self.deps.model.random_init(self._net_config(), seed=request.seed)
+                pinned = init.version
             answer = await self.deps.model.prior(scene_id=validation[0], model_version=pinned)
             self.status.model_version = answer.model_version
         self.status.policy_version = self.status.policy_version or "p0"
@@ -296,7 +302,7 @@ class ExploreTrainRun:
         request = status.request
         start: dict[str, object] = {"base_version": status.model_version}
         if status.loop == 0 and request.net_preset is not None:
-            start = {"net_config": {"preset": request.net_preset}}
+            start = {"net_config": self._net_config()}
         return JobRequest(
             job_id=job_id,
             kind="both",
@@ -306,6 +312,10 @@ class ExploreTrainRun:
             seed=request.seed + status.loop,
             **start,  # type: ignore[arg-type]
         )
+
+    def _net_config(self) -> dict[str, object]:
+        request = self.status.request
+        return {"preset": request.net_preset, **request.net_overrides}
 
     async def _trajectories(self) -> list[SceneTrajectory]:
         raw = await self.deps.store.trajectories(self.status.run_id, self.status.loop)

@@ -74,8 +74,11 @@ def test_hot_swap_under_concurrent_requests_fails_none(start_service, service_en
     # deployed as it runs: after the real env service (IFR_ENV_URL), counted in /readyz
     # four threads of one participant, as fast as they can: above the per-token limits, which are not
     # what this test is about
-    unlimited = {"IFR_MODEL_INFERENCE_PER_MINUTE": "1000000", "IFR_MODEL_INFERENCE_BURST": "1000",
-                 "IFR_MODEL_INFERENCE_IN_FLIGHT": "8"}
+    unlimited = {
+        "IFR_MODEL_INFERENCE_PER_MINUTE": "1000000",
+        "IFR_MODEL_INFERENCE_BURST": "1000",
+        "IFR_MODEL_INFERENCE_IN_FLIGHT": "8",
+    }
     model = start_service("model", extra_env={"IFR_MODEL_INIT_PRESET": "tiny", **unlimited})
     store = ModelStore(Path(service_env["IFR_MODEL_STORE"]))
     store.add(ModelBundle.random_init(NetConfig.tiny(), seed=1), meta("v-hot"))
@@ -110,3 +113,26 @@ def test_hot_swap_under_concurrent_requests_fails_none(start_service, service_en
     assert failures == []
     assert {old, "v-hot"} <= set(seen) and len(seen) > 20
     assert ModelClient(model.url, tokens["participant"]).prior(scene=make_scene(2)).model_version == old
+
+
+def test_random_init_is_one_version_per_config_and_seed_with_the_weights_a_job_starts_from(client, tokens) -> None:
+    store: ModelStore = client.app.state.serving.store
+    body = {"net_config": {"preset": "tiny", "edge_init": "all_ones"}, "seed": 3}
+    assert client.post("/v1/models/random-init", json=body, headers=bearer(tokens["participant"])).status_code == 403
+    first = client.post("/v1/models/random-init", json=body, headers=bearer(tokens["evaluator"]))
+    again = client.post("/v1/models/random-init", json=body, headers=bearer(tokens["evaluator"]))
+    assert (first.status_code, again.status_code) == (201, 200)
+    version = first.json()["version"]
+    assert again.json()["version"] == version and first.json()["trained"] is False
+    assert first.json()["config"]["edge_init"] == "all_ones"
+    other = client.post("/v1/models/random-init", json={**body, "seed": 4}, headers=bearer(tokens["evaluator"]))
+    assert other.json()["version"] != version
+    expected = ModelBundle.random_init(NetConfig.tiny(edge_init="all_ones"), seed=3).state_dict()
+    loaded = store.load(version).state_dict()
+    assert all(bool((loaded[k] == expected[k]).all()) for k in expected)
+    typo = client.post(
+        "/v1/models/random-init",
+        json={"net_config": {"preset": "tiny", "edge_inti": 1}},
+        headers=bearer(tokens["evaluator"]),
+    )
+    assert typo.status_code == 422 and "edge_inti" in typo.text

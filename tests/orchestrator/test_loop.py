@@ -11,6 +11,7 @@ import time
 import pytest
 import redis as redis_sync
 
+from services.common.clients.model import ModelClient
 from services.common.clients.orchestrator import OrchestratorClient
 from services.common.replay import ReplayRecord, stream_key
 from services.common.schemas.runs import RunRequest, RunStatus
@@ -102,13 +103,19 @@ def test_a_stopped_run_ends_stopped(orchestrator) -> None:
 
 @pytest.mark.parametrize(("victim", "phase"), [("env", "EXPLORE"), ("model", "TRAIN")])
 def test_kill_9_of_env_or_model_mid_run_is_survived_without_losing_a_record(
-    stack, orchestrator, redis_url, victim: str, phase: str
+    stack, orchestrator, redis_url, tokens, victim: str, phase: str
 ) -> None:
     """The env mid-exploration, the model service mid-training job: started again, the run goes on
     from where it was and its replay holds each interaction once."""
     handle = {"env": stack[0], "model": stack[1]}[victim]
     run_id = f"kill-{victim}"
-    orchestrator.start_run(RunRequest(run_id=run_id, **{**TINY_RUN, "loops": 1, "interactions_per_loop": 60}))
+    # from scratch, as the evaluation trains: loop 0 explores with the random init its job starts from
+    scratch = {"net_preset": "tiny", "net_overrides": {"n_points": 2048, "edge_init": "all_ones"}}
+    with ModelClient(stack[1].url, tokens["evaluator"]) as model:
+        served = model.models().serving
+    orchestrator.start_run(
+        RunRequest(run_id=run_id, **{**TINY_RUN, "loops": 1, "interactions_per_loop": 60, **scratch})
+    )
     wait_run(orchestrator, run_id, lambda s: s.phase == phase and (phase != "EXPLORE" or s.interactions_spent >= 10))
     os.kill(handle.pid, signal.SIGKILL)
     handle.pid = 0
@@ -118,3 +125,8 @@ def test_kill_9_of_env_or_model_mid_run_is_survived_without_losing_a_record(
     records = replay_records(redis_url, f"run.{run_id}")
     assert len({r.record_id for r in records}) == len(records) == done.interactions_total == 60
     assert done.validation_f1 is not None
+    explored = {r.model_version for r in records if r.loop == 0}
+    assert len(explored) == 1 and next(iter(explored)).startswith("init-"), explored
+    with ModelClient(stack[1].url, tokens["evaluator"]) as model:
+        init = model.random_init({"preset": "tiny", **scratch["net_overrides"]}, seed=0)
+    assert explored == {init.version} and init.version != served

@@ -24,6 +24,7 @@ from services.common.schemas.models import (
     PosteriorResponse,
     PriorRequest,
     PriorResponse,
+    RandomInitRequest,
     SessionCreate,
     SessionState,
 )
@@ -47,6 +48,10 @@ def _observations(observed: list[Observation] | dict[int, list[int]] | None) -> 
 
 class Calls:
     """What each endpoint takes and returns; the clients only add the transport."""
+
+    @staticmethod
+    def random_init(net_config: dict[str, Any], seed: int) -> Call[ModelVersion]:
+        return Call("POST", "/v1/models/random-init", ModelVersion, RandomInitRequest(net_config=net_config, seed=seed))
 
     @staticmethod
     def prior(
@@ -90,7 +95,11 @@ class Calls:
 
 class ModelClient(ServiceClient):
     def prior(
-        self, *, scene_id: str | None = None, scene: Scene | None = None, model_version: str | None = None,
+        self,
+        *,
+        scene_id: str | None = None,
+        scene: Scene | None = None,
+        model_version: str | None = None,
         return_features: bool = False,
     ) -> PriorResponse:
         return self.call(Calls.prior(scene_id, scene, model_version, return_features))
@@ -145,12 +154,19 @@ class ModelClient(ServiceClient):
     def promote(self, version: str) -> ModelVersion:
         return self.call(Call("POST", f"/v1/models/{version}/promote", ModelVersion))
 
+    def random_init(self, net_config: dict[str, Any], seed: int = 0) -> ModelVersion:
+        return self.call(Calls.random_init(net_config, seed))
+
 
 class AsyncModelClient(AsyncServiceClient):
     """The asyncio twin of ``ModelClient`` (the orchestrator's evaluation loops use it)."""
 
     async def prior(
-        self, *, scene_id: str | None = None, scene: Scene | None = None, model_version: str | None = None,
+        self,
+        *,
+        scene_id: str | None = None,
+        scene: Scene | None = None,
+        model_version: str | None = None,
         return_features: bool = False,
     ) -> PriorResponse:
         return await self.call(Calls.prior(scene_id, scene, model_version, return_features))
@@ -189,3 +205,6 @@ class AsyncModelClient(AsyncServiceClient):
 
     async def promote(self, version: str) -> ModelVersion:
         return await self.call(Call("POST", f"/v1/models/{version}/promote", ModelVersion))
+
+    async def random_init(self, net_config: dict[str, Any], seed: int = 0) -> ModelVersion:
+        return await self.call(Calls.random_init(net_config, seed))

@@ -173,6 +173,19 @@ class JobRequest(StrictModel):
         return self
 
 
+class RandomInitRequest(StrictModel):
+    """A random init of a preset as a version of the store, so a run from scratch explores its first
+    loop with the very network its first training job starts from (same config, same seed)."""
+
+    net_config: dict[str, Any] = Field(
+        default_factory=lambda: {"preset": "cpu"},
+        description="key 'preset' ('cpu' (default) | 'paper' | 'tiny') and NetConfig fields to override",
+    )
+    seed: int = Field(
+        0, description="torch seed of the init; a job from this net_config and seed makes the same weights"
+    )
+
+
 class EpochProgress(BaseModel):
     stage: str
     epoch: int

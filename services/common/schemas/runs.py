@@ -3,11 +3,12 @@ shows. States are Ray Jobs' vocabulary (api-conventions), like the model service
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Literal
 
-from pydantic import BaseModel, Field
+from pydantic import BaseModel, Field, model_validator
 
 from services.common.schemas.models import TERMINAL_JOB_STATES, JobState
+from services.common.schemas.strict import StrictModel, fields_error
 
 RunState = JobState
 TERMINAL_RUN_STATES = TERMINAL_JOB_STATES
@@ -15,7 +16,7 @@ RoomTypeName = Literal["kitchen", "bathroom", "bedroom", "living_room"]
 Phase = Literal["BASELINE", "EXPLORE", "TRAIN", "PROMOTE", "UPDATE_POLICY", "EVALUATE", "DONE"]
 
 
-class RunRequest(BaseModel):
+class RunRequest(StrictModel):
     """An explore-train run (reference notes §3): ``loops`` x (explore ``interactions_per_loop`` over
     the training scenes, train BR then SR on all replay so far, promote, update the policy)."""
 
@@ -36,10 +37,18 @@ class RunRequest(BaseModel):
     seed: int = 0
     base_version: str | None = Field(
         default=None,
-        description="explore the first loop with (and train from) this model version; default: the served one",
+        description="explore the first loop with (and, without net_preset, train from) this model version; "
+        "default: the served one, or with net_preset the random init its first job starts from",
     )
-    net_preset: str | None = Field(
-        default=None, description="train from a random init of this NetConfig preset; default: from the served version"
+    net_preset: Literal["cpu", "paper", "tiny"] | None = Field(
+        default=None,
+        description="train from scratch: a random init of this NetConfig preset (seed = the run's), which the "
+        "first loop also explores with; default: train on from the served version",
+    )
+    net_overrides: dict[str, Any] = Field(
+        default_factory=dict,
+        description="NetConfig fields over the preset (e.g. {'edge_init': 'all_ones'} for Abla-NoBinaryPrior); "
+        "needs net_preset",
     )
     epochs: int = Field(default=8, ge=1, le=1000, description="training epochs per loop (BR, then SR)")
     precision: Literal["auto", "float32", "bfloat16"] = Field(
@@ -61,6 +70,12 @@ class RunRequest(BaseModel):
     )
     validation_scenes: int = Field(default=10, ge=1, le=100, description="training-split scenes held out per room type")
     validation_budget_fraction: float = Field(default=0.2, gt=0.0, le=1.0, description="adaptation budget when scoring")
+
+    @model_validator(mode="after")
+    def _overrides_need_a_preset(self) -> RunRequest:
+        if self.net_overrides and self.net_preset is None:
+            raise fields_error(("net_overrides", "net_preset"), "net_overrides needs net_preset")
+        return self
 
 
 class LoopSummary(BaseModel):

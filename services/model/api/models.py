@@ -6,13 +6,14 @@ from __future__ import annotations
 from dataclasses import asdict
 
 import anyio
-from fastapi import APIRouter, Query
+from fastapi import APIRouter, Query, Response
 
-from services.common.auth import AdminDep, ParticipantDep
+from services.common.auth import AdminDep, EvaluatorDep, ParticipantDep
 from services.common.errors import ApiError, ErrorResponse
-from services.common.schemas.models import ModelPage, ModelVersion
+from services.common.schemas.models import ModelPage, ModelVersion, RandomInitRequest
 from services.model.api.deps import ServingDep
-from services.model.store import UnknownVersion, VersionMeta
+from services.model.nets.config import DEFAULT_PRESET
+from services.model.store import UnknownVersion, VersionMeta, net_config_from, random_init_version
 
 router = APIRouter(prefix="/v1/models", tags=["models"])
 _ERRORS: dict[int | str, dict] = {code: {"model": ErrorResponse} for code in (401, 403, 404, 503)}
@@ -52,6 +53,31 @@ async def _meta(serving: ServingDep, version: str) -> VersionMeta:
         return await anyio.to_thread.run_sync(serving.store.meta, version)
     except UnknownVersion:
         raise ApiError(404, "unknown_model_version", f"no model version {version!r} in the store") from None
+
+
+@router.post(
+    "/random-init",
+    response_model=ModelVersion,
+    status_code=201,
+    responses={
+        **_ERRORS,
+        200: {"model": ModelVersion, "description": "this init exists already"},
+        422: {"model": ErrorResponse},
+    },
+    summary="A random init of a preset as a store version (evaluator); idempotent: same config and seed, same version",
+)
+async def random_init(
+    body: RandomInitRequest, response: Response, _: EvaluatorDep, serving: ServingDep
+) -> ModelVersion:
+    spec = dict(body.net_config)
+    try:
+        config = net_config_from(str(spec.pop("preset", DEFAULT_PRESET)), spec)
+    except (TypeError, ValueError) as exc:
+        raise ApiError(422, "validation_error", f"net_config: {exc}") from None
+    meta, created = await anyio.to_thread.run_sync(random_init_version, serving.store, config, body.seed)
+    if not created:
+        response.status_code = 200
+    return _wire(meta, await anyio.to_thread.run_sync(serving.store.promoted))
 
 
 @router.get("/{version}", response_model=ModelVersion, responses=_ERRORS, summary="One model version")

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from typing import Any
 
 import httpx
@@ -23,7 +23,7 @@ VERSION_KEYS = ("model_version", "result_version", "promoted_version", "version"
 
 @dataclass(frozen=True)
 class RunSpec:
-    """One explore-train run: what POST /v1/runs receives (net_overrides only when non-empty)."""
+    """One explore-train run of the evaluation; `body()` is what POST /v1/runs receives."""
 
     room_type: str
     policy: str  # "ppo" | "random"
@@ -34,10 +34,18 @@ class RunSpec:
     net_overrides: dict[str, Any] = field(default_factory=dict)
 
     def body(self) -> dict[str, Any]:
-        body = asdict(self)
-        if not self.net_overrides:
-            del body["net_overrides"]
-        return body
+        """The RunRequest of this run: from scratch (a random init of the preset, explored with in
+        loop 0), its versions left unpromoted so an evaluation never changes what the stack serves."""
+        return {
+            "room_types": [self.room_type],
+            "policy": self.policy,
+            "seed": self.seed,
+            "net_preset": self.preset,
+            "net_overrides": dict(self.net_overrides),
+            "loops": self.loops,
+            "interactions_per_loop": self.interactions_per_loop,
+            "promote": False,
+        }
 
 
 @dataclass(frozen=True)

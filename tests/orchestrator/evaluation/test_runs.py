@@ -5,22 +5,19 @@ from __future__ import annotations
 
 import pytest
 
+from services.common.schemas.runs import RunRequest
 from services.orchestrator.evaluation.runs import RunFailed, RunSpec, run_outcome
 
 
-def test_run_request_carries_the_contract_fields_and_overrides_only_when_given() -> None:
-    spec = RunSpec("bathroom", "ppo", 2, "cpu", 3, 300)
-    assert spec.body() == {
-        "room_type": "bathroom",
-        "policy": "ppo",
-        "seed": 2,
-        "preset": "cpu",
-        "loops": 3,
-        "interactions_per_loop": 300,
-    }
-    assert RunSpec("bathroom", "ppo", 0, "cpu", 1, 1, {"edge_init": "all_ones"}).body()["net_overrides"] == {
-        "edge_init": "all_ones"
-    }
+def test_the_body_is_a_valid_run_request_that_trains_from_scratch_without_promoting() -> None:
+    """The orchestrator's RunRequest refuses unknown fields, so a body it would not read is an error
+    here, not a run silently trained on the defaults (as the first version of this contract was)."""
+    run = RunRequest.model_validate(RunSpec("kitchen", "random", 2, "cpu", 3, 300).body())
+    assert run.room_types == ["kitchen"] and run.policy == "random" and run.seed == 2
+    assert run.net_preset == "cpu" and run.net_overrides == {} and (run.loops, run.interactions_per_loop) == (3, 300)
+    assert run.promote is False
+    ablation = RunRequest.model_validate(RunSpec("bathroom", "ppo", 0, "cpu", 1, 1, {"edge_init": "all_ones"}).body())
+    assert ablation.net_overrides == {"edge_init": "all_ones"}
 
 
 def test_run_outcome_waits_for_success_and_needs_a_version() -> None:
