@@ -193,3 +193,29 @@ def test_the_model_service_is_the_belief_provider_and_gives_features(
         row[np.flatnonzero(obs["observed"][0, :n])] = True
         assert reward == pytest.approx(exploration_reward(prior[0], row), abs=1e-6)
         env.close()
+
+
+def test_sb3_contribs_maskable_ppo_trains_on_it_and_never_takes_a_masked_action(
+    store: BenchmarkStore, small_scene_ids: list[str]
+) -> None:
+    sb3_contrib = pytest.importorskip("sb3_contrib", reason="sb3-contrib is a dev dependency")
+
+    class Recording(gymnasium.Wrapper):
+        """Checks each action against the mask the agent was given for that step."""
+
+        def __init__(self, env: InteractiveRelationEnv) -> None:
+            super().__init__(env)
+            self.masked_taken = self.steps = 0
+
+        def action_masks(self) -> np.ndarray:
+            return self.env.unwrapped.action_masks()  # type: ignore[attr-defined]
+
+        def step(self, action):  # noqa: ANN001, ANN201
+            self.masked_taken += int(not self.action_masks()[int(action)])
+            self.steps += 1
+            return super().step(action)
+
+    env = Recording(_local(store, small_scene_ids, budget=3))
+    agent = sb3_contrib.MaskablePPO("MultiInputPolicy", env, n_steps=32, batch_size=16, n_epochs=1, seed=0)
+    agent.learn(total_timesteps=64)
+    assert env.steps >= 64 and env.masked_taken == 0
