@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pydantic import Field
+from pydantic import Field, SecretStr
 from pydantic_settings import SettingsConfigDict
 
 from services.common.replay import REPLAY_MAX_RECORDS
@@ -32,3 +32,7 @@ class EnvSettings(ServiceSettings):
         "(a burst of 10 at most); 0: serve only what `ifr data generate` built"
     )
     max_page_size: int = Field(default=500, ge=1)
+    eval_test_seed: SecretStr | None = Field(
+        default=None, description="IFR_EVAL_TEST_SEED: the seed of the hidden test phase's scenes (server only; "
+        ">= 2**32); unset: no hidden scenes"
+    )

@@ -14,11 +14,13 @@ from fastapi import FastAPI
 from starlette.concurrency import run_in_threadpool
 
 from services.common.app import create_service_app
+from services.common.hidden_scenes import hidden_seed
 from services.common.limits import RateLimit
 from services.env.api import episodes, scenes
 from services.env.benchmark.store import BenchmarkStore
 from services.env.config import EnvSettings
 from services.env.episodes import EpisodeStore
+from services.env.hidden import HiddenScenes
 from services.env.scenes import SceneCache
 
 VERSION = "0.1.0"
@@ -43,6 +45,7 @@ def _ready_info(app: FastAPI) -> dict[str, Any]:
 
 def create_app(settings: EnvSettings | None = None) -> FastAPI:
     settings = settings or EnvSettings()  # type: ignore[call-arg]  # required values come from the env
+    seed = hidden_seed(settings.eval_test_seed)  # a bad seed stops the service before it serves anything
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
@@ -51,7 +54,8 @@ def create_app(settings: EnvSettings | None = None) -> FastAPI:
             app.state.redis, settings.episode_idle_ttl_s, replay_max_records=settings.replay_max_records
         )
         builds = RateLimit(settings.scene_builds_per_hour / 3600, burst=10, what="scene builds")
-        app.state.scenes = SceneCache(store, settings.scene_cache_size, build_limit=builds)
+        hidden = HiddenScenes(settings.data_dir, seed) if seed is not None else None
+        app.state.scenes = SceneCache(store, settings.scene_cache_size, build_limit=builds, hidden=hidden)
         try:
             yield
         finally:

@@ -18,6 +18,7 @@ from services.common.schemas.scenes import GroundTruth, ObjectTruth, RelationTru
 from services.env.benchmark import dynamics
 from services.env.benchmark.scene import Scene
 from services.env.benchmark.store import BenchmarkStore, SceneSummary
+from services.env.hidden import HiddenScenes
 
 
 def observed_changes(scene: Scene, object_id: int) -> list[dict[str, Any]]:
@@ -94,8 +95,15 @@ class SceneCache:
     generate a scene, so routes run it in a worker thread on a miss.
     """
 
-    def __init__(self, store: BenchmarkStore, capacity: int = 32, build_limit: RateLimit | None = None) -> None:
+    def __init__(
+        self,
+        store: BenchmarkStore,
+        capacity: int = 32,
+        build_limit: RateLimit | None = None,
+        hidden: HiddenScenes | None = None,
+    ) -> None:
         self.store = store
+        self.hidden = hidden  # the hidden test phase's scenes: loadable by id, never listed
         self.capacity = capacity
         self.build_limit = build_limit  # None: build any missing scene of the benchmark on demand
         self._scenes: OrderedDict[str, LoadedScene] = OrderedDict()
@@ -132,13 +140,19 @@ class SceneCache:
         try:
             with scene_lock:
                 loaded = self.get(scene_id)
-                if loaded is None:
+                if loaded is None and self.is_hidden(scene_id):
+                    # a fixed, small set the evaluator walks: not subject to the build limit
+                    loaded = self._insert(scene_id, LoadedScene(self.hidden.load(scene_id)))  # type: ignore[union-attr]
+                elif loaded is None:
                     self._may_build(scene_id, limited)
                     loaded = self._insert(scene_id, LoadedScene(self.store.load(scene_id)))
         finally:
             with self._lock:
                 self._loading.pop(scene_id, None)
         return loaded
+
+    def is_hidden(self, scene_id: str) -> bool:
+        return self.hidden is not None and self.hidden.owns(scene_id)
 
     def _may_build(self, scene_id: str, limited: bool) -> None:
         """KeyError for an id outside the benchmark; TooManyRequests (429) when the scene is not built

@@ -19,10 +19,13 @@ from services.common.auth import ParticipantDep, issue_token
 from services.common.clients.env import AsyncEnvClient
 from services.common.clients.model import AsyncModelClient
 from services.common.http_client import AsyncServiceClient
+from services.orchestrator.api.leaderboard import router as leaderboard_router
 from services.orchestrator.api.runs import router as runs_router
+from services.orchestrator.api.submissions import router as submissions_router
 from services.orchestrator.config import OrchestratorSettings
 from services.orchestrator.loop import RunDeps
 from services.orchestrator.runs import RunStore
+from services.orchestrator.submissions import runtime as evaluation
 from services.orchestrator.worker import RunWorker
 
 VERSION = "0.1.0"
@@ -67,6 +70,7 @@ async def system_status(request: Request, _: ParticipantDep) -> SystemStatus:
 
 def create_app(settings: OrchestratorSettings | None = None) -> FastAPI:
     settings = settings or OrchestratorSettings()  # type: ignore[call-arg]
+    evaluation.phases_from(settings)  # a bad phase setting (or hidden seed) stops the service before it serves
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
@@ -89,13 +93,18 @@ def create_app(settings: OrchestratorSettings | None = None) -> FastAPI:
         )
         app.state.run_worker = RunWorker(deps, lease_s=settings.run_lease_s, poll_s=settings.run_poll_s)
         worker = asyncio.create_task(app.state.run_worker.serve()) if settings.run_worker else None
+        app.state.submissions = evaluation.context(settings, app.state.redis, app.state.clients["env"])
+        evaluators = [
+            asyncio.create_task(evaluation.worker(settings, app.state.submissions, app.state.redis).serve())
+            for _ in range(settings.eval_workers)
+        ]
         try:
             yield
         finally:
-            if worker is not None:
-                worker.cancel()
+            for task in [*evaluators, *([worker] if worker is not None else [])]:
+                task.cancel()
                 with contextlib.suppress(asyncio.CancelledError):
-                    await worker
+                    await task
             await asyncio.gather(*(c.aclose() for c in app.state.clients.values()))
 
     def ready_check(name: str):  # noqa: ANN202
@@ -108,8 +117,9 @@ def create_app(settings: OrchestratorSettings | None = None) -> FastAPI:
         service="orchestrator",
         version=VERSION,
         settings=settings,
-        description="PPO exploration, the explore-train loop and test-time adaptation over the env and model services.",
-        routers=[status_router, runs_router],
+        description="PPO exploration, the explore-train loop and test-time adaptation over the env and model services; "
+        "remote evaluation of submitted policies (phases, submissions, leaderboard).",
+        routers=[status_router, runs_router, submissions_router, leaderboard_router],
         ready_checks={name: ready_check(name) for name in DEPENDENCIES},
         lifespan=lifespan,
     )

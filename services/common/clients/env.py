@@ -40,11 +40,13 @@ class _Calls:
 
     @staticmethod
     def create_episode(
-        scene_id: str, budget: int | None, budget_fraction: float | None, replay_stream: str | None
+        scene_id: str, budget: int | None, budget_fraction: float | None, replay_stream: str | None,
+        owner: str | None = None,
     ) -> Call[Episode]:
         # not validated here: the server is the one judge of a budget, and answers ApiError 422
         body = EpisodeCreate.model_construct(
-            scene_id=scene_id, budget=budget, budget_fraction=budget_fraction, replay_stream=replay_stream
+            scene_id=scene_id, budget=budget, budget_fraction=budget_fraction, replay_stream=replay_stream,
+            owner=owner,
         )
         return Call("POST", "/v1/episodes", Episode, body)
 
@@ -129,9 +131,10 @@ class AsyncEnvClient(AsyncServiceClient):
 
     async def create_episode(
         self, scene_id: str, *, budget: int | None = None, budget_fraction: float | None = None,
-        replay_stream: str | None = None,
+        replay_stream: str | None = None, owner: str | None = None,
     ) -> Episode:
-        return await self.call(_Calls.create_episode(scene_id, budget, budget_fraction, replay_stream))
+        """``owner`` (evaluator tokens only): open it on behalf of that subject."""
+        return await self.call(_Calls.create_episode(scene_id, budget, budget_fraction, replay_stream, owner))
 
     async def interact(self, episode_id: str, object_id: int) -> InteractionResult:
         return await self.call(_Calls.interact(episode_id, object_id))

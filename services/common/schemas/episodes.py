@@ -36,6 +36,13 @@ class EpisodeCreate(StrictModel):
         pattern=r"^[a-z0-9][a-z0-9._-]{0,63}$",
         description="evaluator scope: append each new interaction to Redis stream ifr:replay:<name>",
     )
+    owner: str | None = Field(
+        default=None,
+        min_length=1,
+        max_length=128,
+        description="evaluator scope: open the episode on behalf of this subject (the orchestrator opens a "
+        "client-driven submission's episodes for its participant, with the phase's budget)",
+    )
 
     @model_validator(mode="after")
     def _one_budget(self) -> EpisodeCreate:

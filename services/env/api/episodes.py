@@ -58,13 +58,24 @@ async def create_episode(
 ) -> Episode:
     if body.replay_stream is not None and not principal.has("evaluator"):
         raise ApiError(403, "insufficient_scope", "naming a replay stream needs the 'evaluator' scope")
+    if body.owner is not None and not principal.has("evaluator"):
+        raise ApiError(403, "insufficient_scope", "opening an episode for another subject needs the 'evaluator' scope")
+    if scenes.is_hidden(body.scene_id) and not principal.has("evaluator"):
+        # one episode per task, with the phase's budget: a participant opening its own could spend
+        # several budgets on one hidden scene
+        raise ApiError(
+            403,
+            "hidden_scene",
+            "episodes on hidden test scenes are opened by the evaluator for a submission: "
+            "POST /v1/submissions/{id}/tasks/{task}/episode on the orchestrator",
+        )
     loaded = await load_scene(scenes, body.scene_id, principal)
     budget = body.resolve_budget(loaded.num_objects)
     if settings.max_budget is not None and budget > settings.max_budget:
         raise ApiError(422, "budget_too_large", f"budget {budget} exceeds this service's {settings.max_budget}")
     facts = await episodes.create(
         scene_id=body.scene_id,
-        owner=principal.subject,
+        owner=body.owner or principal.subject,
         num_objects=loaded.num_objects,
         budget=budget,
         replay_stream=body.replay_stream,

@@ -1,0 +1,32 @@
+"""``python -m services.orchestrator.submissions``: a standalone evaluation worker (one more consumer of
+the queue's group), for another machine or container; it reads the orchestrator's settings
+(``IFR_ORCH_*`` / ``IFR_*``) and needs Redis and the env service, not the orchestrator itself."""
+
+from __future__ import annotations
+
+import asyncio
+
+from services.common.auth import issue_token
+from services.common.clients.env import AsyncEnvClient
+from services.common.logs import configure_logging
+from services.common.redis_client import open_redis
+from services.orchestrator.config import OrchestratorSettings
+from services.orchestrator.submissions import runtime
+
+
+async def main() -> None:
+    settings = OrchestratorSettings()  # type: ignore[call-arg]  # values come from the environment
+    configure_logging("evaluator", settings.log_level, settings.log_file)
+    redis = open_redis(settings.redis_url.get_secret_value())
+    token = issue_token(settings.auth_secret.get_secret_value(), "evaluator", ["evaluator"])
+    env = AsyncEnvClient(settings.env_url, token, timeout=120.0)
+    try:
+        ctx = runtime.context(settings, redis, env)
+        await runtime.worker(settings, ctx, redis).serve()
+    finally:
+        await env.aclose()
+        await redis.aclose()
+
+
+if __name__ == "__main__":
+    asyncio.run(main())

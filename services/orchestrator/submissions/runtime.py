@@ -1,0 +1,45 @@
+"""Builds the evaluation pieces from the orchestrator's settings: for the orchestrator process (routes
+plus ``IFR_ORCH_EVAL_WORKERS`` in-process workers) and for a standalone worker (``__main__``)."""
+
+from __future__ import annotations
+
+from redis.asyncio import Redis
+
+from services.common.clients.env import AsyncEnvClient
+from services.orchestrator.config import OrchestratorSettings
+from services.orchestrator.submissions.addresses import AllowedAddresses
+from services.orchestrator.submissions.context import SubmissionsContext
+from services.orchestrator.submissions.phases import phases_from
+from services.orchestrator.submissions.queue import EvaluationQueue
+from services.orchestrator.submissions.records import SubmissionStore
+from services.orchestrator.submissions.worker import EvaluationSettings, EvaluationWorker, Truths, consumer_name
+
+
+def allowed_addresses(settings: OrchestratorSettings) -> AllowedAddresses:
+    own = [settings.env_url, settings.model_url, f"http://{settings.host}:{settings.port}"]
+    redis_url = settings.redis_url.get_secret_value()
+    own.append("http://" + redis_url.split("@")[-1].split("/")[0])  # host:port only, never the password
+    return AllowedAddresses.from_settings(settings.policy_allowed_networks, own)
+
+
+def context(settings: OrchestratorSettings, redis: Redis, env: AsyncEnvClient) -> SubmissionsContext:
+    return SubmissionsContext(
+        store=SubmissionStore(redis),
+        phases=phases_from(settings),
+        allowed=allowed_addresses(settings),
+        env=env,
+        truths=Truths(env),
+        client_deadline_s=settings.client_deadline_s,
+    )
+
+
+def worker(settings: OrchestratorSettings, ctx: SubmissionsContext, redis: Redis) -> EvaluationWorker:
+    queue = EvaluationQueue(redis, consumer_name(), settings.eval_claim_idle_s)
+    evaluation = EvaluationSettings(
+        call_timeout_s=settings.policy_call_timeout_s,
+        submission_timeout_s=settings.policy_submission_timeout_s,
+        max_failed_steps=settings.policy_max_failed_steps,
+        claim_idle_s=settings.eval_claim_idle_s,
+        poll_s=settings.eval_poll_s,
+    )
+    return EvaluationWorker(ctx.store, queue, ctx.env, ctx.phases, ctx.allowed, evaluation)

@@ -1,0 +1,113 @@
+"""A policy server: the protocol's two routes around any object with ``act`` and ``predict``.
+
+``protocol_app(policy)`` is a complete server (request ids, the system's JSON error shape, JSON or
+binary bodies); its OpenAPI document is the protocol itself, which the orchestrator publishes at
+``/v1/protocol/openapi.json``. ``run(app, port)`` serves it with uvicorn.
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any, Protocol
+
+from fastapi import FastAPI, Request
+
+from services.common.errors import install_error_handlers
+from services.common.middleware import RequestContextMiddleware
+from services.common.negotiation import body_doc, parse_body, register_body_schemas
+from services.common.schemas.policy import EpisodeEnd, PolicyAction, PolicyInfo, PolicyObservation, PolicyPrediction
+
+PROTOCOL_VERSION = "1.0"
+DESCRIPTION = """What a policy server must answer to be evaluated (remote evaluation, `policy_server` mode).
+
+The evaluator plays each task of the phase as one episode: `POST /v1/act` with the scene's objects at
+step 0 (per object a unit point cloud FP32 [2048, 3], a centre and a scale: `scene`), then after each
+action the row it revealed (`revealed`: the ids of the objects whose state changed); the server answers
+the object to act on next or `stop`. When the budget is spent, everything is touched or the policy
+stopped, `POST /v1/predict` asks for the predicted graph as `[trigger, responder]` pairs.
+
+Bodies are JSON (arrays as `{datatype, shape, data}`), or `application/x-safetensors` when the submission
+asked for `encoding: binary`. Each call must be answered within the per-call timeout; a malformed answer
+(bad JSON, schema, status, a redirect, an unknown or repeated object) is a failed step: it uses one action
+of the budget, reveals nothing, and its reason comes back in the next observation's `last_error`."""
+
+
+class Policy(Protocol):
+    name: str
+    description: str
+
+    async def act(self, observation: PolicyObservation) -> PolicyAction: ...
+
+    async def predict(self, end: EpisodeEnd) -> PolicyPrediction: ...
+
+
+def protocol_app(policy: Policy | None = None) -> FastAPI:
+    app = FastAPI(
+        title="IFR-Explore policy-server protocol",
+        version=PROTOCOL_VERSION,
+        description=DESCRIPTION,
+        docs_url=None,
+        redoc_url=None,
+    )
+    install_error_handlers(app)
+    app.add_middleware(RequestContextMiddleware, service="policy")
+
+    def _policy() -> Policy:
+        assert policy is not None, "a protocol app without a policy only documents the protocol"
+        return policy
+
+    @app.post(
+        "/v1/act",
+        response_model=PolicyAction,
+        summary="The observation -> the object to act on, or stop",
+        openapi_extra=body_doc(PolicyObservation),
+    )
+    async def act(request: Request) -> PolicyAction:
+        return await _policy().act(await parse_body(request, PolicyObservation))
+
+    @app.post(
+        "/v1/predict",
+        response_model=PolicyPrediction,
+        summary="The end of the episode -> the predicted relation graph",
+        openapi_extra=body_doc(EpisodeEnd),
+    )
+    async def predict(request: Request) -> PolicyPrediction:
+        return await _policy().predict(await parse_body(request, EpisodeEnd))
+
+    @app.get("/v1/info", response_model=PolicyInfo, summary="Optional: what this policy is")
+    async def info() -> PolicyInfo:
+        p = _policy()
+        return PolicyInfo(name=p.name, description=p.description)
+
+    @app.get("/healthz", summary="Optional: liveness")
+    async def healthz() -> dict[str, str]:
+        return {"status": "alive"}
+
+    build = app.openapi
+
+    def openapi() -> dict[str, Any]:
+        if app.openapi_schema is None:
+            spec = build()
+            register_body_schemas(spec, [PolicyObservation, EpisodeEnd])
+            app.openapi_schema = spec
+        return app.openapi_schema
+
+    app.openapi = openapi  # type: ignore[method-assign]
+    return app
+
+
+def protocol_spec() -> dict[str, Any]:
+    return protocol_app().openapi()
+
+
+def arguments(description: str) -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(description=description)
+    parser.add_argument("--host", default="127.0.0.1")
+    parser.add_argument("--port", type=int, default=9100)
+    return parser
+
+
+def run(app: FastAPI, host: str, port: int) -> None:
+    import uvicorn
+
+    uvicorn.run(app, host=host, port=port, log_level="warning", access_log=False)
