@@ -63,7 +63,8 @@ class EvalStack:
         return OrchestratorClient(self.orchestrator.url, token, timeout=60.0)
 
     def logs(self) -> str:
-        return "\n".join(h.log() for h in (self.env, self.model, self.orchestrator))
+        """Every log line of the stack's services and of the policy servers started for it."""
+        return "\n".join(p.read_text(errors="replace") for p in sorted(self.root.rglob("*.log*")))
 
 
 def wait_http(url: str, pid: int, log_path: Path, timeout: float = 30.0) -> None:
