@@ -111,7 +111,7 @@ STYLE = """
 body { font-family: sans-serif; margin: 2em; color: #1a1a1a; background: #fafafa; }
 h1 { font-size: 1.5em; } nav a { margin-right: 1em; }
 table { border-collapse: collapse; margin-top: 1em; background: #fff; }
-th, td { border: 1px solid #bbb; padding: 0.35em 0.7em; text-align: right; }
+th, td { border: 1px solid #bbb; padding: 0.35em 0.7em; text-align: right; white-space: nowrap; }
 th { background: #2f4b7c; color: #fff; } th a { color: #fff; text-decoration: none; }
 td.text, th.text { text-align: left; } tr:nth-child(even) td { background: #eef2f8; }
 .empty { margin-top: 1em; color: #555; }
