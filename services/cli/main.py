@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import typer
 
-from services.cli import demo, reproduce, stack, status, tokens
+from services.cli import demo, reproduce, stack, status, submissions, tokens
 from services.cli.data import app as data_app
 from services.cli.run import app as run_app
 
@@ -15,6 +15,10 @@ app.command("down")(stack.down)
 app.command("logs")(stack.logs)
 app.command("demo")(demo.demo)
 app.command("reproduce")(reproduce.reproduce)
+app.command("submit")(submissions.submit)
+app.command("submissions")(submissions.submissions)
+app.command("leaderboard")(submissions.leaderboard)
+app.command("evaluate")(submissions.evaluate)
 app.add_typer(tokens.app, name="token")
 
 app.add_typer(data_app, name="data")

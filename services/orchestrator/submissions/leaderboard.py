@@ -137,7 +137,7 @@ def _when(at: float) -> str:
     return datetime.fromtimestamp(at, UTC).strftime("%Y-%m-%d %H:%M UTC")
 
 
-def _label(key: str) -> str:
+def column_label(key: str) -> str:
     metric, _, budget = key.partition("@")
     return f"{_LABELS.get(metric, metric)} @{float(budget) * 100:g}%"
 
@@ -146,7 +146,7 @@ def render_board(board: Leaderboard, phases: list[str]) -> str:
     e = html.escape
     nav = " ".join(f'<a href="/leaderboard?phase={p}">{p}</a>' for p in phases)
     heads = [("rank", "#", False), ("name", "method", True), ("participant", "participant", True)]
-    heads += [(c, _label(c), False) for c in board.columns]
+    heads += [(c, column_label(c), False) for c in board.columns]
     heads += [("finished_at", "finished", True)]
     cells = []
     for key, label, text in heads:
@@ -178,7 +178,7 @@ def render_board(board: Leaderboard, phases: list[str]) -> str:
     empty = '<p class="empty">No finished submission yet.</p>' if not board.items else ""
     body = (
         f"<h1>IFR-Explore leaderboard: {e(board.phase)} phase</h1><nav>{nav}</nav>"
-        f"<p>Means over room types of the per-scene scores; ranked by {e(_label(board.sort))}, {board.order}."
+        f"<p>Means over room types of the per-scene scores; ranked by {e(column_label(board.sort))}, {board.order}."
         f" Click a column to sort; a method's name opens its per-room breakdown.</p>{table}{empty}"
     )
     return _page(f"Leaderboard ({board.phase})", body)

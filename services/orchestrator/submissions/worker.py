@@ -16,6 +16,7 @@ import os
 import socket
 import time
 import uuid
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import httpx
@@ -27,7 +28,7 @@ from services.common.schemas.models import InlineScene
 from services.common.schemas.submissions import Failure, StepError, Submission, Task
 from services.orchestrator.submissions.addresses import AddressRefused, AllowedAddresses
 from services.orchestrator.submissions.phases import PhaseConfig
-from services.orchestrator.submissions.play import inline_scene, play_task
+from services.orchestrator.submissions.play import Played, inline_scene, play_task
 from services.orchestrator.submissions.policy_client import PolicyClient, PolicyTimeout, PolicyUnreachable
 from services.orchestrator.submissions.queue import Delivery, EvaluationQueue
 from services.orchestrator.submissions.records import SubmissionStore, TaskResult, is_terminal
@@ -79,6 +80,11 @@ class Truths:
                 self._scene.pop(next(iter(self._scene)))
             self._scene[scene_id] = inline_scene(await self.env.get_scene(scene_id))
         return self._scene[scene_id]
+
+    async def play(self, task: Task, policy: PolicyClient, *, worker: str, time_left: Callable[[], float]) -> Played:
+        """One task through the policy server, scored: what a submission's worker and ``ifr evaluate`` run."""
+        truth, scene = await self.truth(task.scene_id), await self.scene(task.scene_id)
+        return await play_task(task, policy, self.env, scene, truth, worker=worker, time_left=time_left)
 
 
 def consumer_name() -> str:
@@ -189,9 +195,7 @@ class EvaluationWorker:
                     "timeout", f"evaluation took longer than {self.settings.submission_timeout_s:g} s"
                 )
             try:
-                truth = await self.truths.truth(task.scene_id)
-                scene = await self.truths.scene(task.scene_id)
-                played = await play_task(task, policy, self.env, scene, truth, worker=self.name, time_left=time_left)
+                played = await self.truths.play(task, policy, worker=self.name, time_left=time_left)
             except PolicyTimeout as exc:
                 raise SubmissionFailed("timeout", str(exc)) from None
             except PolicyUnreachable as exc:
