@@ -15,6 +15,10 @@ x-service-env: &service-env
   IFR_DATA_DIR: /data/benchmark
   IFR_MODEL_STORE: /data/models
   IFR_LOG_LEVEL: ${IFR_LOG_LEVEL:-INFO}
+  # the hidden test phase's seed (remote evaluation): `make .env` writes one; empty = no test phase
+  IFR_EVAL_TEST_SEED: ${IFR_EVAL_TEST_SEED:-}
+  # policy servers may be on loopback or on this compose network (fixed below), nowhere else
+  IFR_ORCH_POLICY_ALLOWED_NETWORKS: 127.0.0.0/8,::1/128,${IFR_COMPOSE_SUBNET:-172.30.12.0/24}
   OMP_WAIT_POLICY: PASSIVE  # idle torch threads sleep instead of spinning on shared cores
 
 x-readyz: &readyz
@@ -94,6 +98,26 @@ services:
       <<: *readyz
       test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8003/readyz', timeout=2)"]
     restart: unless-stopped
+
+  # more evaluation workers: consumers of the submissions queue's group (scale with --scale evaluator=N)
+  evaluator:
+    build: {context: ., dockerfile: services/orchestrator/Dockerfile, args: {BASE_IMAGE: *base-image}}
+    command: ["python", "-m", "services.orchestrator.submissions"]
+    environment:
+      <<: *service-env
+    depends_on:
+      redis: {condition: service_healthy}
+      env: {condition: service_healthy}
+    healthcheck:
+      test: ["CMD", "python", "-c", "import os; os.kill(1, 0)"]
+      interval: 30s
+    restart: unless-stopped
+
+networks:
+  default:
+    ipam:
+      config:
+        - subnet: ${IFR_COMPOSE_SUBNET:-172.30.12.0/24}
 
 volumes:
   redis-data:

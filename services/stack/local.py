@@ -61,8 +61,15 @@ class LocalStack:
     def secrets(self) -> dict[str, str]:
         """The stack's secrets, made once and kept (a restart must not invalidate issued tokens)."""
         values = load_env_file(self.secrets_path)
-        if not {"IFR_AUTH_SECRET", "IFR_REDIS_PASSWORD"} <= set(values):
+        fresh = not {"IFR_AUTH_SECRET", "IFR_REDIS_PASSWORD"} <= set(values)
+        if fresh:
             values = {"IFR_AUTH_SECRET": secrets.token_urlsafe(32), "IFR_REDIS_PASSWORD": secrets.token_urlsafe(24)}
+        if "IFR_EVAL_TEST_SEED" not in values:
+            # the hidden test phase's seed (remote evaluation): added to an older file without touching
+            # its other secrets, so issued tokens stay valid
+            values["IFR_EVAL_TEST_SEED"] = str(secrets.randbits(62) + 2**62)
+            fresh = True
+        if fresh:
             self.root.mkdir(parents=True, exist_ok=True)
             fd = os.open(self.secrets_path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
             with os.fdopen(fd, "w") as f:
