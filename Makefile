@@ -57,7 +57,7 @@ compose-check: setup .env
 # The three service images on their one shared base image (built first).
 images: .env
 	docker-compose build base
-	docker-compose build env model orchestrator
+	docker-compose build env model orchestrator evaluator
 
 # The README's test command: lint, the compose file, then every suite (slow ones included).
 test: setup lint compose-check
