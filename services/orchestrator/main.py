@@ -11,13 +11,16 @@ from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from typing import Any
 
+import httpx
 from fastapi import APIRouter, FastAPI, Request
+from fastapi.responses import JSONResponse
 from pydantic import BaseModel
 
 from services.common.app import create_service_app
 from services.common.auth import ParticipantDep, issue_token
 from services.common.clients.env import AsyncEnvClient
 from services.common.clients.model import AsyncModelClient
+from services.common.errors import RETRY_AFTER_S, error_response
 from services.common.http_client import AsyncServiceClient
 from services.orchestrator.api.leaderboard import router as leaderboard_router
 from services.orchestrator.api.runs import router as runs_router
@@ -113,7 +116,7 @@ def create_app(settings: OrchestratorSettings | None = None) -> FastAPI:
 
         return check
 
-    return create_service_app(
+    app = create_service_app(
         service="orchestrator",
         version=VERSION,
         settings=settings,
@@ -123,3 +126,13 @@ def create_app(settings: OrchestratorSettings | None = None) -> FastAPI:
         ready_checks={name: ready_check(name) for name in DEPENDENCIES},
         lifespan=lifespan,
     )
+
+    @app.exception_handler(httpx.TransportError)
+    async def _dependency_down(_: Request, exc: httpx.TransportError) -> JSONResponse:
+        # a route that calls env (submissions) while it is down: the dependency's outage, not a bug
+        return error_response(
+            503, "dependency_unavailable", f"a service this one calls does not answer ({exc.__class__.__name__})",
+            headers={"Retry-After": str(RETRY_AFTER_S)},
+        )
+
+    return app

@@ -30,7 +30,10 @@ async def _entry(ctx: SubmissionsContext, submission_id: str) -> LeaderboardEntr
     if submission is None or submission.status != "finished":
         raise ApiError(404, "submission_not_found", f"no finished submission {submission_id!r}")
     board = await _board(ctx, submission.phase, None, None)
-    return next(e for e in board.items if e.submission_id == submission_id)
+    entry = next((e for e in board.items if e.submission_id == submission_id), None)
+    if entry is None:  # finished a moment ago: on the board at the next read
+        raise ApiError(404, "submission_not_found", f"submission {submission_id!r} is not on the leaderboard yet")
+    return entry
 
 
 @router.get("/v1/leaderboard", response_model=Leaderboard, summary="A phase's ranking (JSON)", responses=_ERRORS)

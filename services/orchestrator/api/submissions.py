@@ -13,6 +13,7 @@ admins see all. Scores appear when a submission has finished, never per task.
 
 from __future__ import annotations
 
+import math
 import time
 from typing import Annotated, Any
 
@@ -88,7 +89,12 @@ async def list_phases(_: ParticipantDep, ctx: ContextDep) -> PhaseList:
     status_code=202,
     response_model=Submission,
     summary="Submit a policy server (202, evaluated by the workers) or start a client-driven submission (201)",
-    responses={**_ERRORS, 201: {"model": Submission}, 429: {"model": ErrorResponse}},
+    responses={
+        **_ERRORS,
+        200: {"model": Submission, "description": "a known client-chosen submission_id: that submission"},
+        201: {"model": Submission, "description": "client mode: the submission and its tasks"},
+        429: {"model": ErrorResponse, "description": "over the daily quota (Retry-After, X-Quota-Reset)"},
+    },
 )
 async def create_submission(
     body: SubmissionCreate, principal: ParticipantDep, ctx: ContextDep, response: Response
@@ -137,8 +143,14 @@ async def list_submissions(
     principal: ParticipantDep,
     ctx: ContextDep,
     limit: Annotated[int, Query(ge=1, le=200)] = 50,
-    page_token: Annotated[str | None, Query(pattern=r"^[0-9.e+]+$")] = None,
+    page_token: Annotated[str | None, Query(max_length=32, description="next_page_token of the previous page")] = None,
 ) -> SubmissionPage:
+    if page_token is not None:
+        try:
+            if not math.isfinite(float(page_token)):
+                raise ValueError
+        except ValueError:
+            raise ApiError.for_field(422, "validation_error", "page_token", "not a token this API gave") from None
     owner = None if principal.has("evaluator") else principal.subject
     items, token = await ctx.store.page(owner, limit, page_token)
     return SubmissionPage(items=[public(s) for s in items], next_page_token=token)

@@ -104,7 +104,7 @@ class AllowedAddresses:
         port = port or 80
         try:
             addresses = await self.resolver(host, port)
-        except (OSError, UnicodeError) as exc:
+        except (OSError, ValueError) as exc:  # ValueError: IDNA, an embedded NUL
             raise AddressRefused(f"host {host!r} does not resolve ({exc.__class__.__name__})") from None
         if not addresses:
             raise AddressRefused(f"host {host!r} does not resolve")
