@@ -11,7 +11,10 @@ could not get."""
 
 from __future__ import annotations
 
+import asyncio
 import os
+from collections.abc import Awaitable, Callable
+from typing import TypeVar
 
 import numpy as np
 
@@ -21,6 +24,22 @@ from services.common.errors import ApiError
 from services.common.schemas.policy import EpisodeEnd, PolicyAction, PolicyObservation, PolicyPrediction
 from services.policies.memory import EpisodeMemory, Episodes, graph_edges, observed_edges
 from services.policies.server import arguments, protocol_app, run
+
+T = TypeVar("T")
+RATE_LIMIT_RETRIES = 4
+
+
+async def _within_rate_limit(call: Callable[[], Awaitable[T]]) -> T:
+    """The model service limits a participant token's requests (429): wait a little and retry, a few
+    times; the evaluator's per-call timeout bounds the whole."""
+    for attempt in range(RATE_LIMIT_RETRIES):
+        try:
+            return await call()
+        except ApiError as exc:
+            if exc.status != 429 or attempt == RATE_LIMIT_RETRIES - 1:
+                raise
+            await asyncio.sleep(0.5 * (attempt + 1))
+    raise AssertionError("unreachable")
 
 
 class ReferencePolicy:
@@ -42,11 +61,13 @@ class ReferencePolicy:
             return belief
         version = self._versions.get(episode_id)
         if not memory.observed:
-            prior = await self.model.prior(scene=memory.scene, model_version=version)
+            scene = memory.scene
+            prior = await _within_rate_limit(lambda: self.model.prior(scene=scene, model_version=version))
             self._versions[episode_id] = prior.model_version
             return np.asarray(prior.scene_prior, dtype=np.float32)
-        answer = await self.model.posterior(
-            scene=memory.scene, observed=memory.observed, tau=self.tau, model_version=version
+        scene, observed = memory.scene, dict(memory.observed)
+        answer = await _within_rate_limit(
+            lambda: self.model.posterior(scene=scene, observed=observed, tau=self.tau, model_version=version)
         )
         self._versions[episode_id] = answer.model_version
         return np.asarray(answer.posterior, dtype=np.float32)
