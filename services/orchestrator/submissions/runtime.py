@@ -3,6 +3,8 @@ plus ``IFR_ORCH_EVAL_WORKERS`` in-process workers) and for a standalone worker (
 
 from __future__ import annotations
 
+import socket
+
 from redis.asyncio import Redis
 
 from services.common.clients.env import AsyncEnvClient
@@ -16,7 +18,9 @@ from services.orchestrator.submissions.worker import EvaluationSettings, Evaluat
 
 
 def allowed_addresses(settings: OrchestratorSettings) -> AllowedAddresses:
+    # this process under its bind address and under the machine's name (a container's own address)
     own = [settings.env_url, settings.model_url, f"http://{settings.host}:{settings.port}"]
+    own.append(f"http://{socket.gethostname()}:{settings.port}")
     redis_url = settings.redis_url.get_secret_value()
     own.append("http://" + redis_url.split("@")[-1].split("/")[0])  # host:port only, never the password
     return AllowedAddresses.from_settings(settings.policy_allowed_networks, own)

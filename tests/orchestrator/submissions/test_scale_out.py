@@ -1,0 +1,38 @@
+"""More workers take more submissions with no other change: a standalone evaluation worker
+(``python -m services.orchestrator.submissions``, as on another machine) joins the consumer group next
+to the orchestrator's own worker, and two submissions made together are evaluated side by side."""
+
+from __future__ import annotations
+
+import sys
+
+import redis as redis_sync
+
+from services.common.schemas.submissions import SubmissionCreate
+from services.orchestrator.submissions.records import TaskResult
+from services.stack.processes import spawn, stop
+from tests.orchestrator.submissions.conftest import wait_ended
+
+
+def test_a_standalone_worker_takes_submissions_beside_the_orchestrators(eval_stack, start_policy) -> None:
+    log_path = eval_stack.root / "evaluator-standalone.log"
+    env = {**eval_stack.orchestrator.env, "IFR_LOG_FILE": str(log_path)}
+    worker = spawn([sys.executable, "-m", "services.orchestrator.submissions"], env=env, log_path=log_path,
+                   pid_path=None)
+    try:
+        slow = start_policy("tests.orchestrator.submissions.misbehaving", "--kind", "slow", "--delay", "0.05")
+        client = eval_stack.client(eval_stack.token())
+        request = SubmissionCreate(phase="dev", mode="policy_server", name="side-by-side", policy_url=slow.url)
+        first, second = client.submit(request), client.submit(request)
+        for submitted in (first, second):
+            assert wait_ended(client, submitted.submission_id, timeout=180).status == "finished"
+    finally:
+        stop(worker, expect="services.orchestrator.submissions")
+    r = redis_sync.Redis.from_url(eval_stack.redis_url)
+    by = {}
+    for submitted in (first, second):
+        results = r.hgetall(f"ifr:sub:{submitted.submission_id}:tasks").values()
+        by[submitted.submission_id] = {TaskResult.model_validate_json(v).evaluated_by for v in results}
+    assert all(len(workers) == 1 for workers in by.values())  # each submission by one worker...
+    assert len(set.union(*by.values())) == 2  # ...and the two by two different ones
+    assert any(f"-{worker}-" in name for workers in by.values() for name in workers)  # the standalone one
