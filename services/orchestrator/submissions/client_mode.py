@@ -13,13 +13,13 @@ import numpy as np
 from services.common.clients.env import AsyncEnvClient
 from services.common.errors import ApiError
 from services.common.schemas.episodes import Episode
-from services.common.schemas.submissions import Failure, PredictionAccepted, Submission
+from services.common.schemas.submissions import Failure, PredictionAccepted, Submission, Task
 from services.orchestrator.submissions.play import graph_from_edges, score_task
 from services.orchestrator.submissions.records import SubmissionStore
 from services.orchestrator.submissions.results import room_scores
 
 
-def _task(submission: Submission, task: int):  # noqa: ANN202 - a Task
+def _task(submission: Submission, task: int) -> Task:
     if submission.mode != "client":
         raise ApiError(409, "not_client_mode", "this submission is evaluated by the server (policy_server mode)")
     if not 0 <= task < len(submission.tasks):
