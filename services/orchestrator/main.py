@@ -11,18 +11,24 @@ from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from typing import Any
 
+import httpx
 from fastapi import APIRouter, FastAPI, Request
+from fastapi.responses import JSONResponse
 from pydantic import BaseModel
 
 from services.common.app import create_service_app
 from services.common.auth import ParticipantDep, issue_token
 from services.common.clients.env import AsyncEnvClient
 from services.common.clients.model import AsyncModelClient
+from services.common.errors import RETRY_AFTER_S, error_response
 from services.common.http_client import AsyncServiceClient
+from services.orchestrator.api.leaderboard import router as leaderboard_router
 from services.orchestrator.api.runs import router as runs_router
+from services.orchestrator.api.submissions import router as submissions_router
 from services.orchestrator.config import OrchestratorSettings
 from services.orchestrator.loop import RunDeps
 from services.orchestrator.runs import RunStore
+from services.orchestrator.submissions import runtime as evaluation
 from services.orchestrator.worker import RunWorker
 
 VERSION = "0.1.0"
@@ -67,6 +73,7 @@ async def system_status(request: Request, _: ParticipantDep) -> SystemStatus:
 
 def create_app(settings: OrchestratorSettings | None = None) -> FastAPI:
     settings = settings or OrchestratorSettings()  # type: ignore[call-arg]
+    evaluation.phases_from(settings)  # a bad phase setting (or hidden seed) stops the service before it serves
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
@@ -89,13 +96,18 @@ def create_app(settings: OrchestratorSettings | None = None) -> FastAPI:
         )
         app.state.run_worker = RunWorker(deps, lease_s=settings.run_lease_s, poll_s=settings.run_poll_s)
         worker = asyncio.create_task(app.state.run_worker.serve()) if settings.run_worker else None
+        app.state.submissions = evaluation.context(settings, app.state.redis, app.state.clients["env"])
+        evaluators = [
+            asyncio.create_task(evaluation.worker(settings, app.state.submissions, app.state.redis).serve())
+            for _ in range(settings.eval_workers)
+        ]
         try:
             yield
         finally:
-            if worker is not None:
-                worker.cancel()
+            for task in [*evaluators, *([worker] if worker is not None else [])]:
+                task.cancel()
                 with contextlib.suppress(asyncio.CancelledError):
-                    await worker
+                    await task
             await asyncio.gather(*(c.aclose() for c in app.state.clients.values()))
 
     def ready_check(name: str):  # noqa: ANN202
@@ -104,12 +116,23 @@ def create_app(settings: OrchestratorSettings | None = None) -> FastAPI:
 
         return check
 
-    return create_service_app(
+    app = create_service_app(
         service="orchestrator",
         version=VERSION,
         settings=settings,
-        description="PPO exploration, the explore-train loop and test-time adaptation over the env and model services.",
-        routers=[status_router, runs_router],
+        description="PPO exploration, the explore-train loop and test-time adaptation over the env and model services; "
+        "remote evaluation of submitted policies (phases, submissions, leaderboard).",
+        routers=[status_router, runs_router, submissions_router, leaderboard_router],
         ready_checks={name: ready_check(name) for name in DEPENDENCIES},
         lifespan=lifespan,
     )
+
+    @app.exception_handler(httpx.TransportError)
+    async def _dependency_down(_: Request, exc: httpx.TransportError) -> JSONResponse:
+        # a route that calls env (submissions) while it is down: the dependency's outage, not a bug
+        return error_response(
+            503, "dependency_unavailable", f"a service this one calls does not answer ({exc.__class__.__name__})",
+            headers={"Retry-After": str(RETRY_AFTER_S)},
+        )
+
+    return app
