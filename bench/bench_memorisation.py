@@ -51,6 +51,10 @@ def frozen_features(encoder: BRPriorNet, scenes: list[Scene], calibrate: list[Sc
         return [encoder.encode(torch.from_numpy(s.points).float()) for s in scenes]
 
 
+def relation_tuples(scene: Scene) -> list[tuple[int, int, str]]:
+    return [(r.trigger, r.responder, r.type) for r in scene.relations]
+
+
 def mean_f1(head: PairHead, feats: list[torch.Tensor], scenes: list[Scene]) -> float:
     head.eval()
     with torch.no_grad():
@@ -98,7 +102,7 @@ def main() -> None:
                 opt.zero_grad()
                 loss.backward()
                 opt.step()
-        oracle = np.mean([oracle_f1([o.category for o in s.objects], [(r.trigger, r.responder, r.type) for r in s.relations])[0] for s in test])
+        oracle = np.mean([oracle_f1([o.category for o in s.objects], relation_tuples(s))[0] for s in test])
         print(
             f"{room:<12}{mean_f1(head, train_feats, train):>10.3f}{mean_f1(head, test_feats, test):>10.3f}"
             f"{oracle:>20.3f}{time.perf_counter() - started:>9.1f}",
