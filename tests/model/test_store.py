@@ -121,7 +121,7 @@ def test_random_init_is_one_version_per_config_and_seed_with_the_weights_a_job_s
     assert client.post("/v1/models/random-init", json=body, headers=bearer(tokens["participant"])).status_code == 403
     first = client.post("/v1/models/random-init", json=body, headers=bearer(tokens["evaluator"]))
     again = client.post("/v1/models/random-init", json=body, headers=bearer(tokens["evaluator"]))
-    assert (first.status_code, again.status_code) == (201, 200)
+    assert (first.status_code, again.status_code) == (201, 201)
     version = first.json()["version"]
     assert again.json()["version"] == version and first.json()["trained"] is False
     assert first.json()["config"]["edge_init"] == "all_ones"

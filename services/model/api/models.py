@@ -6,7 +6,7 @@ from __future__ import annotations
 from dataclasses import asdict
 
 import anyio
-from fastapi import APIRouter, Query, Response
+from fastapi import APIRouter, Query
 
 from services.common.auth import AdminDep, EvaluatorDep, ParticipantDep
 from services.common.errors import ApiError, ErrorResponse
@@ -59,24 +59,17 @@ async def _meta(serving: ServingDep, version: str) -> VersionMeta:
     "/random-init",
     response_model=ModelVersion,
     status_code=201,
-    responses={
-        **_ERRORS,
-        200: {"model": ModelVersion, "description": "this init exists already"},
-        422: {"model": ErrorResponse},
-    },
-    summary="A random init of a preset as a store version (evaluator); idempotent: same config and seed, same version",
+    responses={**_ERRORS, 422: {"model": ErrorResponse}},
+    summary="A random init of a preset as a store version (evaluator); idempotent: the same config and seed "
+    "answer 201 with the same version, made once",
 )
-async def random_init(
-    body: RandomInitRequest, response: Response, _: EvaluatorDep, serving: ServingDep
-) -> ModelVersion:
+async def random_init(body: RandomInitRequest, _: EvaluatorDep, serving: ServingDep) -> ModelVersion:
     spec = dict(body.net_config)
     try:
         config = net_config_from(str(spec.pop("preset", DEFAULT_PRESET)), spec)
     except (TypeError, ValueError) as exc:
         raise ApiError(422, "validation_error", f"net_config: {exc}") from None
-    meta, created = await anyio.to_thread.run_sync(random_init_version, serving.store, config, body.seed)
-    if not created:
-        response.status_code = 200
+    meta, _made = await anyio.to_thread.run_sync(random_init_version, serving.store, config, body.seed)
     return _wire(meta, await anyio.to_thread.run_sync(serving.store.promoted))
 
 
