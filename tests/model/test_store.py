@@ -136,3 +136,6 @@ def test_random_init_is_one_version_per_config_and_seed_with_the_weights_a_job_s
         headers=bearer(tokens["evaluator"]),
     )
     assert typo.status_code == 422 and "edge_inti" in typo.text
+    huge = {"net_config": {"preset": "tiny", "sa_mlps": [[1 << 20] * 3] * 4}}
+    refused = client.post("/v1/models/random-init", json=huge, headers=bearer(tokens["evaluator"]))
+    assert refused.status_code == 422 and "sa_mlps" in refused.text  # never allocated

@@ -12,7 +12,7 @@ from services.common.auth import AdminDep, EvaluatorDep, ParticipantDep
 from services.common.errors import ApiError, ErrorResponse
 from services.common.schemas.models import ModelPage, ModelVersion, RandomInitRequest
 from services.model.api.deps import ServingDep
-from services.model.nets.config import DEFAULT_PRESET
+from services.model.nets.config import DEFAULT_PRESET, SIZE_FIELDS
 from services.model.store import UnknownVersion, VersionMeta, net_config_from, random_init_version
 
 router = APIRouter(prefix="/v1/models", tags=["models"])
@@ -65,10 +65,16 @@ async def _meta(serving: ServingDep, version: str) -> VersionMeta:
 )
 async def random_init(body: RandomInitRequest, _: EvaluatorDep, serving: ServingDep) -> ModelVersion:
     spec = dict(body.net_config)
+    sizes = sorted(set(spec) & SIZE_FIELDS)
+    if sizes:
+        # a preset's sizes only: a request must not make the service allocate what it names
+        raise ApiError(422, "validation_error", f"net_config: {sizes} size the networks; name a preset instead")
     try:
         config = net_config_from(str(spec.pop("preset", DEFAULT_PRESET)), spec)
     except (TypeError, ValueError) as exc:
         raise ApiError(422, "validation_error", f"net_config: {exc}") from None
+    if not 128 <= config.n_points <= 8192:
+        raise ApiError(422, "validation_error", "net_config: n_points must be within 128-8192")
     meta, _made = await anyio.to_thread.run_sync(random_init_version, serving.store, config, body.seed)
     return _wire(meta, await anyio.to_thread.run_sync(serving.store.promoted))
 

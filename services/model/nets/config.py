@@ -14,6 +14,21 @@ from typing import Any
 EDGE_INITS = ("br_prior", "all_ones", "distance_only", "prior_only")
 HEAD_ACTIVATIONS = ("relu", "leaky_relu")
 PRESETS = ("cpu", "paper", "tiny")
+SIZE_FIELDS = frozenset(
+    {
+        "sa_npoints",
+        "sa_radii",
+        "sa_nsample",
+        "sa_mlps",
+        "feat_dim",
+        "pair_hidden",
+        "context_hidden",
+        "sr_self",
+        "sr_gcn",
+        "sr_decoder",
+    }
+)
+"""The fields that size the networks (what a preset fixes); the rest tune a given network."""
 DEFAULT_PRESET = "cpu"
 
 
