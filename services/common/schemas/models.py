@@ -22,6 +22,10 @@ TERMINAL_JOB_STATES: frozenset[str] = frozenset({"SUCCEEDED", "FAILED", "STOPPED
 StopReason = Literal["confident", "budget_spent", "all_touched"]
 
 
+SEED_MAX = 2**32 - 1
+"""Seeds are what torch and numpy take (a larger integer overflows torch.manual_seed)."""
+
+
 class InlineScene(StrictModel):
     """A scene carried in the request: N objects, P points each (P as the model's config says), in the
     env service's frame (``schemas.frame``): unit clouds placed by centres and sized by scales."""
@@ -145,7 +149,7 @@ class JobRequest(StrictModel):
     kind: Literal["br", "sr", "both"] = Field(description="train BR-Prior-Net, SR-Net, or BR then SR")
     replay_stream: str = Field(pattern=r"^[a-z0-9][a-z0-9._-]{0,63}$", description="ifr:replay:<name>")
     epochs: int = Field(8, ge=1, le=1000)
-    seed: int = 0
+    seed: int = Field(0, ge=0, le=SEED_MAX, description="torch and numpy seed of the job")
     batch_size: int | None = Field(
         None, ge=1, le=1 << 20, description="at most this many BR pairs per optimiser step (None: all of the step's)"
     )
@@ -182,7 +186,10 @@ class RandomInitRequest(StrictModel):
         description="key 'preset' ('cpu' (default) | 'paper' | 'tiny') and NetConfig fields to override",
     )
     seed: int = Field(
-        0, description="torch seed of the init; a job from this net_config and seed makes the same weights"
+        0,
+        ge=0,
+        le=SEED_MAX,
+        description="torch seed of the init; a job from this net_config and seed makes the same weights",
     )
 
 

@@ -7,7 +7,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, Field, model_validator
 
-from services.common.schemas.models import TERMINAL_JOB_STATES, JobState
+from services.common.schemas.models import SEED_MAX, TERMINAL_JOB_STATES, JobState
 from services.common.schemas.strict import StrictModel, fields_error
 
 RunState = JobState
@@ -34,7 +34,7 @@ class RunRequest(StrictModel):
         description="'release' (the default: it won, see the README): discount 0, no entropy, 10% random "
         "actions; 'gae': discounted PPO (0.99) with GAE (0.95) and an entropy bonus (0.01)",
     )
-    seed: int = 0
+    seed: int = Field(default=0, ge=0, le=SEED_MAX - 1000, description="loop k's training job takes seed + k")
     base_version: str | None = Field(
         default=None,
         description="explore the first loop with (and, without net_preset, train from) this model version; "

@@ -12,7 +12,7 @@ from services.common.auth import AdminDep, EvaluatorDep, ParticipantDep
 from services.common.errors import ApiError, ErrorResponse
 from services.common.schemas.models import ModelPage, ModelVersion, RandomInitRequest
 from services.model.api.deps import ServingDep
-from services.model.nets.config import DEFAULT_PRESET, SIZE_FIELDS
+from services.model.nets.config import DEFAULT_PRESET, SIZE_FIELDS, NetConfig
 from services.model.store import UnknownVersion, VersionMeta, net_config_from, random_init_version
 
 router = APIRouter(prefix="/v1/models", tags=["models"])
@@ -69,8 +69,15 @@ async def random_init(body: RandomInitRequest, _: EvaluatorDep, serving: Serving
     if sizes:
         # a preset's sizes only: a request must not make the service allocate what it names
         raise ApiError(422, "validation_error", f"net_config: {sizes} size the networks; name a preset instead")
+    preset = spec.pop("preset", DEFAULT_PRESET)
+    defaults = NetConfig().to_dict()
+    for key, value in spec.items():
+        kind = type(defaults.get(key))
+        ok = isinstance(value, kind) or (kind is float and isinstance(value, int))
+        if key in defaults and (not ok or isinstance(value, bool) != (kind is bool)):
+            raise ApiError(422, "validation_error", f"net_config.{key} must be a {kind.__name__}")
     try:
-        config = net_config_from(str(spec.pop("preset", DEFAULT_PRESET)), spec)
+        config = net_config_from(str(preset), spec)
     except (TypeError, ValueError) as exc:
         raise ApiError(422, "validation_error", f"net_config: {exc}") from None
     if not 128 <= config.n_points <= 8192:
