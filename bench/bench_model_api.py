@@ -99,6 +99,7 @@ def start_stack(root: Path, args: argparse.Namespace) -> tuple[RedisServer, int,
         IFR_MODEL_THREADS=str(args.threads),
         IFR_MODEL_INIT_PRESET=args.preset,
         IFR_MODEL_SHIPPED_DIR=str(root / "no-shipped-model"),
+        IFR_MODEL_INFERENCE_PER_MINUTE="100000",  # a benchmark, not a participant: no rate limit
         IFR_LOG_LEVEL="WARNING",
         PYTHONUNBUFFERED="1",
     )
@@ -131,7 +132,7 @@ def bench_posteriors(client: ModelClient, predictor: Predictor, n: int, n_points
     """Session observations over HTTP (server side from the service's histogram) and the same
     posterior on the Predictor with cached features."""
     s = scene(n, n_points, seed=0)
-    state = client.create_session(scene=s)
+    state = client.create_session(scene=s, budget=n)  # the default 10% would end the session early
     rng = np.random.default_rng(0)
     order = [int(i) for i in rng.permutation(n)][: min(n, 5 * repeats)]
 
