@@ -126,7 +126,7 @@ def qualitative(records: list[CellRecord], room: str, path: Path) -> Path | None
     fig, axes = plt.subplots(1, 4, figsize=(20, 5.4))
     panels = (
         ("ground truth", scene.edges["truth"], "#264653"),
-        ("prior (R^s > 0.9)", scene.edges["prior"], "#e76f51"),
+        ("prior (R^s > 0.9)", scene.edges["prior"], "#457b9d"),  # blue: orange read as the wrong edges' red
         ("posterior (R > 0.9)", scene.edges["final"], "#2a9d8f"),
     )
     truth = {tuple(e) for e in scene.edges["truth"]}
