@@ -8,7 +8,8 @@ Per room type, on `--scenes` test scenes: the largest R^b and SR-Prior R^s, the 
 and on the others, and the entries above tau; then a linear probe (logistic regression) of the
 encoder's features naming each object's category, fitted on 25 training scenes per room type of
 bathrooms and kitchens and scored on 10 test scenes of each (the majority class next to it). The
-benchmark's categories are read here only, never by the model. Figures, not assertions.
+benchmark's categories are read here only, never by the model. Last, model-free: the share of true
+pairs in category pairs that relate every time (training splits). Figures, not assertions.
 """
 
 from __future__ import annotations
@@ -78,6 +79,27 @@ def category_probe(bundle: ModelBundle, store: BenchmarkStore) -> None:
     )
 
 
+def always_related_share(store: BenchmarkStore) -> None:
+    """Share of true pairs, per room type over its training split, whose (trigger category, responder
+    category, same object) holds a relation every time it occurs: what category recognition alone
+    could be sure of. Model-free."""
+    from collections import Counter
+
+    for room in ROOMS:
+        seen: Counter[tuple[str, str, bool]] = Counter()
+        related: Counter[tuple[str, str, bool]] = Counter()
+        for summary in store.list_scenes(room_type=room, split="train"):
+            scene = store.load(summary.scene_id)
+            truth = np.asarray(scene.adjacency()) > 0.5
+            cats = [o.category for o in scene.objects]
+            for i, a in enumerate(cats):
+                for j, b in enumerate(cats):
+                    seen[a, b, i == j] += 1
+                    related[a, b, i == j] += int(truth[i, j])
+        always = sum(n for k, n in related.items() if n == seen[k])
+        print(f"{room:<12} true pairs in always-related category pairs: {always / sum(related.values()):.3f}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("bundle", type=Path)
@@ -93,6 +115,7 @@ def main() -> None:
     print(f"model {args.bundle}, {args.scenes} test scenes per room type, load {os.getloadavg()[0]:.2f}")
     beliefs(bundle, store, args.scenes)
     category_probe(bundle, store)
+    always_related_share(store)
 
 
 if __name__ == "__main__":

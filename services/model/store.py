@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from services.model.nets.bundle import ModelBundle, load_bundle, save_bundle
-from services.model.nets.config import NetConfig
+from services.model.nets.config import DEFAULT_PRESET, SIZE_FIELDS, NetConfig
 
 _VERSION = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,127}$")
 
@@ -31,6 +31,29 @@ def net_config_from(preset: str, overrides: dict[str, Any]) -> NetConfig:
     """A preset (``cpu`` | ``paper`` | ``tiny``) with ``overrides``; ValueError for an unknown preset
     or field (a typo must not pass silently)."""
     return NetConfig.preset(preset, **overrides)
+
+
+def requested_net_config(spec: dict[str, Any]) -> NetConfig:
+    """A client's {"preset": ..., field: value} as a NetConfig, for a service that will build it:
+    only the fields that tune a preset's networks, each of its field's type, never the sizes (a
+    request must not choose what the service allocates). ValueError naming the field otherwise."""
+    spec = dict(spec)
+    sizes = sorted(set(spec) & SIZE_FIELDS)
+    if sizes:
+        raise ValueError(f"{sizes} size the networks; name a preset instead")
+    preset = str(spec.pop("preset", DEFAULT_PRESET))
+    defaults = NetConfig().to_dict()
+    for key, value in spec.items():
+        if key not in defaults:
+            continue  # net_config_from names unknown fields
+        kind = type(defaults[key])
+        numeric = kind is float and isinstance(value, int) and not isinstance(value, bool)
+        if not (numeric or (isinstance(value, kind) and (kind is bool) == isinstance(value, bool))):
+            raise ValueError(f"{key} must be a {kind.__name__}")
+    config = net_config_from(preset, spec)
+    if not 128 <= config.n_points <= 8192:
+        raise ValueError("n_points must be within 128-8192")
+    return config
 
 
 def random_init_version(store: ModelStore, config: NetConfig, seed: int = 0) -> tuple[VersionMeta, bool]:

@@ -53,8 +53,8 @@ PRECISIONS = ("auto", "float32", "bfloat16")
 
 def resolve_precision(precision: str) -> str:
     """"auto" -> "bfloat16" where the CPU multiplies bfloat16 natively (AMX / AVX512-BF16), else
-    "float32": emulated bfloat16 autocast trains the CPU preset 6-7x slower than float32 (31 against
-    230 objects/s, forward + backward, AVX2-only EPYC, 2 threads), native bf16 about 2x faster."""
+    "float32": emulated bfloat16 autocast trains the CPU preset about 6x slower than float32 (35 against
+    227 objects/s, bench/bench_precision.py on an AVX2-only EPYC), native bfloat16 about 1.5x faster."""
     if precision not in PRECISIONS:
         raise ValueError(f"precision must be one of {PRECISIONS}, got {precision!r}")
     if precision != "auto":

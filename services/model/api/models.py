@@ -12,8 +12,7 @@ from services.common.auth import AdminDep, EvaluatorDep, ParticipantDep
 from services.common.errors import ApiError, ErrorResponse
 from services.common.schemas.models import ModelPage, ModelVersion, RandomInitRequest
 from services.model.api.deps import ServingDep
-from services.model.nets.config import DEFAULT_PRESET, SIZE_FIELDS, NetConfig
-from services.model.store import UnknownVersion, VersionMeta, net_config_from, random_init_version
+from services.model.store import UnknownVersion, VersionMeta, random_init_version, requested_net_config
 
 router = APIRouter(prefix="/v1/models", tags=["models"])
 _ERRORS: dict[int | str, dict] = {code: {"model": ErrorResponse} for code in (401, 403, 404, 503)}
@@ -64,24 +63,10 @@ async def _meta(serving: ServingDep, version: str) -> VersionMeta:
     "answer 201 with the same version, made once",
 )
 async def random_init(body: RandomInitRequest, _: EvaluatorDep, serving: ServingDep) -> ModelVersion:
-    spec = dict(body.net_config)
-    sizes = sorted(set(spec) & SIZE_FIELDS)
-    if sizes:
-        # a preset's sizes only: a request must not make the service allocate what it names
-        raise ApiError(422, "validation_error", f"net_config: {sizes} size the networks; name a preset instead")
-    preset = spec.pop("preset", DEFAULT_PRESET)
-    defaults = NetConfig().to_dict()
-    for key, value in spec.items():
-        kind = type(defaults.get(key))
-        ok = isinstance(value, kind) or (kind is float and isinstance(value, int))
-        if key in defaults and (not ok or isinstance(value, bool) != (kind is bool)):
-            raise ApiError(422, "validation_error", f"net_config.{key} must be a {kind.__name__}")
     try:
-        config = net_config_from(str(preset), spec)
+        config = requested_net_config(body.net_config)
     except (TypeError, ValueError) as exc:
         raise ApiError(422, "validation_error", f"net_config: {exc}") from None
-    if not 128 <= config.n_points <= 8192:
-        raise ApiError(422, "validation_error", "net_config: n_points must be within 128-8192")
     meta, _made = await anyio.to_thread.run_sync(random_init_version, serving.store, config, body.seed)
     return _wire(meta, await anyio.to_thread.run_sync(serving.store.promoted))
 

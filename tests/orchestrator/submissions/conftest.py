@@ -6,7 +6,6 @@ servers as processes. Each test uses its own participant subject, so quotas and 
 from __future__ import annotations
 
 import os
-import secrets
 import sys
 import time
 import uuid
@@ -84,7 +83,9 @@ def wait_http(url: str, pid: int, log_path: Path, timeout: float = 30.0) -> None
 @pytest.fixture(scope="package")
 def eval_stack(redis_server: RedisServer, auth_secret: str, data_dir: Path, tmp_path_factory) -> Iterator[EvalStack]:
     root = tmp_path_factory.mktemp("eval-stack")
-    seed = str(secrets.randbits(62) + 2**62)
+    # fixed, so the hidden scenes (10 of them) are the same every run: a fresh seed per run made the
+    # reference-vs-random gap vary with the draw (0.08 on one, above 0.3 on another)
+    seed = str(2**62 + 20261218)
     base = {k: v for k, v in os.environ.items() if not k.startswith("IFR_")}
     base.update(
         IFR_REDIS_URL=redis_server.url,
