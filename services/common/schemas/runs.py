@@ -54,8 +54,8 @@ class RunRequest(StrictModel):
     precision: Literal["auto", "float32", "bfloat16"] = Field(
         default="auto",
         description="the training jobs' arithmetic: auto = bfloat16 autocast where the model service's CPU "
-        "multiplies bfloat16 natively (AMX / AVX512-BF16: about 2x faster), else float32 (emulated bfloat16 "
-        "is 6-7x slower); README, Speed",
+        "multiplies bfloat16 natively (AMX / AVX512-BF16: about 1.5x faster), else float32 (emulated bfloat16 "
+        "is about 6x slower); README, Speed",
     )
     promote: bool = Field(
         default=True,
