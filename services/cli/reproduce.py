@@ -113,7 +113,7 @@ def reproduce(
         )
     except ValueError as exc:
         raise typer.BadParameter(str(exc)) from None
-    meta = _provenance(config)
+    meta = _provenance(config, report_only)
     failures: list[str] = []
     if not report_only:
         failures = _run_schedule(config, meta)
@@ -128,25 +128,40 @@ def reproduce(
         raise typer.Exit(1)
 
 
-def _provenance(config: ReproduceConfig) -> dict[str, Any]:
-    """What the outputs were made by; earlier commands writing into the same directory are kept."""
+def _provenance(config: ReproduceConfig, report_only: bool) -> dict[str, Any]:
+    """What the outputs were made by. The tables span every command that wrote into the same
+    directory, so each one is kept in `runs` with its code version; a `--report-only` rewrite is
+    recorded as such and makes no cell."""
     command = "ifr " + shlex.join(sys.argv[1:])
     previous = config.out / "reproduce.json"
-    history: list[str] = []
+    runs: list[dict[str, Any]] = []
     if previous.exists():
         try:
-            history = list(json.loads(previous.read_text()).get("commands", []))
+            old = json.loads(previous.read_text())
         except ValueError:
-            history = []
-    return {
+            old = {}
+        runs = list(old.get("runs", []))
+        if not runs:  # written before `runs` existed: its last command is the one its code version is of
+            commands = list(old.get("commands", []))
+            runs = [{"command": c, "code_version": None, "report_only": False} for c in commands]
+            if runs:
+                runs[-1]["code_version"] = old.get("code_version")
+    version = code_version()
+    runs.append({"command": command, "code_version": version, "report_only": report_only, "started_at": time.time()})
+    meta: dict[str, Any] = {
         "command": command,
-        "commands": [*history, command],
+        "commands": [r["command"] for r in runs],
+        "runs": runs,
         "cwd": os.getcwd(),
         "config": config.to_dict(),
         "benchmark_version": BENCHMARK_VERSION,
-        "code_version": code_version(),
+        "code_version": version,
         "started_at": time.time(),
     }
+    trainings = config.out / "state" / "trainings.json"
+    if report_only and trainings.exists():  # a schedule run sets it from the trainer's state
+        meta["trainings"] = json.loads(trainings.read_text())
+    return meta
 
 
 def _run_schedule(config: ReproduceConfig, meta: dict[str, Any]) -> list[str]:

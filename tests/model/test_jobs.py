@@ -117,6 +117,24 @@ def test_setup_failure_ends_failed_with_a_message(jobs_client, tokens) -> None:
     assert job["finished_at"] is not None and job["result_version"] is None
 
 
+def test_a_bad_net_config_is_refused_at_submit_and_never_queued(jobs_client, tokens) -> None:
+    ev = tokens["evaluator"]
+    base = {"kind": "br", "replay_stream": "s-bad", "epochs": 1}
+    cases = {
+        "sized": {"preset": "tiny", "sa_mlps": [[1 << 20] * 3] * 4},  # would allocate terabytes
+        "typo": {"preset": "tiny", "edge_inti": 1},
+        "wrong type": {"preset": "tiny", "gamma": "high"},
+        "preset": {"preset": "huge"},
+    }
+    for k, config in enumerate(cases.values()):
+        answer = jobs_client.post(
+            "/v1/jobs", json={**base, "job_id": f"bad-{k}", "net_config": config}, headers=bearer(ev)
+        )
+        assert answer.status_code == 422, (config, answer.text)
+        assert answer.json()["error"]["code"] == "validation_error" and "net_config" in answer.text
+    assert jobs_client.get("/v1/jobs", headers=bearer(ev)).json()["items"] == []
+
+
 def test_client_chosen_id_is_idempotent(jobs_client, tokens) -> None:
     ev = tokens["evaluator"]
     spec = {"job_id": "same", "kind": "br", "replay_stream": "s1", "epochs": 1, "net_config": TINY}

@@ -13,6 +13,7 @@ from services.common.errors import ApiError, ErrorResponse
 from services.common.schemas.models import JobLogs, JobPage, JobRequest, JobStatus
 from services.model.api.deps import JobsDep, ServingDep
 from services.model.jobs.records import JobRecords
+from services.model.store import requested_net_config
 
 router = APIRouter(prefix="/v1/jobs", tags=["jobs"])
 _ERRORS: dict[int | str, dict] = {code: {"model": ErrorResponse} for code in (401, 403, 404, 409, 422)}
@@ -40,20 +41,27 @@ async def submit(
     body: JobRequest, request: Request, principal: EvaluatorDep, records: JobsDep, serving: ServingDep
 ) -> Response:
     base = body.base_version
-    if body.net_config is None:
-        if base is None:
-            if serving.current is None:
-                raise ApiError(
-                    409,
-                    "no_base_version",
-                    "no version is served: give net_config to start from a random init, or base_version",
-                )
-            base = serving.current.version
-        elif not serving.store.exists(base):
-            raise ApiError.for_field(
-                404, "unknown_model_version", "base_version", f"no model version {base!r} in the store",
-                detail="not in the store",
+    if body.net_config is not None:
+        try:  # refused here, before anything is queued or allocated, not as a FAILED job later
+            requested_net_config(body.net_config)
+        except (TypeError, ValueError) as exc:
+            raise ApiError(422, "validation_error", f"net_config: {exc}") from None
+    elif base is None:
+        if serving.current is None:
+            raise ApiError(
+                409,
+                "no_base_version",
+                "no version is served: give net_config to start from a random init, or base_version",
             )
+        base = serving.current.version
+    elif not serving.store.exists(base):
+        raise ApiError.for_field(
+            404,
+            "unknown_model_version",
+            "base_version",
+            f"no model version {base!r} in the store",
+            detail="not in the store",
+        )
     job_id = body.job_id or uuid.uuid4().hex
     if not await records.create(job_id, principal.subject, body.model_copy(update={"job_id": job_id}), base):
         existing = await _job(records, job_id, principal)

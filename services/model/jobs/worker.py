@@ -29,10 +29,9 @@ from services.model.datasets import NeighbourhoodFiles, TrainingData, Trajectory
 from services.model.jobs import replay_source
 from services.model.jobs.replay_source import ReplaySnapshot
 from services.model.nets.bundle import ModelBundle
-from services.model.nets.config import DEFAULT_PRESET
 from services.model.scene_source import EnvScenes
 from services.model.serving import SceneArrays
-from services.model.store import ModelStore, VersionMeta, net_config_from, new_version_name
+from services.model.store import ModelStore, VersionMeta, new_version_name, requested_net_config
 from services.model.training import EpochReport, resolve_precision, train_br, train_sr
 
 NEIGHBOURHOODS_DIR = "cache/neighbourhoods"
@@ -123,9 +122,8 @@ def _trajectory(scene_id: str, episode: str, steps: list[ReplayRecord], scene: S
 
 def starting_bundle(task: WorkerTask, request: JobRequest, store: ModelStore) -> ModelBundle:
     if request.net_config is not None:
-        spec = dict(request.net_config)
         try:
-            config = net_config_from(str(spec.pop("preset", DEFAULT_PRESET)), spec)
+            config = requested_net_config(request.net_config)
         except (TypeError, ValueError) as exc:
             raise SetupError(f"net_config: {exc}") from None
         return ModelBundle.random_init(config, seed=request.seed)

@@ -33,13 +33,19 @@ OUTPUT_FILES = (
 
 
 def provenance(meta: dict[str, Any]) -> str:
+    runs = meta.get("runs") or [
+        {"command": meta["command"], "code_version": meta["code_version"], "report_only": False}
+    ]
+    made = [r for r in runs if not r.get("report_only")]
     lines = [
-        f"Command: `{meta['command']}`",
-        f"Code version: `{meta['code_version']}`; benchmark `{meta['benchmark_version']}`; "
-        f"preset `{meta['config']['preset']}`; seeds {list(range(meta['config']['seeds']))} "
-        f"(for {', '.join(meta['config']['seeded_methods'])}; others seed 0)",
+        "Cells made by: "
+        + "; ".join(f"`{r['command']}` (code `{r.get('code_version') or 'unrecorded'}`)" for r in made),
+        f"Benchmark `{meta['benchmark_version']}`; preset `{meta['config']['preset']}`; each row lists its seeds "
+        f"and model versions in main.json",
         f"Model versions: {meta.get('model_versions') or 'see reproduce.json'}",
     ]
+    if runs[-1].get("report_only"):
+        lines.append(f"Tables rewritten from the saved cells by `{meta['command']}` (code `{meta['code_version']}`)")
     if meta.get("untrained"):
         lines.append("**Some rows use an untrained (random-init) model version: not results of the method.**")
     return "\n".join(f"> {line}  " for line in lines) + "\n\n"

@@ -8,6 +8,7 @@ A failed training or cell is reported and skipped; the rest of the schedule goes
 from __future__ import annotations
 
 import dataclasses
+import sys
 import time
 import zlib
 from collections.abc import Callable, Iterator
@@ -90,7 +91,9 @@ class Schedule:
         try:
             beliefs, version = self.beliefs(method, cell.train_room, cell.seed)
             results = self.store.partial(cell)
-            for scene_id in tqdm(scenes, desc=cell.label(), unit="scene", leave=False, initial=0):
+            # into a log file (no terminal), one bar line per 30 s rather than one per scene
+            interval = 0.1 if sys.stderr.isatty() else 30.0
+            for scene_id in tqdm(scenes, desc=cell.label(), unit="scene", leave=False, mininterval=interval):
                 if scene_id in results:
                     continue
                 result = self.play_with_retries(method, beliefs, self.truth(scene_id), cell, keep_edges=keep_edges)

@@ -107,6 +107,17 @@ def test_reproduce_writes_every_output_and_resumes(stack, tmp_path: Path) -> Non
     assert again is not None and [s.scene_id for s in again.scenes] == [s.scene_id for s in record.scenes]
     assert again.scenes[0] == record.scenes[0]  # taken from the partial file, not replayed
 
+    # a report-only rewrite keeps the commands that made the cells and says it only rewrote the tables
+    rows_before = json.loads((out / "main.json").read_text())["rows"]
+    third = reproduce(stack, out, "--no-train", "--report-only")
+    assert third.returncode == 0, third.stderr[-3000:]
+    assert json.loads((out / "main.json").read_text())["rows"] == rows_before
+    runs = json.loads((out / "reproduce.json").read_text())["runs"]
+    assert [r["report_only"] for r in runs] == [False, False, True] and all(r["code_version"] for r in runs)
+    head = (out / "main.md").read_text().split("\n\n")[1]
+    assert head.count("--no-train") == 3 and "Tables rewritten from the saved cells" in head
+    assert "--report-only" in head.split("Tables rewritten")[1]
+
 
 def test_bad_options_are_refused_before_anything_runs(service_env, tmp_path: Path) -> None:  # noqa: ANN001
     answer = reproduce(service_env, tmp_path / "r", "--no-train", "--methods", "Ours-Final,NoSuchMethod")
