@@ -29,6 +29,7 @@ from services.model.datasets import NeighbourhoodFiles, TrainingData, Trajectory
 from services.model.jobs import replay_source
 from services.model.jobs.replay_source import ReplaySnapshot
 from services.model.nets.bundle import ModelBundle
+from services.model.nets.fast import tune_allocator
 from services.model.scene_source import EnvScenes
 from services.model.serving import SceneArrays
 from services.model.store import ModelStore, VersionMeta, new_version_name, requested_net_config
@@ -224,6 +225,10 @@ def run(task: WorkerTask) -> None:
 def main() -> None:
     signal.signal(signal.SIGTERM, _on_sigterm)
     task = WorkerTask(**json.loads(sys.stdin.readline()))
+    # Every step allocates and frees MB-sized activations; glibc's default returns them to the OS
+    # and the next step faults them back in (16k-28k page faults per step): x1.1 BR training
+    # throughput with this (bench/bench_allocator.py prints the pair).
+    tune_allocator()
     if task.threads:
         import torch
 

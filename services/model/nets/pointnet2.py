@@ -223,7 +223,10 @@ class SetAbstraction(nn.Module):
         h = torch.relu(bn_last(self.bns[0], h))
         for lin, bn in zip(self.rest, self.bns[1:], strict=True):
             h = torch.relu(bn_last(bn, lin(h)))
-        return new_xyz, h.amax(dim=2)
+        # max, not amax: its backward scatters into the winners' slots instead of masking the whole
+        # [B, S, K, C] tensor (4% of a training step); ties are repeats of one point, so the point's
+        # gradient is the same either way
+        return new_xyz, h.max(dim=2).values
 
 
 class PointNet2Encoder(nn.Module):
