@@ -231,7 +231,10 @@ def main() -> None:
         if args.baseline != "none":
             print_baseline(args, loops, figures, total)
         if args.compare_wide:
-            compare_wide(args, loops[: args.compare_wide], files, tests)
+            # the schedule just run is the narrow side when it covers the same loops (same seed, same data)
+            same = args.preset == "cpu" and args.compare_wide == args.loops
+            narrow = (f1, total) if same else None
+            compare_wide(args, loops[: args.compare_wide], files, tests, narrow)
 
 
 def print_baseline(args, loops, figures: list[LoopFigures], total: float) -> None:
@@ -245,9 +248,11 @@ def print_baseline(args, loops, figures: list[LoopFigures], total: float) -> Non
     )
 
 
-def compare_wide(args, loops, files: NeighbourhoodFiles, tests: list[Scene]) -> None:
-    results = {}
+def compare_wide(args, loops, files: NeighbourhoodFiles, tests: list[Scene], narrow=None) -> None:
+    results = {} if narrow is None else {"cpu": narrow}
     for name, config in (("cpu", NetConfig.cpu()), ("cpu_wide", NetConfig.cpu_wide())):
+        if name in results:
+            continue
         started = time.perf_counter()
         bundle, _ = run_schedule(config, loops, files, args, quiet=True)
         results[name] = (heldout_f1(bundle, tests), time.perf_counter() - started)
