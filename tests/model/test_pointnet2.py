@@ -70,6 +70,25 @@ def test_ball_query_is_the_first_k_in_priority_order_within_radius():
             assert idx[b, s].tolist() == first + [first[0]] * (8 - len(first))
 
 
+def test_ball_query_searching_a_prefix_first_answers_as_the_whole_cloud():
+    # 1,200 points, nsample 8: the first 256 in priority order are searched first, and a ball with
+    # fewer than 8 of them (small radius: many) is searched whole; both kinds must occur here
+    xyz = _clouds(2, 1200, seed=5)
+    centres = index_points(xyz, farthest_point_sample(xyz, 40))
+    order = priority_order(xyz)
+    kinds = set()
+    for radius in (0.12, 0.3):
+        idx = ball_query(radius, 8, xyz, centres)
+        for b in range(2):
+            ranked = xyz[b, order[b]].double()
+            for s in range(40):
+                hits = torch.nonzero((ranked - centres[b, s].double()).norm(dim=-1) <= radius).flatten()
+                kinds.add(bool((hits < 256).sum() >= 8))
+                first = order[b, hits[:8]].tolist()
+                assert idx[b, s].tolist() == first + [first[0]] * (8 - len(first))
+    assert kinds == {True, False}
+
+
 def test_ball_query_takes_points_within_radius_independent_of_order():
     xyz = _clouds(2, 100)
     centres = index_points(xyz, farthest_point_sample(xyz, 10))

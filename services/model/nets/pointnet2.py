@@ -89,8 +89,15 @@ _BLOCK = 1 << 18
 def first_in_ball(inside: np.ndarray, k: int) -> np.ndarray:
     """inside: [R, N] bool -> [R, k] int64, the column positions of each row's first k trues.
 
-    Slots beyond a row's count repeat its first position; a row with no true gets 0. The
-    numpy/torch split is by speed: torch's int16 row cumsum is ~4x numpy's, numpy's compares
+    Slots beyond a row's count repeat its first position; a row with no true gets 0.
+    """
+    return _first_in_ball(inside, k)[0]
+
+
+def _first_in_ball(inside: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """first_in_ball, and each row's number of trues (capped at what the int16 cumsum holds).
+
+    The numpy/torch split is by speed: torch's int16 row cumsum is ~4x numpy's, numpy's compares
     and flatnonzero are ~10x torch's on bool arrays.
     """
     r, n = inside.shape
@@ -99,17 +106,17 @@ def first_in_ball(inside: np.ndarray, k: int) -> np.ndarray:
     keep &= inside
     flat = np.flatnonzero(keep)  # row-major, so each row's first min(k, count) positions in order
     if flat.size == r * k:  # every row has k or more (rows hold at most k): the common case
-        return flat.reshape(r, k) % n
+        return flat.reshape(r, k) % n, count[:, -1]
     sizes = np.minimum(count[:, -1], k).astype(np.int64)
     start = np.cumsum(sizes) - sizes
     slot = np.arange(k)
     pos = np.where(slot < sizes[:, None], start[:, None] + slot, start[:, None])
     out = flat[np.minimum(pos, flat.size - 1)] % n if flat.size else np.zeros((r, k), dtype=np.int64)
     out[sizes == 0] = 0
-    return out
+    return out, count[:, -1]
 
 
-def ball_query(radius: float, nsample: int, xyz: Tensor, new_xyz: Tensor) -> Tensor:
+def ball_query(radius: float, nsample: int, xyz: Tensor, new_xyz: Tensor, prefix: bool = True) -> Tensor:
     """PointNet++ ball query: the first `nsample` points within `radius` of each centre.
 
     xyz: [B, N, 3], new_xyz: [B, S, 3] -> idx: [B, S, nsample] (long) into N.
@@ -119,6 +126,13 @@ def ball_query(radius: float, nsample: int, xyz: Tensor, new_xyz: Tensor) -> Ten
     empty ball (a centre that is not a point of xyz) gets the top-priority point.
     Inside the ball as c.p - |p|^2 / 2 >= (|c|^2 - r^2) / 2: one matmul and one compare per block
     of centres, blocks of objects or centres sized to stay in cache, then first_in_ball.
+    Where that is a quarter of the cloud or less, only the first 32 x nsample points in priority
+    order are searched at first: the answer is theirs whenever they hold nsample of the ball (on
+    benchmark clouds at the `cpu` preset's first level, all but 0.2% of balls, which hold 418 of
+    2,048 points on average); the other balls are searched whole. The result is the same as
+    searching every ball whole; the `cpu` preset's ball queries take half the time (the `paper`
+    preset's 32 neighbours of 0.1 m balls gain nothing: it searches whole clouds). prefix=False
+    searches every ball whole (bench/bench_sampling.py's baseline).
     """
     b, n, _ = xyz.shape
     s = new_xyz.shape[1]
@@ -128,15 +142,23 @@ def ball_query(radius: float, nsample: int, xyz: Tensor, new_xyz: Tensor) -> Ten
     p_side = torch.cat([pts, -0.5 * pts.square().sum(-1, keepdim=True)], -1).mT.contiguous()  # [B, 4, N]
     c_side = torch.cat([new_xyz, torch.ones_like(new_xyz[..., :1])], -1)  # [B, S, 4]
     thresh = (0.5 * (new_xyz.square().sum(-1) - radius * radius))[..., None].numpy()  # [B, S, 1]
-    objects, rows = max(1, _BLOCK // (s * n)), max(1, _BLOCK // n)
+    m = 32 * nsample if prefix and 128 * nsample <= n else n  # a prefix only where it is a quarter of the cloud or less
+    head = p_side[..., :m].contiguous()
+    objects, rows = max(1, _BLOCK // (s * m)), max(1, _BLOCK // m)
     pos = np.empty((b, s, nsample), dtype=np.int64)
+    found = np.empty((b, s), dtype=np.int64)
     for i in range(0, b, objects):
         for j in range(0, s, rows):
-            dots = torch.bmm(c_side[i : i + objects, j : j + rows], p_side[i : i + objects]).numpy()
+            dots = torch.bmm(c_side[i : i + objects, j : j + rows], head[i : i + objects]).numpy()
             inside = dots >= thresh[i : i + objects, j : j + rows]
-            pos[i : i + objects, j : j + rows] = first_in_ball(inside.reshape(-1, n), nsample).reshape(
-                *inside.shape[:2], nsample
-            )
+            part, count = _first_in_ball(inside.reshape(-1, m), nsample)
+            pos[i : i + objects, j : j + rows] = part.reshape(*inside.shape[:2], nsample)
+            found[i : i + objects, j : j + rows] = count.reshape(inside.shape[:2])
+    if m < n:
+        for obj in np.flatnonzero((found < nsample).any(1)):
+            short = np.flatnonzero(found[obj] < nsample)
+            dots = (c_side[obj, short] @ p_side[obj]).numpy()
+            pos[obj, short] = first_in_ball(dots >= thresh[obj, short], nsample)
     return order.gather(1, torch.from_numpy(pos).view(b, -1)).view(b, s, nsample)
 
 
