@@ -92,14 +92,8 @@ def submit(
     """Submit a policy server for evaluation on a phase's scenes (client-driven mode: see the README)."""
     try:
         request = SubmissionCreate.model_validate(
-            dict(
-                phase=phase,
-                mode="policy_server",
-                name=name,
-                policy_url=policy_url,
-                encoding=encoding,
-                submission_id=submission_id,
-            )
+            dict(phase=phase, mode="policy_server", name=name, policy_url=policy_url, encoding=encoding,
+                 submission_id=submission_id)
         )
     except ValueError as exc:
         typer.echo(str(exc), err=True)
@@ -197,13 +191,8 @@ def evaluate(
         env = AsyncEnvClient(service_urls()["env"], token, timeout=120.0)
         try:
             return await evaluate_locally(
-                policy_url,
-                env,
-                phase,
-                allowed=AllowedAddresses(allow.split(",")),
-                call_timeout_s=call_timeout,
-                encoding=encoding,
-                progress=progress,
+                policy_url, env, phase, allowed=AllowedAddresses(allow.split(",")), call_timeout_s=call_timeout,
+                encoding=encoding, progress=progress,
             )
         finally:
             await env.aclose()

@@ -27,10 +27,8 @@ def _secret(secret_file: Path | None) -> str:
         return values.get("IFR_AUTH_SECRET") or secret_file.read_text().strip()
     secret = environment().get("IFR_AUTH_SECRET")
     if not secret:
-        _fail(
-            f"no IFR_AUTH_SECRET in the environment or {stack_root() / 'stack.env'}: run `make up`, "
-            "or give --secret-file"
-        )
+        _fail(f"no IFR_AUTH_SECRET in the environment or {stack_root() / 'stack.env'}: run `make up`, "
+              "or give --secret-file")
     return secret
 
 
@@ -44,10 +42,9 @@ def issue(
     subject: str = typer.Option(..., help="who the token is for (owner of its episodes and sessions)"),
     scope: list[str] = typer.Option(["participant"], help="participant, evaluator or admin; repeatable"),
     ttl: float = typer.Option(
-        0.0,
-        help="lifetime in seconds; 0 = the default of the scope "
+        0.0, help="lifetime in seconds; 0 = the default of the scope "
         f"(participant {DEFAULT_TTL_S['participant'] / 86400:g} d, evaluator {DEFAULT_TTL_S['evaluator'] / 86400:g} d, "
-        f"admin {DEFAULT_TTL_S['admin'] / 86400:g} d)",
+        f"admin {DEFAULT_TTL_S['admin'] / 86400:g} d)"
     ),
     secret_file: Path | None = typer.Option(None, help="env file with IFR_AUTH_SECRET (or the bare secret)"),
 ) -> None:

@@ -138,9 +138,7 @@ def binary_answers_under_their_status(spec: dict[str, Any]) -> None:
 
 
 def _ops_router(
-    service: str,
-    version: str,
-    checks: dict[str, ReadyCheck],
+    service: str, version: str, checks: dict[str, ReadyCheck],
     ready_info: Callable[[FastAPI], dict[str, Any]] | None,
 ) -> APIRouter:
     router = APIRouter(tags=["operations"])

@@ -45,7 +45,9 @@ class ErrorResponse(BaseModel):
 class ApiError(Exception):
     """Raise in a route (or receive from a client) for any non-2xx outcome."""
 
-    def __init__(self, status: int, code: str, message: str, details: list[ErrorDetail] | None = None) -> None:
+    def __init__(
+        self, status: int, code: str, message: str, details: list[ErrorDetail] | None = None
+    ) -> None:
         super().__init__(f"{status} {code}: {message}")
         self.status = status
         self.code = code
@@ -83,10 +85,7 @@ _DEFAULT_CODES = {
 
 
 def error_response(
-    status: int,
-    code: str,
-    message: str,
-    details: list[ErrorDetail] | None = None,
+    status: int, code: str, message: str, details: list[ErrorDetail] | None = None,
     headers: dict[str, str] | None = None,
 ) -> JSONResponse:
     body = ErrorResponse(
@@ -160,9 +159,7 @@ def install_error_handlers(app: FastAPI) -> None:
         # an outage of a dependency, not a bug: one line in the log, and a 503 the client may retry
         log.warning("redis unavailable: %s: %s", exc.__class__.__name__, exc)
         return error_response(
-            503,
-            "redis_unavailable",
-            "the service's Redis does not answer; retry later",
+            503, "redis_unavailable", "the service's Redis does not answer; retry later",
             headers={"Retry-After": str(RETRY_AFTER_S)},
         )
 

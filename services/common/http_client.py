@@ -87,11 +87,7 @@ class ServiceClient:
     binary = True  # typed clients send and ask for arrays in the binary encoding unless told otherwise
 
     def __init__(
-        self,
-        base_url: str,
-        token: str | None = None,
-        *,
-        timeout: float = 30.0,
+        self, base_url: str, token: str | None = None, *, timeout: float = 30.0,
         transport: httpx.BaseTransport | None = None,
     ) -> None:
         self.base_url = base_url.rstrip("/")
@@ -99,14 +95,8 @@ class ServiceClient:
         self._http = httpx.Client(base_url=self.base_url, timeout=timeout, transport=transport)
 
     def request(
-        self,
-        method: str,
-        path: str,
-        *,
-        body: dict[str, Any] | None = None,
-        params: dict[str, Any] | None = None,
-        binary: bool = False,
-        binary_body: bool = False,
+        self, method: str, path: str, *, body: dict[str, Any] | None = None,
+        params: dict[str, Any] | None = None, binary: bool = False, binary_body: bool = False,
     ) -> Any:
         content, extra = _encode(body, binary_body)
         response = self._http.request(
@@ -133,11 +123,7 @@ class AsyncServiceClient:
     binary = True
 
     def __init__(
-        self,
-        base_url: str,
-        token: str | None = None,
-        *,
-        timeout: float = 30.0,
+        self, base_url: str, token: str | None = None, *, timeout: float = 30.0,
         transport: httpx.AsyncBaseTransport | None = None,
     ) -> None:
         self.base_url = base_url.rstrip("/")
@@ -145,14 +131,8 @@ class AsyncServiceClient:
         self._http = httpx.AsyncClient(base_url=self.base_url, timeout=timeout, transport=transport)
 
     async def request(
-        self,
-        method: str,
-        path: str,
-        *,
-        body: dict[str, Any] | None = None,
-        params: dict[str, Any] | None = None,
-        binary: bool = False,
-        binary_body: bool = False,
+        self, method: str, path: str, *, body: dict[str, Any] | None = None,
+        params: dict[str, Any] | None = None, binary: bool = False, binary_body: bool = False,
     ) -> Any:
         content, extra = _encode(body, binary_body)
         response = await self._http.request(

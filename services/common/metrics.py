@@ -4,7 +4,9 @@ from __future__ import annotations
 
 from prometheus_client import CONTENT_TYPE_LATEST, Counter, Histogram, generate_latest
 
-REQUESTS = Counter("ifr_http_requests_total", "HTTP requests served", ["service", "method", "route", "status"])
+REQUESTS = Counter(
+    "ifr_http_requests_total", "HTTP requests served", ["service", "method", "route", "status"]
+)
 LATENCY = Histogram(
     "ifr_http_request_seconds",
     "HTTP request latency (server side, seconds)",

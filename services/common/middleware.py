@@ -50,7 +50,9 @@ class RequestContextMiddleware:
             log.exception("unhandled error on %s %s: %s", scope.get("method"), scope.get("path"), exc)
             if status["sent"]:
                 raise
-            response = error_response(500, "internal_error", "internal error; quote the request id when reporting it")
+            response = error_response(
+                500, "internal_error", "internal error; quote the request id when reporting it"
+            )
             await response(scope, receive, send_with_id)
         finally:
             route, method = _route_template(scope), scope.get("method", "")

@@ -54,7 +54,9 @@ async def parse_body(request: Request, model: type[M]) -> M:
         elif content_type in {"", "application/json"}:
             document = json.loads(raw or b"null")
         else:
-            raise ApiError(415, "unsupported_media_type", f"send application/json or {BINARY_MEDIA_TYPE}")
+            raise ApiError(
+                415, "unsupported_media_type", f"send application/json or {BINARY_MEDIA_TYPE}"
+            )
     except (CodecError, ValueError) as exc:
         raise _invalid_body(str(exc)) from None
     except RecursionError:

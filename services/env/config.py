@@ -28,14 +28,11 @@ class EnvSettings(ServiceSettings):
     )
     scene_cache_size: int = Field(default=32, ge=1, description="loaded scenes kept in process (LRU)")
     scene_builds_per_hour: float = Field(
-        default=60.0,
-        ge=0,
-        description="scenes not built yet that requests may make this service build "
-        "(a burst of 10 at most); 0: serve only what `ifr data generate` built",
+        default=60.0, ge=0, description="scenes not built yet that requests may make this service build "
+        "(a burst of 10 at most); 0: serve only what `ifr data generate` built"
     )
     max_page_size: int = Field(default=500, ge=1)
     eval_test_seed: SecretStr | None = Field(
-        default=None,
-        description="IFR_EVAL_TEST_SEED: the seed of the hidden test phase's scenes (server only; "
-        ">= 2**32); unset: no hidden scenes",
+        default=None, description="IFR_EVAL_TEST_SEED: the seed of the hidden test phase's scenes (server only; "
+        ">= 2**32); unset: no hidden scenes"
     )

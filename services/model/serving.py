@@ -190,10 +190,7 @@ class ModelServing:
             return await anyio.to_thread.run_sync(self.load_blocking, version)
         except UnknownVersion:
             raise ApiError.for_field(
-                404,
-                "unknown_model_version",
-                "model_version",
-                f"no model version {version!r} in the store",
+                404, "unknown_model_version", "model_version", f"no model version {version!r} in the store",
                 detail="not in the store",
             ) from None
 
@@ -229,12 +226,7 @@ class ModelServing:
         config = edge_config(model.config, edge_init)
         return await asyncio.get_running_loop().run_in_executor(
             self._graphs,
-            model.predictor.scene_prior,
-            scene.feats,
-            scene.centres,
-            scene.scales,
-            scene.binary_prior,
-            config,
+            model.predictor.scene_prior, scene.feats, scene.centres, scene.scales, scene.binary_prior, config,
         )
 
     async def posterior(

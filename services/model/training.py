@@ -52,7 +52,7 @@ PRECISIONS = ("auto", "float32", "bfloat16")
 
 
 def resolve_precision(precision: str) -> str:
-    """ "auto" -> "bfloat16" where the CPU multiplies bfloat16 natively (AMX / AVX512-BF16), else
+    """"auto" -> "bfloat16" where the CPU multiplies bfloat16 natively (AMX / AVX512-BF16), else
     "float32": emulated bfloat16 autocast trains the CPU preset about 6x slower than float32 (35 against
     227 objects/s, bench/bench_precision.py on an AVX2-only EPYC), native bfloat16 about 1.5x faster."""
     if precision not in PRECISIONS:

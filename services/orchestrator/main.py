@@ -131,9 +131,7 @@ def create_app(settings: OrchestratorSettings | None = None) -> FastAPI:
     async def _dependency_down(_: Request, exc: httpx.TransportError) -> JSONResponse:
         # a route that calls env (submissions) while it is down: the dependency's outage, not a bug
         return error_response(
-            503,
-            "dependency_unavailable",
-            f"a service this one calls does not answer ({exc.__class__.__name__})",
+            503, "dependency_unavailable", f"a service this one calls does not answer ({exc.__class__.__name__})",
             headers={"Retry-After": str(RETRY_AFTER_S)},
         )
 

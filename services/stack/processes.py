@@ -36,11 +36,7 @@ def spawn(argv: Sequence[str], *, env: Mapping[str, str], log_path: Path, pid_pa
     os.chmod(log_path, 0o600)
     with os.fdopen(fd, "ab") as log:
         proc = subprocess.Popen(
-            list(argv),
-            env=dict(env),
-            stdout=log,
-            stderr=subprocess.STDOUT,
-            stdin=subprocess.DEVNULL,
+            list(argv), env=dict(env), stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
             start_new_session=True,  # a Ctrl-C in the terminal that ran `make up` must not kill the stack
             umask=0o077,
         )

@@ -22,11 +22,8 @@ def find_redis_server(install: bool = True) -> str:
     if install and os.geteuid() == 0 and shutil.which("apt-get"):
         print("redis-server missing: installing Debian's package (apt-get install redis-server)...")
         subprocess.run(["apt-get", "update", "-qq"], check=False)
-        subprocess.run(
-            ["apt-get", "install", "-y", "-qq", "redis-server"],
-            check=False,
-            env={**os.environ, "DEBIAN_FRONTEND": "noninteractive"},
-        )
+        subprocess.run(["apt-get", "install", "-y", "-qq", "redis-server"], check=False,
+                       env={**os.environ, "DEBIAN_FRONTEND": "noninteractive"})
         path = shutil.which("redis-server")
         if path:
             return path
@@ -58,25 +55,9 @@ class RedisServer:
         self.directory.mkdir(parents=True, exist_ok=True, mode=0o700)
         self.directory.chmod(0o700)  # the AOF holds every episode and token revocation
         argv = [
-            find_redis_server(),
-            "--port",
-            str(self.port),
-            "--bind",
-            "127.0.0.1",
-            "--protected-mode",
-            "yes",
-            "--requirepass",
-            self.password,
-            "--appendonly",
-            "yes",
-            "--appendfsync",
-            "everysec",
-            "--dir",
-            str(self.directory),
-            "--save",
-            "",
-            "--daemonize",
-            "no",
+            find_redis_server(), "--port", str(self.port), "--bind", "127.0.0.1", "--protected-mode", "yes",
+            "--requirepass", self.password, "--appendonly", "yes", "--appendfsync", "everysec",
+            "--dir", str(self.directory), "--save", "", "--daemonize", "no",
         ]
         self.pid = spawn(argv, env=os.environ, log_path=self.directory / "redis.log", pid_path=self.pid_path)
         self._wait(timeout)

@@ -15,11 +15,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 def _ifr(args: list[str], cwd: Path, env: dict[str, str]) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
-        [sys.executable, "-m", "services.cli.main", *args],
-        cwd=cwd,
-        env=env,
-        capture_output=True,
-        text=True,
+        [sys.executable, "-m", "services.cli.main", *args], cwd=cwd, env=env, capture_output=True, text=True,
         timeout=60,
     )
 
@@ -35,9 +31,8 @@ def test_issue_from_any_directory_with_a_secret_file(tmp_path: Path) -> None:
     (tmp_path / "stack.env").write_text(f"IFR_AUTH_SECRET={secret}\n")
     elsewhere = tmp_path / "somewhere"
     elsewhere.mkdir()
-    done = _ifr(
-        ["token", "issue", "--subject", "alice", "--secret-file", str(tmp_path / "stack.env")], elsewhere, _clean_env()
-    )
+    done = _ifr(["token", "issue", "--subject", "alice", "--secret-file", str(tmp_path / "stack.env")],
+                elsewhere, _clean_env())
     assert done.returncode == 0, done.stderr
     principal = verify_token(secret, done.stdout.strip())
     assert principal.subject == "alice" and principal.expires_at is not None

@@ -17,7 +17,8 @@ def test_count_is_capped_at_the_scene_size() -> None:
     assert interaction_budget(12, count=0) == 0
 
 
-@pytest.mark.parametrize("kwargs", [{"count": 2, "fraction": 0.1}, {"fraction": 0.0}, {"fraction": 1.5}, {"count": -1}])
+@pytest.mark.parametrize("kwargs", [{"count": 2, "fraction": 0.1}, {"fraction": 0.0}, {"fraction": 1.5},
+                                    {"count": -1}])
 def test_invalid_budgets_are_refused(kwargs: dict) -> None:
     with pytest.raises(ValueError):
         interaction_budget(10, **kwargs)

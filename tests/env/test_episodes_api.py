@@ -206,6 +206,8 @@ def test_replay_stream_needs_an_evaluator_and_records_new_interactions(
     assert records[0].changed == sorted(dynamics.observe(scene, 1))
 
 
+
+
 def test_a_rule_over_two_fields_names_both(api: TestClient, auth: dict, scene_id: str) -> None:
     body = {"scene_id": scene_id, "budget": 2, "budget_fraction": 0.5}
     response = api.post("/v1/episodes", json=body, headers=auth["participant"])

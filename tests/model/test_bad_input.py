@@ -198,11 +198,8 @@ def test_rules_over_several_fields_name_each_field(guarded, tokens) -> None:
 
 @pytest.mark.parametrize(
     ("observation", "field"),
-    [
-        ({"object_id": 1}, "changed"),
-        ({"object_id": "1", "changed": []}, "object_id"),
-        ({"object_id": 1, "changed": [], "chnged": [2]}, "chnged"),
-    ],
+    [({"object_id": 1}, "changed"), ({"object_id": "1", "changed": []}, "object_id"),
+     ({"object_id": 1, "changed": [], "chnged": [2]}, "chnged")],
 )
 def test_observations_are_strict(client, tokens, observation, field) -> None:
     token = tokens["participant"]

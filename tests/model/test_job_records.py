@@ -48,9 +48,8 @@ def test_expired_records_leave_the_listing(redis_url: str) -> None:
         redis = open_redis(redis_url)
         records = JobRecords(redis, retention_s=1)
         for job_id in ("old", "new"):
-            await records.create(
-                job_id, "judge", JobRequest(job_id=job_id, kind="br", replay_stream="x", net_config=TINY), None
-            )
+            await records.create(job_id, "judge", JobRequest(job_id=job_id, kind="br", replay_stream="x",
+                                                             net_config=TINY), None)
         await records.finish("old", "FAILED", "gone soon")
         deadline = time.monotonic() + 5
         while await redis.exists("ifr:model:job:old") and time.monotonic() < deadline:

@@ -19,12 +19,8 @@ from services.stack.redis_server import free_port
 def stack_env(tmp_path: Path, data_dir: Path) -> dict[str, str]:
     env = {k: v for k, v in os.environ.items() if not k.startswith("IFR_")}
     env.update({f"{PREFIXES[n]}PORT": str(free_port()) for n in SERVICES})
-    env.update(
-        IFR_REDIS_PORT=str(free_port()),
-        IFR_DATA_DIR=str(data_dir),
-        OMP_NUM_THREADS="1",
-        IFR_VAR_DIR=str(tmp_path / "var"),
-    )
+    env.update(IFR_REDIS_PORT=str(free_port()), IFR_DATA_DIR=str(data_dir), OMP_NUM_THREADS="1",
+               IFR_VAR_DIR=str(tmp_path / "var"))
     return env
 
 
@@ -54,7 +50,9 @@ def test_up_brings_everything_to_ready_and_down_leaves_nothing(stack: LocalStack
 
     # the main job: a test scene played like a robot would, scored, and drawn; then a (short) live run
     picture_dir = stack.root / "demo"
-    played = _cli(stack_env, "demo", "--out", str(picture_dir), "--live-interactions", "40", "--test-scenes", "2")
+    played = _cli(
+        stack_env, "demo", "--out", str(picture_dir), "--live-interactions", "40", "--test-scenes", "2"
+    )
     assert played.exit_code == 0, played.output
     touches = [line for line in played.output.splitlines() if line.strip().startswith("touch")]
     assert touches and "stopped:" in played.output and "random init: after" in played.output

@@ -16,7 +16,7 @@ def test_health_probes_leave_no_log_lines_and_lines_are_json(start_service) -> N
         assert httpx.get(f"{model.url}/readyz", timeout=10).status_code == 200
         assert httpx.get(f"{env.url}/healthz", timeout=10).status_code == 200
     after = len(model.log().splitlines()), len(env.log().splitlines())
-    assert after == before, model.log().splitlines()[before[0] :]
+    assert after == before, model.log().splitlines()[before[0]:]
     for handle in (env, model):  # every line, uvicorn's own included
         records = [json.loads(line) for line in handle.log().splitlines()]
         assert records and all({"time", "level", "request_id", "logger", "message"} <= set(r) for r in records)

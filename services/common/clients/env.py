@@ -40,18 +40,12 @@ class _Calls:
 
     @staticmethod
     def create_episode(
-        scene_id: str,
-        budget: int | None,
-        budget_fraction: float | None,
-        replay_stream: str | None,
+        scene_id: str, budget: int | None, budget_fraction: float | None, replay_stream: str | None,
         owner: str | None = None,
     ) -> Call[Episode]:
         # not validated here: the server is the one judge of a budget, and answers ApiError 422
         body = EpisodeCreate.model_construct(
-            scene_id=scene_id,
-            budget=budget,
-            budget_fraction=budget_fraction,
-            replay_stream=replay_stream,
+            scene_id=scene_id, budget=budget, budget_fraction=budget_fraction, replay_stream=replay_stream,
             owner=owner,
         )
         return Call("POST", "/v1/episodes", Episode, body)
@@ -72,11 +66,7 @@ class _Calls:
 
 class EnvClient(ServiceClient):
     def list_scenes(
-        self,
-        *,
-        split: str | None = None,
-        room_type: str | None = None,
-        limit: int | None = None,
+        self, *, split: str | None = None, room_type: str | None = None, limit: int | None = None,
         page_token: str | None = None,
     ) -> ScenePage:
         return self.call(_Calls.list_scenes(split, room_type, limit, page_token))
@@ -99,11 +89,7 @@ class EnvClient(ServiceClient):
         return self.call(_Calls.ground_truth(scene_id))
 
     def create_episode(
-        self,
-        scene_id: str,
-        *,
-        budget: int | None = None,
-        budget_fraction: float | None = None,
+        self, scene_id: str, *, budget: int | None = None, budget_fraction: float | None = None,
         replay_stream: str | None = None,
     ) -> Episode:
         return self.call(_Calls.create_episode(scene_id, budget, budget_fraction, replay_stream))
@@ -120,11 +106,7 @@ class EnvClient(ServiceClient):
 
 class AsyncEnvClient(AsyncServiceClient):
     async def list_scenes(
-        self,
-        *,
-        split: str | None = None,
-        room_type: str | None = None,
-        limit: int | None = None,
+        self, *, split: str | None = None, room_type: str | None = None, limit: int | None = None,
         page_token: str | None = None,
     ) -> ScenePage:
         return await self.call(_Calls.list_scenes(split, room_type, limit, page_token))
@@ -148,13 +130,8 @@ class AsyncEnvClient(AsyncServiceClient):
         return await self.call(_Calls.ground_truth(scene_id))
 
     async def create_episode(
-        self,
-        scene_id: str,
-        *,
-        budget: int | None = None,
-        budget_fraction: float | None = None,
-        replay_stream: str | None = None,
-        owner: str | None = None,
+        self, scene_id: str, *, budget: int | None = None, budget_fraction: float | None = None,
+        replay_stream: str | None = None, owner: str | None = None,
     ) -> Episode:
         """``owner`` (evaluator tokens only): open it on behalf of that subject."""
         return await self.call(_Calls.create_episode(scene_id, budget, budget_fraction, replay_stream, owner))

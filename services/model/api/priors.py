@@ -71,10 +71,7 @@ def observed_rows(observed: list[Observation], n: int) -> dict[int, np.ndarray]:
             raise problem
         if obs.object_id in rows:
             raise ApiError.for_field(
-                422,
-                "validation_error",
-                f"observed.{k}.object_id",
-                f"object {obs.object_id} is observed twice",
+                422, "validation_error", f"observed.{k}.object_id", f"object {obs.object_id} is observed twice",
                 detail="observed twice",
             )
         row = np.zeros(n, dtype=np.float32)

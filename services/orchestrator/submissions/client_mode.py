@@ -59,11 +59,7 @@ async def open_episode(store: SubmissionStore, env: AsyncEnvClient, submission: 
 
 
 async def predict(
-    store: SubmissionStore,
-    env: AsyncEnvClient,
-    submission: Submission,
-    task: int,
-    edges: list[list[int]],
+    store: SubmissionStore, env: AsyncEnvClient, submission: Submission, task: int, edges: list[list[int]],
     truth: np.ndarray,
 ) -> PredictionAccepted:
     entry = _task(submission, task)

@@ -127,7 +127,7 @@ CONTENT_SECURITY_POLICY = f"default-src 'none'; script-src {_hash(SCRIPT)}; styl
 
 def _page(title: str, body: str) -> str:
     return (
-        '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
+        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
         f"<title>{html.escape(title)}</title><style>{STYLE}</style><script>{SCRIPT}</script></head>"
         f"<body>{body}</body></html>\n"
     )
@@ -173,7 +173,7 @@ def render_board(board: Leaderboard, phases: list[str]) -> str:
         rows.append(f'<tr data-submission="{e(entry.submission_id)}">{"".join(tds)}</tr>')
     table = (
         f'<table id="board" data-sort="{e(board.sort)}" data-order="{board.order}"><thead><tr>{"".join(cells)}</tr>'
-        f"</thead><tbody>{''.join(rows)}</tbody></table>"
+        f'</thead><tbody>{"".join(rows)}</tbody></table>'
     )
     empty = '<p class="empty">No finished submission yet.</p>' if not board.items else ""
     body = (
@@ -188,16 +188,8 @@ def render_breakdown(entry: LeaderboardEntry, phase: str) -> str:
     e = html.escape
     heads = "".join(
         f"<th{' class=text' if t else ''}>{h}</th>"
-        for h, t in [
-            ("room type", True),
-            ("budget", False),
-            ("scenes", False),
-            ("P", False),
-            ("R", False),
-            ("F1", False),
-            ("MCC", False),
-            ("interactions", False),
-        ]
+        for h, t in [("room type", True), ("budget", False), ("scenes", False), ("P", False), ("R", False),
+                     ("F1", False), ("MCC", False), ("interactions", False)]
     )
     rows = "".join(
         f'<tr><td class="text">{e(r.room_type)}</td><td>{r.budget * 100:g}%</td><td>{r.scenes}</td>'
@@ -206,7 +198,7 @@ def render_breakdown(entry: LeaderboardEntry, phase: str) -> str:
         for r in entry.rooms
     )
     body = (
-        f"<h1>{e(entry.name)} <small>by {e(entry.participant)}</small></h1>"
+        f'<h1>{e(entry.name)} <small>by {e(entry.participant)}</small></h1>'
         f'<nav><a href="/leaderboard?phase={e(phase)}">back to the {e(phase)} leaderboard</a></nav>'
         f"<p>Rank {entry.rank}, {e(entry.mode)} mode, finished {e(_when(entry.finished_at))}.</p>"
         f'<table id="rooms"><thead><tr>{heads}</tr></thead><tbody>{rows}</tbody></table>'

@@ -134,12 +134,7 @@ class SubmissionStore:
         ]
         limit = -1 if daily_quota is None else daily_quota
         args: list[str | int | float] = [
-            sid,
-            submission.model_dump_json(),
-            limit,
-            QUOTA_TTL_S,
-            submission.created_at,
-            int(enqueue),
+            sid, submission.model_dump_json(), limit, QUOTA_TTL_S, submission.created_at, int(enqueue)
         ]
         reply = (await self._create(keys=keys, args=args)).decode()
         if reply == "quota":

@@ -22,14 +22,8 @@ async def _play_task(policy, env: AsyncEnvClient, orchestrator: OrchestratorClie
     scene = inline_scene(await env.get_scene(entry.scene_id))
     n, budget, opaque = episode.num_objects, episode.budget, str(uuid.uuid4())
     observation = PolicyObservation(
-        episode_id=opaque,
-        step=0,
-        num_objects=n,
-        budget=budget,
-        budget_left=budget,
-        scene=scene,
-        revealed=None,
-        last_error=None,
+        episode_id=opaque, step=0, num_objects=n, budget=budget, budget_left=budget, scene=scene,
+        revealed=None, last_error=None,
     )
     touched = 0
     reason = "budget_spent"
@@ -42,14 +36,8 @@ async def _play_task(policy, env: AsyncEnvClient, orchestrator: OrchestratorClie
         touched += 1
         row = RevealedRow(object_id=int(action.object_id), changed=sorted(c.object_id for c in answer.changed))
         observation = PolicyObservation(
-            episode_id=opaque,
-            step=touched,
-            num_objects=n,
-            budget=budget,
-            budget_left=budget - touched,
-            scene=None,
-            revealed=row,
-            last_error=None,
+            episode_id=opaque, step=touched, num_objects=n, budget=budget, budget_left=budget - touched,
+            scene=None, revealed=row, last_error=None,
         )
     prediction = await policy.predict(EpisodeEnd(episode_id=opaque, reason=reason, interactions=touched))  # type: ignore[arg-type]
     return await asyncio.to_thread(orchestrator.predict, submission.submission_id, task, prediction.edges)

@@ -74,12 +74,8 @@ def main() -> None:
                 binary = request.headers.get("content-type", "").startswith(BINARY_MEDIA_TYPE)
                 document = unpack(body) if binary else json.loads(body)
                 with open(args.record, "a") as out:
-                    out.write(
-                        json.dumps(
-                            {"path": request.url.path, "headers": dict(request.headers), "body": _summary(document)}
-                        )
-                        + "\n"
-                    )
+                    out.write(json.dumps({"path": request.url.path, "headers": dict(request.headers),
+                                          "body": _summary(document)}) + "\n")
             return await call_next(request)
 
     run(app, args.host, args.port)

@@ -29,7 +29,7 @@ def test_submit_list_leaderboard_and_a_local_run_that_matches_the_dev_submission
         cli, ["submit", "--policy-url", random_policy.url, "--name", "cli-random", "--json"], env=participant
     )
     assert submitted.exit_code == 0, submitted.output
-    submission = json.loads(submitted.stdout[submitted.stdout.index("{") :])
+    submission = json.loads(submitted.stdout[submitted.stdout.index("{"):])
     assert submission["status"] == "finished"
 
     listed = runner.invoke(cli, ["submissions"], env=participant)

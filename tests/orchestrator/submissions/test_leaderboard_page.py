@@ -49,19 +49,9 @@ def _rows(page: str) -> list[tuple[str, str]]:
 def _chromium(*args: str) -> subprocess.CompletedProcess:
     assert CHROMIUM is not None
     return subprocess.run(
-        [
-            CHROMIUM,
-            "--headless",
-            "--no-sandbox",
-            "--disable-gpu",
-            "--hide-scrollbars",
-            "--virtual-time-budget=3000",
-            *args,
-        ],
-        capture_output=True,
-        text=True,
-        timeout=90,
-        check=True,
+        [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--hide-scrollbars", "--virtual-time-budget=3000",
+         *args],
+        capture_output=True, text=True, timeout=90, check=True,
     )
 
 
@@ -104,7 +94,7 @@ def test_headless_chromium_renders_the_table(eval_stack, board, tmp_path: Path) 
     image = np.asarray(Image.open(shot).convert("RGB")).astype(int)
     assert image.shape[:2] == (900, 1400)
     assert image.std() > 20  # not a blank page
-    header = np.abs(image - np.array(HEADER_RGB)).sum(axis=2) < 30
+    header = (np.abs(image - np.array(HEADER_RGB)).sum(axis=2) < 30)
     rows, cols = np.nonzero(header)
     assert header.sum() > 5000, "the table's header row is not on the screenshot"
     # below the header, the table body: text on the rows' light backgrounds

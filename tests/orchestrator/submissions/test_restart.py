@@ -17,7 +17,9 @@ from services.stack.processes import alive
 from tests.orchestrator.submissions.conftest import TASKS, wait_ended
 
 
-def test_a_submission_interrupted_by_a_restart_is_resumed_not_lost_nor_counted_twice(eval_stack, start_policy) -> None:
+def test_a_submission_interrupted_by_a_restart_is_resumed_not_lost_nor_counted_twice(
+    eval_stack, start_policy
+) -> None:
     slow = start_policy("tests.orchestrator.submissions.misbehaving", "--kind", "slow", "--delay", "0.1")
     client = eval_stack.client(eval_stack.token("restart-alice"))
     submitted = client.submit(SubmissionCreate(phase="dev", mode="policy_server", name="slow", policy_url=slow.url))

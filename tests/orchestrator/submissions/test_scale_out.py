@@ -17,9 +17,8 @@ from tests.orchestrator.submissions.conftest import wait_ended
 def test_a_standalone_worker_takes_submissions_beside_the_orchestrators(eval_stack, start_policy) -> None:
     log_path = eval_stack.root / "evaluator-standalone.log"
     env = {**eval_stack.orchestrator.env, "IFR_LOG_FILE": str(log_path)}
-    worker = spawn(
-        [sys.executable, "-m", "services.orchestrator.submissions"], env=env, log_path=log_path, pid_path=None
-    )
+    worker = spawn([sys.executable, "-m", "services.orchestrator.submissions"], env=env, log_path=log_path,
+                   pid_path=None)
     try:
         slow = start_policy("tests.orchestrator.submissions.misbehaving", "--kind", "slow", "--delay", "0.05")
         client = eval_stack.client(eval_stack.token())

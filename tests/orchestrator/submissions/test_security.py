@@ -41,16 +41,8 @@ def test_a_participant_cannot_read_ground_truth_or_states_of_hidden_scenes(eval_
     view = httpx.get(f"{env}/v1/scenes/{hidden}", headers=_bearer(alice))
     assert view.status_code == 200
     document = view.json()
-    assert set(document) == {
-        "scene_id",
-        "room_type",
-        "split",
-        "num_objects",
-        "object_ids",
-        "points",
-        "centres",
-        "scales",
-    }
+    assert set(document) == {"scene_id", "room_type", "split", "num_objects", "object_ids", "points", "centres",
+                             "scales"}
     assert document["scene_id"] == hidden
     # and no episode of its own on a hidden scene (one per task, with the phase's budget)
     own = httpx.post(f"{env}/v1/episodes", json={"scene_id": hidden, "budget_fraction": 1.0}, headers=_bearer(alice))
