@@ -95,7 +95,7 @@ def first_in_ball(inside: np.ndarray, k: int) -> np.ndarray:
 
 
 def _first_in_ball(inside: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
-    """first_in_ball, and each row's number of trues (capped at what the int16 cumsum holds).
+    """first_in_ball, and each row's number of trues.
 
     The numpy/torch split is by speed: torch's int16 row cumsum is ~4x numpy's, numpy's compares
     and flatnonzero are ~10x torch's on bool arrays.
@@ -246,8 +246,7 @@ class SetAbstraction(nn.Module):
         for lin, bn in zip(self.rest, self.bns[1:], strict=True):
             h = torch.relu(bn_last(bn, lin(h)))
         # max, not amax: its backward scatters into the winners' slots instead of masking the whole
-        # [B, S, K, C] tensor (4% of a training step); ties are repeats of one point, so the point's
-        # gradient is the same either way
+        # [B, S, K, C] tensor; ties are repeats of one point, so the point's gradient is the same
         return new_xyz, h.max(dim=2).values
 
 
