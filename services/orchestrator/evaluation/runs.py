@@ -92,6 +92,10 @@ def train_through_orchestrator(
     """Submit (unless ``run_id`` names a run already submitted) and wait for the produced version."""
     headers = {"authorization": f"Bearer {token}"}
     with httpx.Client(base_url=orchestrator_url, headers=headers, timeout=60.0) as client:
+        if run_id is not None and client.get(f"/v1/runs/{run_id}").status_code == 404:
+            # saved by another orchestrator (results/state is committed, the orchestrator's Redis is not)
+            progress(f"run {run_id} is unknown to this orchestrator: submitting the run again")
+            run_id = None
         if run_id is None:
             run_id = submit_run(client, spec)
             on_submitted(run_id)

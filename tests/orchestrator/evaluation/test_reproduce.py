@@ -151,3 +151,15 @@ def test_reproduce_trains_through_the_orchestrator(request, start_service, tmp_p
     # test-time-only methods reuse Ours-Final's trained version
     assert {tuple(r["model_versions"]) for r in rows} == {(final["model_version"],)}
     assert all(np.isfinite(r["f1"]) for r in rows)
+
+    # a saved run id this orchestrator never saw (results/state came from another machine) is run
+    # again when a cell needs its version
+    state["final/bathroom/seed0/cpu"] = {"run_id": "run-from-another-machine", "spec": final["spec"]}
+    (out / "state" / "trainings.json").write_text(json.dumps(state))
+    store = CellStore(out / "cells")
+    store.path(next(r for r in store.records("main") if r.method == "Ours-Final").cell).unlink()
+    again = reproduce(env, out, "--methods", "Ours-Final", "--no-transfer", "--no-edge-ablation", "--no-calibration")
+    assert again.returncode == 0, again.stdout[-3000:] + again.stderr[-3000:]
+    assert "unknown to this orchestrator" in again.stdout + again.stderr
+    retrained = json.loads((out / "state" / "trainings.json").read_text())["final/bathroom/seed0/cpu"]
+    assert retrained["run_id"] not in {"run-from-another-machine", final["run_id"]} and retrained["model_version"]
