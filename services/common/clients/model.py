@@ -151,6 +151,9 @@ class ModelClient(ServiceClient):
         params = {"limit": limit, **({"page_token": page_token} if page_token else {})}
         return self.call(Call("GET", "/v1/models", ModelPage, params=params))
 
+    def model(self, version: str) -> ModelVersion:
+        return self.call(Call("GET", f"/v1/models/{version}", ModelVersion))
+
     def promote(self, version: str) -> ModelVersion:
         return self.call(Call("POST", f"/v1/models/{version}/promote", ModelVersion))
 

@@ -19,6 +19,7 @@ import numpy as np
 
 from services.common.clients.env import EnvClient
 from services.common.clients.model import ModelClient
+from services.common.errors import ApiError
 from services.common.replay import read_replay
 from services.orchestrator.evaluation import interaction_exploration as ie
 from services.orchestrator.evaluation.config import ReproduceConfig
@@ -91,7 +92,12 @@ class Trainer:
         key = self.key(role, room, seed)
         saved = self.state.get(key)
         if saved.get("model_version"):
-            return str(saved["model_version"])
+            if self._stored(str(saved["model_version"])):
+                return str(saved["model_version"])
+            # trained on another machine (results/state is committed, the model store is not): the
+            # rows already played keep the version they name; what is still to play gets a new one
+            self.progress(f"{key}: version {saved['model_version']} is not in this model store; training again")
+            saved = {}
         if key in self.failed:
             raise RunFailed(f"training {key} failed earlier in this run: {self.failed[key]}")
         try:
@@ -99,6 +105,15 @@ class Trainer:
         except Exception as exc:
             self.failed[key] = f"{type(exc).__name__}: {exc}"
             raise
+
+    def _stored(self, version: str) -> bool:
+        try:
+            self.model.model(version)
+        except ApiError as exc:
+            if exc.status == 404:
+                return False
+            raise
+        return True
 
     def _train(self, role: str, room: str, seed: int, key: str, saved: dict[str, Any]) -> str:
         spec = RunSpec(

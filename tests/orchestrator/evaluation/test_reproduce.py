@@ -163,3 +163,13 @@ def test_reproduce_trains_through_the_orchestrator(request, start_service, tmp_p
     assert "unknown to this orchestrator" in again.stdout + again.stderr
     retrained = json.loads((out / "state" / "trainings.json").read_text())["final/bathroom/seed0/cpu"]
     assert retrained["run_id"] not in {"run-from-another-machine", final["run_id"]} and retrained["model_version"]
+
+    # likewise a saved version this model store does not hold
+    state["final/bathroom/seed0/cpu"] = {**retrained, "model_version": "job-from-another-machine"}
+    (out / "state" / "trainings.json").write_text(json.dumps(state))
+    store.path(next(r for r in store.records("main") if r.method == "Ours-Final").cell).unlink()
+    third = reproduce(env, out, "--methods", "Ours-Final", "--no-transfer", "--no-edge-ablation", "--no-calibration")
+    assert third.returncode == 0, third.stdout[-3000:] + third.stderr[-3000:]
+    assert "not in this model store" in third.stdout + third.stderr
+    fresh = json.loads((out / "state" / "trainings.json").read_text())["final/bathroom/seed0/cpu"]
+    assert fresh["model_version"] not in {"job-from-another-machine", retrained["model_version"]}
