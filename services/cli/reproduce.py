@@ -146,8 +146,8 @@ def _provenance(config: ReproduceConfig, report_only: bool) -> dict[str, Any]:
             runs = [{"command": c, "code_version": None, "report_only": False} for c in commands]
             if runs:
                 runs[-1]["code_version"] = old.get("code_version")
-    version = code_version()
-    runs.append({"command": command, "code_version": version, "report_only": report_only, "started_at": time.time()})
+    version, started = code_version(), time.time()
+    runs.append({"command": command, "code_version": version, "report_only": report_only, "started_at": started})
     meta: dict[str, Any] = {
         "command": command,
         "commands": [r["command"] for r in runs],
@@ -156,7 +156,7 @@ def _provenance(config: ReproduceConfig, report_only: bool) -> dict[str, Any]:
         "config": config.to_dict(),
         "benchmark_version": BENCHMARK_VERSION,
         "code_version": version,
-        "started_at": time.time(),
+        "started_at": started,
     }
     trainings = config.out / "state" / "trainings.json"
     if report_only and trainings.exists():  # a schedule run sets it from the trainer's state

@@ -33,9 +33,7 @@ OUTPUT_FILES = (
 
 
 def provenance(meta: dict[str, Any]) -> str:
-    runs = meta.get("runs") or [
-        {"command": meta["command"], "code_version": meta["code_version"], "report_only": False}
-    ]
+    runs = meta["runs"]  # every command that wrote into this directory (cli/reproduce.py)
     made = [r for r in runs if not r.get("report_only")]
     lines = [
         "Cells made by: "
