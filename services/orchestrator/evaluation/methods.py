@@ -9,7 +9,7 @@ does I/O: beliefs come from ``beliefs.py``, interactions from the env service in
 from __future__ import annotations
 
 from collections.abc import Collection
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
@@ -31,6 +31,7 @@ class Method:
     edge_init: an edge initialisation sent with every model request instead of the version's own.
     tau: the final graph is belief > tau. temperature: decisions read sigmoid(logit(r) / T).
     stops: has the uncertainty-stop mode (a picker that can tell when it is confident).
+    paper: one of the paper's methods, so part of its claim (bar.py); False for ours beyond it.
     """
 
     name: str
@@ -42,7 +43,7 @@ class Method:
     temperature: float | None = None
     stops: bool = True
     note: str = ""
-    tags: tuple[str, ...] = field(default=())
+    paper: bool = True
 
 
 OURS = Method("Ours-Final", "uncertainty", "posterior", "final", note="paper's uncertainty rule")
@@ -78,7 +79,14 @@ METHODS: tuple[Method, ...] = (
         note="PointNet++ + MLP per-object change sets",
     ),
     OURS,
-    Method("Ours-InfoGain", "information_gain", "posterior", "final", note="our rule: expected information gain"),
+    Method(
+        "Ours-InfoGain",
+        "information_gain",
+        "posterior",
+        "final",
+        note="our rule: expected information gain",
+        paper=False,
+    ),
 )
 BY_NAME = {m.name: m for m in METHODS}
 

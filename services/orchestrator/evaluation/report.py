@@ -8,7 +8,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from services.orchestrator.evaluation import plots, tables
+from services.orchestrator.evaluation import bar, plots, tables
 from services.orchestrator.evaluation.cells import CellRecord
 from services.orchestrator.evaluation.methods import METHODS, OURS
 from services.orchestrator.evaluation.tables import markdown_table, write_json
@@ -16,6 +16,8 @@ from services.orchestrator.evaluation.tables import markdown_table, write_json
 OUTPUT_FILES = (
     "main.md",
     "main.json",
+    "summary.md",
+    "summary.json",
     "seeds.md",
     "seeds.json",
     "breakdown.md",
@@ -117,6 +119,29 @@ def methods_legend(rows: list[dict]) -> str:
             "at test time only (no separately trained version), unlike the paper's retrained ablation."
         )
     return "\n".join(lines) + "\n"
+
+
+def write_summary(out: Path, rows: list[dict], scores: bar.Scores, head: str, meta: dict) -> None:
+    """Per room type, the main table at a glance and the paper's claim checked (bar.py)."""
+    checks = bar.checks(scores)
+    write_json(out / "summary.json", {"provenance": meta, "checks": checks})
+    text = "# Summary: the main table per room type, and the paper's claim checked\n\n" + head
+    text += (
+        "F1 [95% interval] (MCC), mean over test scenes; `stop`: F1 (mean interactions) in the uncertainty-stop "
+        "mode, where methods spend different budgets, so it is not a ranking. Full figures: `main.md`.\n\n"
+    )
+    for room, body in bar.compact_rows(rows).items():
+        text += f"## {room}\n\n" + markdown_table(["method", "10%", "20%", "stop (interactions)"], body) + "\n"
+    text += (
+        "## The paper's claim\n\nBest: the highest mean of the paper's methods (Ours-InfoGain is ours, not a "
+        "rival); (within noise): the paired 95% bootstrap interval of the margin over the same test scenes holds "
+        "0. Above: that interval is above 0.\n\n"
+    )
+    text += markdown_table(
+        ["room", "budget", "claim", "verdict", "figures"],
+        [[c["room_type"], c["budget"], c["claim"], c["verdict"], c["detail"]] for c in checks],
+    )
+    (out / "summary.md").write_text(text)
 
 
 def write_seeds(out: Path, rows: list[dict], head: str, meta: dict) -> None:
@@ -279,6 +304,7 @@ def write_all(out: Path, records: list[CellRecord], meta: dict[str, Any], resamp
     head = provenance(meta)
     main = tables.main_rows(records, resamples)
     write_main(out, main, head, meta)
+    write_summary(out, main, tables.main_scores(records), head, meta)
     write_seeds(out, tables.seed_rows(records), head, meta)
     write_breakdown(out, tables.breakdown_rows(records), head, meta)
     write_transfer(out, tables.transfer_rows(records, resamples), head, meta)

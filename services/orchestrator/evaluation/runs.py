@@ -1,9 +1,9 @@
-"""Training for the evaluation, through the orchestrator's explore-train runs API (POST /v1/runs, poll
-GET /v1/runs/{id} until SUCCEEDED; the record names the model version it produced).
+"""Training for the evaluation, through the orchestrator's explore-train runs API: POST /v1/runs a
+``RunRequest``, poll GET /v1/runs/{id} until its ``RunStatus`` is SUCCEEDED, and use the model version
+it names (services/common/schemas/runs.py, the wire models the orchestrator itself serves).
 
-The whole contract with that API is ``submit_run`` + ``run_outcome``: if the orchestrator's field
-names differ, adapt these two functions and nothing else. The run id is saved before polling, so an
-interrupted ``ifr reproduce`` polls the same run again instead of training twice.
+The run id is saved before polling, so an interrupted ``ifr reproduce`` polls the same run again
+instead of training twice.
 """
 
 from __future__ import annotations
@@ -16,9 +16,7 @@ from typing import Any
 import httpx
 
 from services.common.http_client import decode_response
-
-TERMINAL = {"SUCCEEDED", "FAILED", "STOPPED", "CANCELLED"}
-VERSION_KEYS = ("model_version", "result_version", "promoted_version", "version")
+from services.common.schemas.runs import TERMINAL_RUN_STATES, RunRequest, RunStatus
 
 
 @dataclass(frozen=True)
@@ -33,19 +31,25 @@ class RunSpec:
     interactions_per_loop: int
     net_overrides: dict[str, Any] = field(default_factory=dict)
 
+    def request(self) -> RunRequest:
+        """This run: from scratch (a random init of the preset, explored with in loop 0), its versions
+        left unpromoted so an evaluation never changes what the stack serves."""
+        return RunRequest.model_validate(
+            {
+                "room_types": [self.room_type],
+                "policy": self.policy,
+                "seed": self.seed,
+                "net_preset": self.preset,
+                "net_overrides": dict(self.net_overrides),
+                "loops": self.loops,
+                "interactions_per_loop": self.interactions_per_loop,
+                "promote": False,
+            }
+        )
+
     def body(self) -> dict[str, Any]:
-        """The RunRequest of this run: from scratch (a random init of the preset, explored with in
-        loop 0), its versions left unpromoted so an evaluation never changes what the stack serves."""
-        return {
-            "room_types": [self.room_type],
-            "policy": self.policy,
-            "seed": self.seed,
-            "net_preset": self.preset,
-            "net_overrides": dict(self.net_overrides),
-            "loops": self.loops,
-            "interactions_per_loop": self.interactions_per_loop,
-            "promote": False,
-        }
+        """What POST /v1/runs receives: the fields this spec sets (the rest are the orchestrator's defaults)."""
+        return self.request().model_dump(mode="json", exclude_unset=True)
 
 
 @dataclass(frozen=True)
@@ -60,22 +64,18 @@ class RunFailed(RuntimeError):
 
 
 def submit_run(client: httpx.Client, spec: RunSpec) -> str:
-    record = decode_response(client.post("/v1/runs", json=spec.body()))
-    return str(record.get("run_id") or record["id"])
+    return RunStatus.model_validate(decode_response(client.post("/v1/runs", json=spec.body()))).run_id
 
 
-def run_outcome(record: dict[str, Any]) -> RunOutcome | None:
+def run_outcome(run: RunStatus) -> RunOutcome | None:
     """None while the run is going; the outcome once SUCCEEDED; RunFailed otherwise."""
-    status = str(record.get("status", "")).upper()
-    if status not in TERMINAL:
+    if run.status not in TERMINAL_RUN_STATES:
         return None
-    run_id = str(record.get("run_id") or record.get("id"))
-    if status != "SUCCEEDED":
-        raise RunFailed(f"run {run_id} ended {status}: {record.get('message') or record.get('error')}")
-    version = next((record[k] for k in VERSION_KEYS if record.get(k)), None)
-    if version is None:
-        raise RunFailed(f"run {run_id} SUCCEEDED but its record names no model version: {sorted(record)}")
-    return RunOutcome(run_id, str(version), record.get("replay_stream"))
+    if run.status != "SUCCEEDED":
+        raise RunFailed(f"run {run.run_id} ended {run.status}: {run.message}")
+    if run.model_version is None:
+        raise RunFailed(f"run {run.run_id} SUCCEEDED but names no model version")
+    return RunOutcome(run.run_id, run.model_version, run.replay_stream)
 
 
 def train_through_orchestrator(
@@ -102,11 +102,11 @@ def train_through_orchestrator(
         deadline = time.monotonic() + timeout_s
         last = ""
         while time.monotonic() < deadline:
-            record = decode_response(client.get(f"/v1/runs/{run_id}"))
-            outcome = run_outcome(record)
+            run = RunStatus.model_validate(decode_response(client.get(f"/v1/runs/{run_id}")))
+            outcome = run_outcome(run)
             if outcome is not None:
                 return outcome
-            line = f"run {run_id}: {record.get('status')} {record.get('phase') or record.get('state') or ''}".strip()
+            line = f"run {run_id}: {run.status} {run.phase}"
             if line != last:
                 progress(line)
                 last = line

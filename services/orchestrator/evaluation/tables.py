@@ -46,21 +46,36 @@ def _ci(x: list[float], resamples: int) -> list[float]:
     return [round(v, 4) for v in metrics.bootstrap_mean(x, resamples=resamples).to_list()]
 
 
-def summarise(records: list[CellRecord], resamples: int, use_step: int | None = None) -> dict[str, Any]:
-    """One row's figures from the cells of its seeds: per-scene scores averaged over seeds, then over
-    scenes with a bootstrap interval. use_step: score after that many interactions (0: the prior)."""
+def scene_scores(records: list[CellRecord], use_step: int | None = None) -> dict[str, dict[str, float]]:
+    """Per test scene, its scores averaged over the seeds of `records`: {scene_id: {field: value}}.
+    use_step: score after that many interactions (0: the prior); None: the final graph."""
     per_scene: dict[str, list[dict[str, float]]] = defaultdict(list)
-    interactions = []
     for record in records:
         for scene in record.scenes:
             step = scene.final if use_step is None else scene.steps[min(use_step, len(scene.steps) - 1)]
             per_scene[scene.scene_id].append(step.model_dump())
-            interactions.append(len(scene.touched))
-    means = {f: [float(np.mean([s[f] for s in seeds])) for seeds in per_scene.values()] for f in SCORE_FIELDS}
+    return {sid: {f: float(np.mean([s[f] for s in seeds])) for f in SCORE_FIELDS} for sid, seeds in per_scene.items()}
+
+
+def main_scores(records: list[CellRecord]) -> dict[tuple[str, str, str], dict[str, dict[str, float]]]:
+    """scene_scores of every main-table row, keyed like its row: (method, room type, budget label)."""
+    main = [r for r in records if r.table == "main"]
+    return {
+        (method, room, BUDGET_LABELS[budget]): scene_scores(cells)
+        for (method, room, budget), cells in _group(main, "method", "test_set", "budget").items()
+    }
+
+
+def summarise(records: list[CellRecord], resamples: int, use_step: int | None = None) -> dict[str, Any]:
+    """One row's figures from the cells of its seeds: per-scene scores averaged over seeds, then over
+    scenes with a bootstrap interval. use_step: score after that many interactions (0: the prior)."""
+    scores = scene_scores(records, use_step)
+    interactions = [len(scene.touched) for record in records for scene in record.scenes]
+    means = {f: [s[f] for s in scores.values()] for f in SCORE_FIELDS}
     row: dict[str, Any] = {f: round(float(np.mean(v)), 4) if v else float("nan") for f, v in means.items()}
     row["ci_f1"] = _ci(means["f1"], resamples)
     row["ci_mcc"] = _ci(means["mcc"], resamples)
-    row["scenes"] = len(per_scene)
+    row["scenes"] = len(scores)
     row["seeds"] = sorted({r.seed for r in records})
     row["mean_interactions"] = round(float(np.mean(interactions)), 2) if interactions else 0.0
     row["model_versions"] = sorted({r.model_version for r in records if r.model_version})
@@ -83,9 +98,10 @@ def _order(key: tuple) -> tuple:
 def main_rows(records: list[CellRecord], resamples: int) -> list[dict[str, Any]]:
     main = [r for r in records if r.table == "main"]
     rows = []
-    for key in sorted(_group(main, "method", "test_set", "budget"), key=_order):
+    groups = _group(main, "method", "test_set", "budget")
+    for key in sorted(groups, key=_order):
         method, room, budget = key
-        cells = _group(main, "method", "test_set", "budget")[key]
+        cells = groups[key]
         rows.append(
             {"method": method, "room_type": room, "budget": BUDGET_LABELS[budget], **summarise(cells, resamples)}
         )

@@ -2,8 +2,8 @@
 schedule writes every output file, and a rerun resumes instead of replaying.
 
 Training through the orchestrator's runs API: ``test_reproduce_trains_through_the_orchestrator``
-runs by itself once the orchestrator serves POST /v1/runs (it is skipped until then); the others
-use the version the model service already serves (``--no-train``: a random-init tiny network)."""
+(slow: real explore-train runs); the others use the version the model service already serves
+(``--no-train``: a random-init tiny network)."""
 
 from __future__ import annotations
 
@@ -13,7 +13,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import httpx
 import numpy as np
 import pytest
 
@@ -81,6 +80,10 @@ def test_reproduce_writes_every_output_and_resumes(stack, tmp_path: Path) -> Non
     assert rows[("Ours-Final", "stop")]["mean_interactions"] > rows[("Ours-Final", "20%")]["mean_interactions"]
     assert main["provenance"]["untrained"] is True and "--no-train" in main["provenance"]["command"]
     assert "random-init" in (out / "main.md").read_text()
+    claims = json.loads((out / "summary.json").read_text())["checks"]
+    assert {c["budget"] for c in claims} == {"20%"}  # the budgets played (not the stop mode)
+    assert all(c["room_type"] == "bathroom" and c["verdict"] != "missing" for c in claims), claims
+    assert "posterior above the prior" in (out / "summary.md").read_text()
     meta = json.loads((out / "reproduce.json").read_text())
     assert meta["code_version"] and meta["benchmark_version"] and meta["config"]["seeds"] == 1
     transfer = json.loads((out / "transfer.json").read_text())["rows"]
@@ -125,19 +128,10 @@ def test_bad_options_are_refused_before_anything_runs(service_env, tmp_path: Pat
     assert not (tmp_path / "r").exists()
 
 
-def _orchestrator_runs(url: str) -> bool:
-    try:
-        return "/v1/runs" in httpx.get(f"{url}/openapi.json", timeout=5).json().get("paths", {})
-    except (httpx.HTTPError, ValueError):
-        return False
-
-
 @pytest.mark.slow
 def test_reproduce_trains_through_the_orchestrator(request, start_service, tmp_path: Path) -> None:  # noqa: ANN001
     stack = request.getfixturevalue("stack")  # env and model first: the orchestrator finds them
     orchestrator = start_service("orchestrator")
-    if not _orchestrator_runs(orchestrator.url):
-        pytest.skip("the orchestrator does not serve POST /v1/runs yet")
     env = {**stack, "IFR_ORCH_URL": orchestrator.url}
     out = tmp_path / "results"
     answer = reproduce(

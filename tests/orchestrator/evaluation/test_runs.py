@@ -1,11 +1,11 @@
-"""The contract with the orchestrator's runs API, as ``runs.py`` reads it: what is sent, and what a
-run record must say before its model version is used."""
+"""The evaluation's side of the orchestrator's runs API (evaluation/runs.py): what is sent, and what a
+run's status must say before its model version is used."""
 
 from __future__ import annotations
 
 import pytest
 
-from services.common.schemas.runs import RunRequest
+from services.common.schemas.runs import RunRequest, RunStatus
 from services.orchestrator.evaluation.runs import RunFailed, RunSpec, run_outcome
 
 
@@ -18,14 +18,34 @@ def test_the_body_is_a_valid_run_request_that_trains_from_scratch_without_promot
     assert run.promote is False
     ablation = RunRequest.model_validate(RunSpec("bathroom", "ppo", 0, "cpu", 1, 1, {"edge_init": "all_ones"}).body())
     assert ablation.net_overrides == {"edge_init": "all_ones"}
+    # only what the spec sets is sent: the orchestrator's own defaults (epochs, PPO setting) apply
+    assert "epochs" not in RunSpec("kitchen", "ppo", 0, "cpu", 1, 1).body()
+
+
+def test_a_spec_the_orchestrator_would_refuse_fails_before_it_is_sent() -> None:
+    with pytest.raises(ValueError, match="room_types"):
+        RunSpec("garage", "ppo", 0, "cpu", 1, 1).request()
+
+
+def _status(**fields: object) -> RunStatus:
+    base = {
+        "run_id": "r1",
+        "owner": "lead",
+        "status": "RUNNING",
+        "request": RunRequest(),
+        "created_at": 0.0,
+        "replay_stream": "run.r1",
+    }
+    return RunStatus.model_validate({**base, **fields})
 
 
 def test_run_outcome_waits_for_success_and_needs_a_version() -> None:
-    assert run_outcome({"run_id": "r1", "status": "RUNNING"}) is None
-    done = run_outcome({"run_id": "r1", "status": "SUCCEEDED", "model_version": "v7", "replay_stream": "s"})
-    assert done is not None and (done.model_version, done.replay_stream) == ("v7", "s")
-    assert run_outcome({"id": "r2", "status": "succeeded", "result_version": "v8"}).model_version == "v8"  # type: ignore[union-attr]
+    assert run_outcome(_status()) is None
+    done = run_outcome(_status(status="SUCCEEDED", model_version="v7"))
+    assert done is not None and (done.run_id, done.model_version, done.replay_stream) == ("r1", "v7", "run.r1")
     with pytest.raises(RunFailed, match="FAILED: out of memory"):
-        run_outcome({"run_id": "r3", "status": "FAILED", "message": "out of memory"})
+        run_outcome(_status(status="FAILED", message="out of memory"))
+    with pytest.raises(RunFailed, match="STOPPED"):
+        run_outcome(_status(status="STOPPED", model_version="v7"))
     with pytest.raises(RunFailed, match="names no model version"):
-        run_outcome({"run_id": "r4", "status": "SUCCEEDED"})
+        run_outcome(_status(status="SUCCEEDED"))
