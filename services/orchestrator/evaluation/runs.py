@@ -13,9 +13,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-import httpx
-
-from services.common.http_client import decode_response
+from services.common.clients.orchestrator import OrchestratorClient
+from services.common.errors import ApiError
 from services.common.schemas.runs import TERMINAL_RUN_STATES, RunRequest, RunStatus
 
 
@@ -63,10 +62,6 @@ class RunFailed(RuntimeError):
     pass
 
 
-def submit_run(client: httpx.Client, spec: RunSpec) -> str:
-    return RunStatus.model_validate(decode_response(client.post("/v1/runs", json=spec.body()))).run_id
-
-
 def run_outcome(run: RunStatus) -> RunOutcome | None:
     """None while the run is going; the outcome once SUCCEEDED; RunFailed otherwise."""
     if run.status not in TERMINAL_RUN_STATES:
@@ -90,19 +85,18 @@ def train_through_orchestrator(
     timeout_s: float = 24 * 3600.0,
 ) -> RunOutcome:
     """Submit (unless ``run_id`` names a run already submitted) and wait for the produced version."""
-    headers = {"authorization": f"Bearer {token}"}
-    with httpx.Client(base_url=orchestrator_url, headers=headers, timeout=60.0) as client:
-        if run_id is not None and client.get(f"/v1/runs/{run_id}").status_code == 404:
+    with OrchestratorClient(orchestrator_url, token, timeout=60.0) as client:
+        if run_id is not None and not _known(client, run_id):
             # saved by another orchestrator (results/state is committed, the orchestrator's Redis is not)
             progress(f"run {run_id} is unknown to this orchestrator: submitting the run again")
             run_id = None
         if run_id is None:
-            run_id = submit_run(client, spec)
+            run_id = client.start_run(spec.request()).run_id
             on_submitted(run_id)
         deadline = time.monotonic() + timeout_s
         last = ""
         while time.monotonic() < deadline:
-            run = RunStatus.model_validate(decode_response(client.get(f"/v1/runs/{run_id}")))
+            run = client.run(run_id)
             outcome = run_outcome(run)
             if outcome is not None:
                 return outcome
@@ -112,3 +106,13 @@ def train_through_orchestrator(
                 last = line
             time.sleep(poll_s)
     raise RunFailed(f"run {run_id} did not finish within {timeout_s:.0f} s")
+
+
+def _known(client: OrchestratorClient, run_id: str) -> bool:
+    try:
+        client.run(run_id)
+    except ApiError as exc:
+        if exc.status == 404:
+            return False
+        raise
+    return True
