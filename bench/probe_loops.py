@@ -88,6 +88,7 @@ def plot(rows: list[dict], budgets: list[str], path: Path, room: str) -> None:
             ax.plot(xs, validation, ls="--", color=f"C{k}", alpha=0.6, label=f"{method} validation (20%)")
         ax.set_title(f"{room}: test F1 at {budget} after each loop")
         ax.set_xlabel("loop")
+        ax.set_xticks(sorted({r["loop"] for r in rows}))
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("F1")
     axes[-1].legend(fontsize=7, loc="lower right")

@@ -109,3 +109,19 @@ def compact_rows(main_rows: list[dict[str, Any]]) -> dict[str, list[list[str]]]:
         ]
         for room, methods in sorted(cells.items())
     }
+
+
+def overview(main_rows: list[dict[str, Any]]) -> tuple[list[str], list[list[str]]]:
+    """(headers, rows) of F1 at 10% / 20% for every method (rows) and room type (column pairs)."""
+    rooms = sorted({r["room_type"] for r in main_rows})
+    f1 = {(r["method"], r["room_type"], r["budget"]): r["f1"] for r in main_rows}
+    methods = [m for m in BY_NAME if any(key[0] == m for key in f1)]
+    headers = ["method", *[f"{room} {b}" for room in rooms for b in BUDGETS]]
+    body = [
+        [
+            f"**{m}**" if m == OURS.name else m,
+            *[f"{f1[(m, room, b)]:.3f}" if (m, room, b) in f1 else "" for room in rooms for b in BUDGETS],
+        ]
+        for m in methods
+    ]
+    return headers, body

@@ -130,6 +130,7 @@ def write_summary(out: Path, rows: list[dict], scores: bar.Scores, head: str, me
         "F1 [95% interval] (MCC), mean over test scenes; `stop`: F1 (mean interactions) in the uncertainty-stop "
         "mode, where methods spend different budgets, so it is not a ranking. Full figures: `main.md`.\n\n"
     )
+    text += "## F1 at a glance\n\n" + markdown_table(*bar.overview(rows)) + "\n"
     for room, body in bar.compact_rows(rows).items():
         text += f"## {room}\n\n" + markdown_table(["method", "10%", "20%", "stop (interactions)"], body) + "\n"
     text += (

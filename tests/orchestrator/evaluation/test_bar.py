@@ -68,3 +68,15 @@ def test_the_prior_below_random_fails() -> None:
         ("Random", "kitchen", "10%"): _scenes([0.4, 0.5, 0.45]),
     }
     assert _by_claim(bar.checks(scores), "10%")["PriorOnly far above Random"]["verdict"] == "fails"
+
+
+def test_the_overview_has_a_column_pair_per_room_and_blanks_where_a_method_did_not_play() -> None:
+    rows = [
+        {"method": "Ours-Final", "room_type": "kitchen", "budget": "10%", "f1": 0.5},
+        {"method": "Ours-Final", "room_type": "kitchen", "budget": "20%", "f1": 0.7},
+        {"method": "Random", "room_type": "bathroom", "budget": "20%", "f1": 0.3},
+        {"method": "Random", "room_type": "bathroom", "budget": "stop", "f1": 0.9},
+    ]
+    headers, body = bar.overview(rows)
+    assert headers == ["method", "bathroom 10%", "bathroom 20%", "kitchen 10%", "kitchen 20%"]
+    assert body == [["Random", "", "0.300", "", ""], ["**Ours-Final**", "", "", "0.500", "0.700"]]
