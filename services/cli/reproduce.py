@@ -32,11 +32,15 @@ ALL_METHODS = ",".join(m.name for m in METHODS)
 
 
 def code_version() -> str:
-    """The git commit of the code, with "-dirty" when tracked files differ from it."""
+    """The git commit of the code, with "-dirty" when the code that runs (services/, pyproject.toml)
+    differs from it; results and docs do not count, since a reproduce writes results/ itself."""
     try:
         head = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True).stdout.strip()
         dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True, text=True, check=True
+            ["git", "status", "--porcelain", "--untracked-files=no", "--", "services", "pyproject.toml"],
+            capture_output=True,
+            text=True,
+            check=True,
         ).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         return "unknown (not a git checkout)"
