@@ -27,6 +27,7 @@ from services.cli.context import environment, service_urls  # noqa: E402
 from services.common.auth import issue_token  # noqa: E402
 from services.common.clients.orchestrator import OrchestratorClient  # noqa: E402
 from services.orchestrator.evaluation.tables import markdown_table  # noqa: E402
+from services.orchestrator.evaluation.training import training_key  # noqa: E402
 
 ROLE_METHODS = {"final": "Ours-Final", "random_explore": "Abla-RandomExplore", "no_binary_prior": "Abla-NoBinaryPrior"}
 
@@ -41,7 +42,7 @@ def loops_of_runs(results: Path, room: str, seed: int, preset: str) -> dict[str,
     out: dict[str, list[dict]] = {}
     with OrchestratorClient(service_urls()["orchestrator"], token) as client:
         for role in ROLE_METHODS:
-            run_id = state.get(f"{role}/{room}/seed{seed}/{preset}", {}).get("run_id")
+            run_id = state.get(training_key(role, room, seed, preset), {}).get("run_id")
             if run_id is None:
                 print(f"{role}: no run saved for {room} seed {seed}; skipped")
                 continue

@@ -32,6 +32,11 @@ ROLE_RUNS: dict[str, dict[str, Any]] = {
 }
 
 
+def training_key(role: str, room: str, seed: int, preset: str) -> str:
+    """A training's key in ``<out>/state/trainings.json``."""
+    return f"{role}/{room}/seed{seed}/{preset}"
+
+
 class TrainingState:
     """The JSON file of training outcomes, rewritten atomically after every change."""
 
@@ -73,7 +78,7 @@ class Trainer:
         self.failed: dict[str, str] = {}  # training key -> why (not retried within one run)
 
     def key(self, role: str, room: str, seed: int) -> str:
-        return f"{role}/{room}/seed{seed}/{self.config.preset}"
+        return training_key(role, room, seed, self.config.preset)
 
     def served_version(self) -> str:
         page = self.model.models(limit=1)
@@ -162,7 +167,7 @@ class Trainer:
         )
         ie.save(net, ie.IEConfig(epochs=len(losses), seed=seed), path)
         self.state.put(
-            f"interaction_exploration/{room}/seed{seed}/{self.config.preset}",
+            self.key("interaction_exploration", room, seed),
             replay_stream=stream,
             losses=losses,
             path=str(path),
