@@ -11,13 +11,21 @@ features of the BR encoder, frozen: they are computed once per job (one forward 
 pool instead of a backward pass through PointNet++ every step), and the R^b that SR's edges start
 from stays the one BR-Prior-Net serves (the encoder is shared: SR's loss would otherwise move R^b
 with no BR loss watching it).
+
+With `shares` > 1 a BR step's distinct clouds are split into that many shares, each encoded and
+back-propagated by its own single-threaded worker (ghost BatchNorm: a share normalises with its own
+statistics), while the pair head and its loss see every pair of the step. Two independent
+workers beat two intra-op threads, which wait for each other at the end of every small op (on a
+shared machine a descheduled thread stalls the other at each one).
 """
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from functools import partial
+from typing import Any
 
 import numpy as np
 import torch
@@ -35,7 +43,8 @@ from services.model.datasets import (
 )
 from services.model.nets.bundle import ModelBundle
 from services.model.nets.edges import edges_from_config, write_observed_rows
-from services.model.nets.fast import FastEncoder, bf16_supported
+from services.model.nets.fast import FastEncoder, ObjectShards, bf16_supported
+from services.model.nets.pointnet2 import PointNet2Encoder
 
 __all__ = [
     "PRECISIONS",
@@ -52,7 +61,7 @@ PRECISIONS = ("auto", "float32", "bfloat16")
 
 
 def resolve_precision(precision: str) -> str:
-    """"auto" -> "bfloat16" where the CPU multiplies bfloat16 natively (AMX / AVX512-BF16), else
+    """ "auto" -> "bfloat16" where the CPU multiplies bfloat16 natively (AMX / AVX512-BF16), else
     "float32": emulated bfloat16 autocast trains the CPU preset about 6x slower than float32 (35 against
     227 objects/s, bench/bench_precision.py on an AVX2-only EPYC), native bfloat16 about 1.5x faster."""
     if precision not in PRECISIONS:
@@ -100,13 +109,22 @@ def _counts(prob: Tensor, target: Tensor, tau: float) -> Tensor:
 
 
 @torch.no_grad()
-def pool_features(bundle: ModelBundle, pool: CloudPool, clouds: Tensor | None = None) -> Tensor:
-    """Eval-mode features of pool clouds (all, or `clouds` [U'] long) -> [U or U', F] float32."""
+def pool_features(
+    bundle: ModelBundle, pool: CloudPool, clouds: Tensor | None = None, workers: ObjectShards | None = None
+) -> Tensor:
+    """Eval-mode features of pool clouds (all, or `clouds` [U'] long) -> [U or U', F] float32,
+    split over `workers` if given."""
     bundle.br.eval()
     enc = FastEncoder(bundle.br.encoder, dtype=torch.float32)
-    if clouds is None:
-        return enc(pool.xyz, pool.nbhd)
-    return enc(pool.xyz[clouds], pool.nbhd.select(clouds))
+    rows = torch.arange(pool.size) if clouds is None else clouds
+    if workers is None:
+        return enc(pool.xyz[rows], pool.nbhd.select(rows))
+
+    def encode(part: Tensor) -> Tensor:
+        return enc(pool.xyz[part], pool.nbhd.select(part))
+
+    futures = [workers.pool.submit(encode, part) for part in torch.tensor_split(rows, workers.n) if part.numel()]
+    return torch.cat([f.result() for f in futures])
 
 
 def _pairs(scenes: list[SceneRows], offsets: list[int]) -> tuple[Tensor, Tensor, Tensor, Tensor]:
@@ -122,8 +140,11 @@ def _pairs(scenes: list[SceneRows], offsets: list[int]) -> tuple[Tensor, Tensor,
     return t, r, t == r, torch.cat(target)
 
 
-def _br_loss(bundle: ModelBundle, pool: CloudPool, scenes: list[SceneRows], precision: str, pairs: Tensor) -> Tensor:
-    """Weighted BCE of one optimiser step; `pairs` [P'] selects among the step's observed pairs."""
+def _br_loss(
+    bundle: ModelBundle, pool: CloudPool, scenes: list[SceneRows], precision: str, pairs: Tensor, shares: _Shares | None
+) -> float:
+    """Weighted BCE of one optimiser step and its gradients; `pairs` [P'] selects among the step's
+    observed pairs. -> the loss."""
     offsets = np.cumsum([0] + [s.n for s in scenes[:-1]]).tolist()
     objects = torch.cat([s.clouds for s in scenes])
     trig, resp, same, target = (x[pairs] for x in _pairs(scenes, offsets))
@@ -131,16 +152,104 @@ def _br_loss(bundle: ModelBundle, pool: CloudPool, scenes: list[SceneRows], prec
     clouds, inverse = torch.unique(objects[used], return_inverse=True)  # each distinct cloud once
     slot = torch.full((objects.shape[0],), -1, dtype=torch.long)
     slot[used] = inverse
-    with torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bfloat16"):
-        feats = bundle.br.encode(pool.xyz[clouds], pool.nbhd.select(clouds))
-    feats = feats.float()
-    logits = bundle.br.head(feats[slot[trig]], feats[slot[resp]], same)
-    return weighted_bce(logits, target, bundle.config.pos_weight)
+
+    def loss_of(feats: Tensor) -> Tensor:
+        logits = bundle.br.head(feats[slot[trig]], feats[slot[resp]], same)
+        return weighted_bce(logits, target, bundle.config.pos_weight)
+
+    if shares is None or clouds.shape[0] < 2 * shares.n:
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bfloat16"):
+            feats = bundle.br.encode(pool.xyz[clouds], pool.nbhd.select(clouds))
+        loss = loss_of(feats.float())
+        loss.backward()
+        return loss.item()
+    return shares.step(pool, clouds, precision, loss_of)
 
 
-def _br_heldout(bundle: ModelBundle, pool: CloudPool, scenes: list[SceneRows]) -> tuple[float, float]:
+class _Shares:
+    """BR steps split over n single-threaded workers by cloud (see the module docstring).
+
+    Each worker runs its own copy of the encoder: the copies share the parameters (so every
+    optimiser step reaches them) but not the BatchNorm buffers, so no two threads write one tensor.
+    A step: the workers encode their shares; the head's loss is back-propagated to the features;
+    the workers back-propagate their shares' features to the parameters; the gradients are summed
+    in share order (deterministic); the copies' running statistics are merged into the encoder's
+    as if the shares had run one after another.
+    """
+
+    def __init__(self, encoder: PointNet2Encoder, n: int) -> None:
+        self.n, self.encoder = n, encoder
+        self.params = list(encoder.parameters())
+        self.copies = [_sharing_parameters(encoder) for _ in range(n)]
+        self.norms = [m for m in encoder.modules() if isinstance(m, torch.nn.BatchNorm1d)]
+        if any(m.momentum is None for m in self.norms):
+            raise ValueError("shares need BatchNorm with a momentum (a cumulative average cannot be merged)")
+        self.workers = ObjectShards(n)
+
+    def step(self, pool: CloudPool, clouds: Tensor, precision: str, loss_of: Callable[[Tensor], Tensor]) -> float:
+        parts = torch.tensor_split(clouds, self.n)
+        for enc in self.copies:
+            enc.load_state_dict(self.encoder.state_dict(), strict=True)  # buffers; parameters are shared
+
+        def encode(k: int) -> Tensor:
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bfloat16"):
+                return self.copies[k](pool.xyz[parts[k]], pool.nbhd.select(parts[k])).float()
+
+        feats = self._map(encode)
+        leaves = [f.detach().requires_grad_(True) for f in feats]
+        loss = loss_of(torch.cat(leaves))
+        loss.backward()  # the head's parameters and the features
+
+        def backward(k: int) -> tuple[Tensor, ...]:
+            return torch.autograd.grad(feats[k], self.params, leaves[k].grad)
+
+        for p, *grads in zip(self.params, *self._map(backward), strict=True):
+            total = grads[0]
+            for g in grads[1:]:
+                total = total + g
+            p.grad = total if p.grad is None else p.grad + total
+        self._merge_statistics()
+        return loss.item()
+
+    def _map(self, fn: Callable[[int], Any]) -> list[Any]:
+        futures = [self.workers.pool.submit(fn, k) for k in range(self.n)]
+        return [f.result() for f in futures]
+
+    @torch.no_grad()
+    def _merge_statistics(self) -> None:
+        """Running mean and variance after the shares in turn: with momentum m, share k moved the
+        encoder's r to (1 - m) r + m s_k; applying m s_k = r_k - (1 - m) r to the shares in order."""
+        copies = [[m for m in enc.modules() if isinstance(m, torch.nn.BatchNorm1d)] for enc in self.copies]
+        for i, norm in enumerate(self.norms):
+            keep = 1.0 - float(norm.momentum or 0.0)  # never None: checked in __init__
+            for name in ("running_mean", "running_var"):
+                start = getattr(norm, name).clone()
+                merged = start.clone()
+                for share in copies:
+                    merged.mul_(keep).add_(getattr(share[i], name) - keep * start)
+                getattr(norm, name).copy_(merged)
+            if norm.num_batches_tracked is not None:
+                norm.num_batches_tracked.add_(self.n)
+
+    def close(self) -> None:
+        self.workers.close()
+
+
+def _sharing_parameters(module: torch.nn.Module) -> torch.nn.Module:
+    """A deep copy of module whose parameters are module's own (buffers stay copies)."""
+    twin = copy.deepcopy(module)
+    for name, sub in module.named_modules():
+        target = twin.get_submodule(name) if name else twin
+        for key, param in sub._parameters.items():
+            target._parameters[key] = param
+    return twin
+
+
+def _br_heldout(
+    bundle: ModelBundle, pool: CloudPool, scenes: list[SceneRows], shares: _Shares | None
+) -> tuple[float, float]:
     clouds = torch.unique(torch.cat([s.clouds for s in scenes]))
-    feats = pool_features(bundle, pool, clouds)
+    feats = pool_features(bundle, pool, clouds, None if shares is None else shares.workers)
     slot = torch.full((pool.size,), -1, dtype=torch.long)
     slot[clouds] = torch.arange(clouds.shape[0])
     counts = torch.zeros(3, dtype=torch.float64)
@@ -157,12 +266,13 @@ def _fit(
     net: torch.nn.Module,
     opt: torch.optim.Optimizer,
     epochs: int,
-    batches: Callable[[], Iterable[Callable[[], Tensor]]],
+    batches: Callable[[], Iterable[Callable[[], float]]],
     heldout: Callable[[], tuple[float, float]],
     on_epoch: Callable[[EpochReport], None] | None,
     should_stop: Callable[[], bool] | None,
 ) -> list[EpochReport]:
-    """The epoch loop shared by both stages: batches() yields one loss closure per step."""
+    """The epoch loop shared by both stages: batches() yields one closure per step, which computes
+    the step's loss and its gradients and returns the loss."""
     reports: list[EpochReport] = []
     for epoch in range(1, epochs + 1):
         net.train()
@@ -171,11 +281,9 @@ def _fit(
             if should_stop is not None and should_stop():
                 net.eval()
                 return reports
-            loss = loss_fn()
             opt.zero_grad(set_to_none=True)
-            loss.backward()
+            losses.append(loss_fn())
             opt.step()
-            losses.append(loss.item())
         net.eval()
         pr = heldout()
         reports.append(EpochReport(stage, epoch, epochs, float(np.mean(losses)) if losses else float("nan"), *pr))
@@ -197,6 +305,7 @@ def train_br(
     scenes_per_step: int = 1,
     batch_size: int | None = None,
     precision: str = "float32",
+    shares: int = 1,
     lr: float = 1e-3,
     weight_decay: float = 1e-4,
     on_epoch: Callable[[EpochReport], None] | None = None,
@@ -206,25 +315,39 @@ def train_br(
 
     One optimiser step per `scenes_per_step` scenes, on all their observed pairs (or chunks of at
     most `batch_size` pairs, each its own step); `precision` "bfloat16" runs the encoder under CPU
-    autocast. Stops early (before the next step) when should_stop() is true; that epoch is not reported.
+    autocast; `shares` workers encode a step's clouds (1: the calling thread alone; see the module
+    docstring). Stops early (before the next step) when should_stop() is true; that epoch is not
+    reported.
     """
+    if shares < 1:
+        raise ValueError(f"shares must be >= 1, got {shares}")
     precision = resolve_precision(precision)
     data = _data(bundle, data)
     rng = np.random.default_rng(seed)
 
-    def batches() -> Iterator[Callable[[], Tensor]]:
+    workers = _Shares(bundle.br.encoder, shares) if shares > 1 else None
+
+    def batches() -> Iterator[Callable[[], float]]:
         for scenes in scene_steps(data.scenes, scenes_per_step, rng):
             total = sum(s.rows.numel() * s.n for s in scenes)
             order = torch.from_numpy(rng.permutation(total))
             for chunk in torch.tensor_split(order, max(1, -(-total // (batch_size or total)))):
                 if chunk.numel() >= 2:  # BatchNorm needs two
-                    yield partial(_br_loss, bundle, data.pool, scenes, precision, chunk)
+                    yield partial(_br_loss, bundle, data.pool, scenes, precision, chunk, workers)
 
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)
         opt = torch.optim.Adam(bundle.br.parameters(), lr=lr, weight_decay=weight_decay)
-        held = partial(_br_heldout, bundle, data.pool, data.held_scenes)
-        reports = _fit("br", bundle.br, opt, epochs, batches, held, on_epoch, should_stop)
+        held = partial(_br_heldout, bundle, data.pool, data.held_scenes, workers)
+        threads = torch.get_num_threads()
+        try:
+            if workers is not None:  # the workers do the heavy part; the rest is small ops, best on one thread
+                torch.set_num_threads(1)
+            reports = _fit("br", bundle.br, opt, epochs, batches, held, on_epoch, should_stop)
+        finally:
+            torch.set_num_threads(threads)
+            if workers is not None:
+                workers.close()
     bundle.trained = bundle.trained or bool(reports)
     return reports
 
@@ -261,8 +384,10 @@ def _sr_logits(bundle: ModelBundle, g: _SRGraphs) -> Tensor:
     return bundle.sr(g.feats.expand(m, -1, -1), g.centres.expand(m, -1, -1), g.scales.expand(m, -1), g.edges)
 
 
-def _sr_loss(bundle: ModelBundle, g: _SRGraphs) -> Tensor:
-    return weighted_bce(_sr_logits(bundle, g), g.target, bundle.config.pos_weight, g.supervised)
+def _sr_loss(bundle: ModelBundle, g: _SRGraphs) -> float:
+    loss = weighted_bce(_sr_logits(bundle, g), g.target, bundle.config.pos_weight, g.supervised)
+    loss.backward()
+    return loss.item()
 
 
 @torch.no_grad()
@@ -281,12 +406,14 @@ def train_sr(
     *,
     epochs: int,
     seed: int,
+    shares: int = 1,
     lr: float = 1e-3,
     weight_decay: float = 1e-4,
     on_epoch: Callable[[EpochReport], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
 ) -> list[EpochReport]:
-    """Train SR-Net in place on SR-Prior and SR-Posterior targets, one episode per step.
+    """Train SR-Net in place on SR-Prior and SR-Posterior targets, one episode per step; `shares`
+    single-threaded workers compute the frozen features.
 
     The BR net is frozen (see the module docstring): its features and prior are computed once. Per
     episode one batch of m graphs: graph 0 has no rows written (SR-Prior target: every observed
@@ -294,11 +421,16 @@ def train_sr(
     follow the config's edge init; BCE with positives weighted by config.pos_weight.
     """
     data = _data(bundle, data)
-    feats = pool_features(bundle, data.pool)
+    workers = ObjectShards(shares) if shares > 1 else None
+    try:
+        feats = pool_features(bundle, data.pool, workers=workers)
+    finally:
+        if workers is not None:
+            workers.close()
     train, held = _sr_graphs(bundle, feats, data.episodes), _sr_graphs(bundle, feats, data.held_episodes)
     rng = np.random.default_rng(seed)
 
-    def batches() -> Iterator[Callable[[], Tensor]]:
+    def batches() -> Iterator[Callable[[], float]]:
         for k in rng.permutation(len(train)):
             yield partial(_sr_loss, bundle, train[int(k)])
 

@@ -5,7 +5,7 @@ import torch
 from services.model.datasets import TrainingData, heldout_scenes, sr_batch
 from services.model.nets.bundle import ModelBundle
 from services.model.nets.config import NetConfig
-from services.model.training import EpochReport, train_br, train_sr
+from services.model.training import EpochReport, _br_loss, _Shares, train_br, train_sr
 from tests.model._model_data import trajectory
 
 TINY = NetConfig.tiny()
@@ -118,3 +118,38 @@ def test_auto_precision_is_bfloat16_only_where_the_cpu_has_it_natively() -> None
     assert resolve_precision("float32") == "float32" and resolve_precision("bfloat16") == "bfloat16"
     with pytest.raises(ValueError, match="precision must be one of"):
         resolve_precision("float16")
+
+
+def test_shared_br_step_equals_its_shares_encoded_in_turn(trajectories):
+    """shares=2: the same loss, gradients and BatchNorm running statistics as one encoder that
+    encodes the two halves of the step's clouds one after the other (ghost BatchNorm per half)."""
+    data = TrainingData.build(trajectories, TINY)
+    scene = data.scenes[0]
+    pairs = torch.arange(scene.rows.numel() * scene.n)
+    shared, in_turn = ModelBundle.random_init(TINY, seed=0), ModelBundle.random_init(TINY, seed=0)
+    shared.br.train(), in_turn.br.train()
+    shares = _Shares(shared.br.encoder, 2)
+    loss = _br_loss(shared, data.pool, [scene], "float32", pairs, shares)
+    shares.close()
+
+    def halves(xyz, nbhd):
+        parts = torch.tensor_split(torch.arange(xyz.shape[0]), 2)
+        return torch.cat([in_turn.br.encoder(xyz[p], nbhd.select(p)) for p in parts])
+
+    in_turn.br.encode = halves
+    expected = _br_loss(in_turn, data.pool, [scene], "float32", pairs, None)
+    assert loss == pytest.approx(expected, rel=1e-6)
+    for (name, a), b in zip(shared.br.named_parameters(), in_turn.br.parameters(), strict=True):
+        assert torch.allclose(a.grad, b.grad, rtol=1e-4, atol=1e-7), name
+    for (name, a), b in zip(shared.br.named_buffers(), in_turn.br.buffers(), strict=True):
+        assert torch.allclose(a.float(), b.float(), rtol=1e-5, atol=1e-7), name
+    assert in_turn.br.encoder.head_bn.num_batches_tracked.item() == 2  # the statistics did move
+
+
+def test_train_br_in_shares_learns_and_is_deterministic(trajectories):
+    reports = train_br(ModelBundle.random_init(TINY, seed=0), trajectories, epochs=12, seed=1, lr=3e-3, shares=2)
+    assert reports[-1].loss < 0.7 * reports[0].loss
+    again = train_br(ModelBundle.random_init(TINY, seed=0), trajectories, epochs=2, seed=1, lr=3e-3, shares=2)
+    assert [r.loss for r in again] == [r.loss for r in reports[:2]]
+    with pytest.raises(ValueError, match="shares"):
+        train_br(ModelBundle.random_init(TINY, seed=0), trajectories, epochs=1, seed=1, shares=0)

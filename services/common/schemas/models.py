@@ -156,6 +156,13 @@ class JobRequest(StrictModel):
     scenes_per_step: int = Field(
         1, ge=1, le=1024, description="scenes per BR optimiser step: all their observed pairs, each cloud encoded once"
     )
+    shares: int | None = Field(
+        None,
+        ge=1,
+        le=64,
+        description="single-threaded workers that split a BR step's clouds among them, each normalising "
+        "its share with its own BatchNorm statistics (None: one per torch thread of the training worker)",
+    )
     precision: Literal["auto", "float32", "bfloat16"] = Field(
         "auto",
         description="compute dtype of the encoder during BR training: bfloat16 (CPU autocast), float32, or auto "

@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
 
 from services.common.redis_client import open_redis
 from services.common.replay import ReplayRecord, group_trajectories
@@ -150,19 +151,21 @@ def train(bundle: ModelBundle, data: TrainingData, request: JobRequest) -> list[
         should_stop=lambda: _stop,
     )
     reports: list[EpochReport] = []
+    shares = request.shares or torch.get_num_threads()
     if request.kind in ("br", "both"):
         precision = resolve_precision(request.precision)
-        _log(f"BR precision {precision} (asked: {request.precision})")
+        _log(f"BR precision {precision} (asked: {request.precision}), {shares} share(s) per step")
         reports += train_br(
             bundle,
             data,
             scenes_per_step=request.scenes_per_step,
             batch_size=request.batch_size,
             precision=precision,
+            shares=shares,
             **common,
         )
     if request.kind in ("sr", "both") and not _stop:
-        reports += train_sr(bundle, data, **common)
+        reports += train_sr(bundle, data, shares=shares, **common)
     return reports
 
 
@@ -230,8 +233,6 @@ def main() -> None:
     # throughput with this (bench/bench_allocator.py prints the pair).
     tune_allocator()
     if task.threads:
-        import torch
-
         torch.set_num_threads(task.threads)
     try:
         run(task)
