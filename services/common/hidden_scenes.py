@@ -36,7 +36,7 @@ def hidden_seed(value: SecretStr | None) -> int | None:
     if value is None or not value.get_secret_value().strip():
         return None
     text = value.get_secret_value().strip()
-    if not text.isdigit() or int(text) < MIN_HIDDEN_SEED:
+    if not (text.isascii() and text.isdigit()) or int(text) < MIN_HIDDEN_SEED:  # int("²") fails, echoing it
         raise ValueError(
             f"IFR_EVAL_TEST_SEED must be an integer >= 2**32 (e.g. `python -c 'import secrets; "
             f"print(secrets.randbits(63))'`); the configured value is not ({len(text)} characters)"

@@ -83,7 +83,7 @@ async def list_jobs(
 ) -> JobPage:
     start = 0
     if page_token is not None:
-        if not page_token.isdigit():
+        if not (page_token.isascii() and page_token.isdigit() and len(page_token) <= 12):  # "²" is a digit to str
             raise ApiError(422, "validation_error", "page_token is not one this service gave")
         start = int(page_token)
     ids = await records.ids(start, limit + 1)
