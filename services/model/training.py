@@ -171,14 +171,16 @@ class _Shares:
 
     Each worker runs its own copy of the encoder: the copies share the parameters (so every
     optimiser step reaches them) but not the BatchNorm buffers, so no two threads write one tensor.
-    A step: the workers encode their shares; the head's loss is back-propagated to the features;
-    the workers back-propagate their shares' features to the parameters; the gradients are summed
-    in share order (deterministic); the copies' running statistics are merged into the encoder's
-    as if the shares had run one after another.
+    A step: the step's clouds are dealt into shares at random (`deal`); the workers encode their
+    shares; the head's loss is back-propagated to the features; the workers back-propagate their
+    shares' features to the parameters; the gradients are summed in share order (deterministic);
+    the copies' running statistics are merged into the encoder's as if the shares had run one
+    after another.
     """
 
-    def __init__(self, encoder: PointNet2Encoder, n: int) -> None:
+    def __init__(self, encoder: PointNet2Encoder, n: int, seed: int) -> None:
         self.n, self.encoder = n, encoder
+        self.rng = torch.Generator().manual_seed(seed)
         self.params = list(encoder.parameters())
         self.copies = [_sharing_parameters(encoder) for _ in range(n)]
         self.norms = [m for m in encoder.modules() if isinstance(m, torch.nn.BatchNorm1d)]
@@ -187,17 +189,18 @@ class _Shares:
         self.workers = ObjectShards(n)
 
     def step(self, pool: CloudPool, clouds: Tensor, precision: str, loss_of: Callable[[Tensor], Tensor]) -> float:
-        parts = torch.tensor_split(clouds, self.n)
+        parts = deal(clouds.shape[0], self.n, self.rng)
         for enc in self.copies:
             enc.load_state_dict(self.encoder.state_dict(), strict=True)  # buffers; parameters are shared
 
         def encode(k: int) -> Tensor:
             with torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bfloat16"):
-                return self.copies[k](pool.xyz[parts[k]], pool.nbhd.select(parts[k])).float()
+                rows = clouds[parts[k]]
+                return self.copies[k](pool.xyz[rows], pool.nbhd.select(rows)).float()
 
         feats = self._map(encode)
         leaves = [f.detach().requires_grad_(True) for f in feats]
-        loss = loss_of(torch.cat(leaves))
+        loss = loss_of(torch.cat(leaves)[undeal(parts)])
         loss.backward()  # the head's parameters and the features
 
         def backward(k: int) -> tuple[Tensor, ...]:
@@ -233,6 +236,22 @@ class _Shares:
 
     def close(self) -> None:
         self.workers.close()
+
+
+def deal(count: int, n: int, rng: torch.Generator) -> list[Tensor]:
+    """Positions 0..count-1 dealt into n shares at random. Not in order: a scene may list its
+    objects grouped by kind (the benchmark's order, a robot's), and a share of one kind would have
+    that kind normalised away by its own BatchNorm statistics (measured: in order, held-out F1 fell
+    from 0.42 to 0.00 on bathrooms)."""
+    return list(torch.tensor_split(torch.randperm(count, generator=rng), n))
+
+
+def undeal(parts: list[Tensor]) -> Tensor:
+    """The index that puts the concatenated shares back in position order."""
+    order = torch.cat(parts)
+    back = torch.empty_like(order)
+    back[order] = torch.arange(order.numel())
+    return back
 
 
 def _sharing_parameters(module: torch.nn.Module) -> torch.nn.Module:
@@ -325,7 +344,7 @@ def train_br(
     data = _data(bundle, data)
     rng = np.random.default_rng(seed)
 
-    workers = _Shares(bundle.br.encoder, shares) if shares > 1 else None
+    workers = _Shares(bundle.br.encoder, shares, seed) if shares > 1 else None
 
     def batches() -> Iterator[Callable[[], float]]:
         for scenes in scene_steps(data.scenes, scenes_per_step, rng):

@@ -309,6 +309,7 @@ class ExploreTrainRun:
             replay_stream=status.replay_stream,
             epochs=request.epochs,
             precision=request.precision,
+            shares=request.shares,
             seed=request.seed + status.loop,
             **start,  # type: ignore[arg-type]
         )

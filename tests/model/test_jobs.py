@@ -65,6 +65,7 @@ def test_tiny_job_end_to_end_lowers_the_loss(jobs_client, tokens, play_replay, e
         "net_config": TINY,
         "lr": 3e-3,
         "batch_size": 64,  # three training scenes: whole-scene steps would be three per epoch
+        "shares": 2,  # BR steps in two worker threads (the other jobs here train in one batch, the default)
     }
     submitted = jobs_client.post("/v1/jobs", json=spec, headers=bearer(ev))
     assert submitted.status_code == 202, submitted.text
@@ -86,7 +87,7 @@ def test_tiny_job_end_to_end_lowers_the_loss(jobs_client, tokens, play_replay, e
     assert sr[-1] < sr[0], sr
     assert job["progress"]["stage"] == "sr" and job["progress"]["epoch"] == 6
     logs = jobs_client.get("/v1/jobs/tiny-e2e/logs", headers=bearer(ev)).json()["logs"]
-    assert replay.log_line in logs and "br epoch 6/6" in logs
+    assert replay.log_line in logs and "br epoch 6/6" in logs and "2 share(s) per step" in logs
 
     version = job["result_version"]
     listed = jobs_client.get("/v1/models", headers=bearer(ev)).json()

@@ -5,7 +5,7 @@ import torch
 from services.model.datasets import TrainingData, heldout_scenes, sr_batch
 from services.model.nets.bundle import ModelBundle
 from services.model.nets.config import NetConfig
-from services.model.training import EpochReport, _br_loss, _Shares, train_br, train_sr
+from services.model.training import EpochReport, _br_loss, _Shares, deal, train_br, train_sr, undeal
 from tests.model._model_data import trajectory
 
 TINY = NetConfig.tiny()
@@ -122,19 +122,20 @@ def test_auto_precision_is_bfloat16_only_where_the_cpu_has_it_natively() -> None
 
 def test_shared_br_step_equals_its_shares_encoded_in_turn(trajectories):
     """shares=2: the same loss, gradients and BatchNorm running statistics as one encoder that
-    encodes the two halves of the step's clouds one after the other (ghost BatchNorm per half)."""
+    encodes the two shares of the step's clouds one after the other (ghost BatchNorm per share)."""
     data = TrainingData.build(trajectories, TINY)
     scene = data.scenes[0]
     pairs = torch.arange(scene.rows.numel() * scene.n)
     shared, in_turn = ModelBundle.random_init(TINY, seed=0), ModelBundle.random_init(TINY, seed=0)
     shared.br.train(), in_turn.br.train()
-    shares = _Shares(shared.br.encoder, 2)
+    shares = _Shares(shared.br.encoder, 2, seed=7)
     loss = _br_loss(shared, data.pool, [scene], "float32", pairs, shares)
     shares.close()
 
     def halves(xyz, nbhd):
-        parts = torch.tensor_split(torch.arange(xyz.shape[0]), 2)
-        return torch.cat([in_turn.br.encoder(xyz[p], nbhd.select(p)) for p in parts])
+        parts = deal(xyz.shape[0], 2, torch.Generator().manual_seed(7))
+        assert not torch.equal(torch.cat(parts), torch.arange(xyz.shape[0]))  # dealt, not in order
+        return torch.cat([in_turn.br.encoder(xyz[p], nbhd.select(p)) for p in parts])[undeal(parts)]
 
     in_turn.br.encode = halves
     expected = _br_loss(in_turn, data.pool, [scene], "float32", pairs, None)

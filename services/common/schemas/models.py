@@ -156,12 +156,13 @@ class JobRequest(StrictModel):
     scenes_per_step: int = Field(
         1, ge=1, le=1024, description="scenes per BR optimiser step: all their observed pairs, each cloud encoded once"
     )
-    shares: int | None = Field(
-        None,
+    shares: int = Field(
+        1,
         ge=1,
         le=64,
-        description="single-threaded workers that split a BR step's clouds among them, each normalising "
-        "its share with its own BatchNorm statistics (None: one per torch thread of the training worker)",
+        description="single-threaded workers that split each BR step's clouds among them, each share "
+        "normalised with its own BatchNorm statistics: about 1.4x faster training on 2 cores, held-out "
+        "accuracy not yet shown equal (README, Speed); 1: one batch on the worker's intra-op threads",
     )
     precision: Literal["auto", "float32", "bfloat16"] = Field(
         "auto",

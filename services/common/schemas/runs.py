@@ -57,6 +57,13 @@ class RunRequest(StrictModel):
         "multiplies bfloat16 natively (AMX / AVX512-BF16: about 1.5x faster), else float32 (emulated bfloat16 "
         "is about 6x slower); README, Speed",
     )
+    shares: int = Field(
+        default=1,
+        ge=1,
+        le=64,
+        description="BR training in this many single-threaded shares per step (the job request's `shares`); "
+        "2 trains about 1.4x faster on 2 cores, its accuracy not yet shown equal (README, Speed)",
+    )
     promote: bool = Field(
         default=True,
         description="false: the run's versions stay in the store unserved (explored with by pinning), so a "

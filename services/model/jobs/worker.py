@@ -151,7 +151,7 @@ def train(bundle: ModelBundle, data: TrainingData, request: JobRequest) -> list[
         should_stop=lambda: _stop,
     )
     reports: list[EpochReport] = []
-    shares = request.shares or torch.get_num_threads()
+    shares = request.shares
     if request.kind in ("br", "both"):
         precision = resolve_precision(request.precision)
         _log(f"BR precision {precision} (asked: {request.precision}), {shares} share(s) per step")
