@@ -1,0 +1,85 @@
+"""Held-out accuracy of BR training in 2 shares against one batch, at equal data and equal start.
+
+    .venv/bin/python bench/bench_shares_accuracy.py [--data-dir var/data] [--room bathroom]
+        [--interactions 5000] [--epochs 8] [--seeds 0,1] [--test-scenes 30] [--data-seed 0]
+
+One training job's work (BR then SR, `--epochs` each, on `--interactions` of random-exploration
+replay with ground-truth rows, as bench/bench_train.py builds it) starting from the shipped model,
+once per seed with `shares` 1 and 2; the replay and the start are the same for all, so the seed (the
+order of the steps, and the deal of the shares) and `shares` are all that differ. Prints, per run,
+its time and the held-out F1 (at tau and at 0.5) and average precision of R^b and the SR-Prior on
+test scenes of the room, then the mean difference 2 shares minus 1 and the spread between seeds
+of the same setting. From the shipped model, not from scratch: from scratch a short run takes off
+or does not, which says nothing about shares. Figures, not assertions.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+from bench.bench_train import f1_text, heldout_f1, replay_loops  # noqa: E402
+from services.env.benchmark.store import BenchmarkStore  # noqa: E402
+from services.model import shipped  # noqa: E402
+from services.model.datasets import TrainingData  # noqa: E402
+from services.model.training import train_br, train_sr  # noqa: E402
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--data-dir", type=Path, default=Path(os.environ.get("IFR_DATA_DIR", "var/data")))
+    ap.add_argument("--room", default="bathroom")
+    ap.add_argument("--interactions", type=int, default=5000)
+    ap.add_argument("--epochs", type=int, default=8)
+    ap.add_argument("--seeds", default="0,1")
+    ap.add_argument("--test-scenes", type=int, default=30)
+    ap.add_argument("--data-seed", type=int, default=0)
+    args = ap.parse_args()
+    torch.set_num_threads(2)
+    store = BenchmarkStore(args.data_dir)
+    (replay,) = replay_loops(store, args.room, 1, args.interactions, args.data_seed)
+    tests = [store.load(s.scene_id) for s in store.list_scenes(room_type=args.room, split="test")[: args.test_scenes]]
+    start, _ = shipped.load(shipped.SHIPPED_DIR)
+    data = TrainingData.build(replay, start.config)
+    print(
+        f"{args.room}: {args.interactions} interactions over {len(data.scenes)} scenes ({data.pool.size} clouds), "
+        f"{args.epochs} epochs BR then SR from the shipped model, {len(tests)} test scenes; load "
+        f"{os.getloadavg()[0]:.2f}",
+        flush=True,
+    )
+    print(f"shipped model before training: {f1_text(heldout_f1(start, tests))}", flush=True)
+    results: dict[int, list[dict[str, float]]] = {1: [], 2: []}
+    for seed in (int(s) for s in args.seeds.split(",")):
+        for shares in (1, 2):
+            bundle, _ = shipped.load(shipped.SHIPPED_DIR)
+            started = time.perf_counter()
+            train_br(bundle, data, epochs=args.epochs, seed=seed, shares=shares)
+            train_sr(bundle, data, epochs=args.epochs, seed=seed, shares=shares)
+            spent = time.perf_counter() - started
+            f1 = heldout_f1(bundle, tests)
+            results[shares].append(f1)
+            print(
+                f"seed {seed}, {shares} share(s): {spent:.0f} s (load {os.getloadavg()[0]:.2f}); {f1_text(f1)}",
+                flush=True,
+            )
+    keys = list(results[1][0])
+    for key in keys:
+        one, two = np.array([r[key] for r in results[1]]), np.array([r[key] for r in results[2]])
+        print(
+            f"{key}: 1 share {one.mean():.3f} (seeds {', '.join(f'{v:.3f}' for v in one)}), "
+            f"2 shares {two.mean():.3f} (seeds {', '.join(f'{v:.3f}' for v in two)}): "
+            f"difference {two.mean() - one.mean():+.3f}"
+        )
+
+
+if __name__ == "__main__":
+    main()
