@@ -1,7 +1,7 @@
 """Held-out accuracy of BR training in 2 shares against one batch, at equal data and equal start.
 
     .venv/bin/python bench/bench_shares_accuracy.py [--data-dir var/data] [--room bathroom]
-        [--interactions 5000] [--epochs 8] [--seeds 0,1] [--test-scenes 30] [--data-seed 0]
+        [--interactions 5000] [--epochs 8] [--seeds 0,1] [--shares 1,2] [--test-scenes 30] [--data-seed 0]
 
 One training job's work (BR then SR, `--epochs` each, on `--interactions` of random-exploration
 replay with ground-truth rows, as bench/bench_train.py builds it) starting from the shipped model,
@@ -41,6 +41,7 @@ def main() -> None:
     ap.add_argument("--interactions", type=int, default=5000)
     ap.add_argument("--epochs", type=int, default=8)
     ap.add_argument("--seeds", default="0,1")
+    ap.add_argument("--shares", default="1,2", help="the settings to run (a run is deterministic: rerun one alone)")
     ap.add_argument("--test-scenes", type=int, default=30)
     ap.add_argument("--data-seed", type=int, default=0)
     args = ap.parse_args()
@@ -57,9 +58,10 @@ def main() -> None:
         flush=True,
     )
     print(f"shipped model before training: {f1_text(heldout_f1(start, tests))}", flush=True)
-    results: dict[int, list[dict[str, float]]] = {1: [], 2: []}
+    settings = [int(s) for s in args.shares.split(",")]
+    results: dict[int, list[dict[str, float]]] = {n: [] for n in settings}
     for seed in (int(s) for s in args.seeds.split(",")):
-        for shares in (1, 2):
+        for shares in settings:
             bundle, _ = shipped.load(shipped.SHIPPED_DIR)
             started = time.perf_counter()
             train_br(bundle, data, epochs=args.epochs, seed=seed, shares=shares)
@@ -71,8 +73,9 @@ def main() -> None:
                 f"seed {seed}, {shares} share(s): {spent:.0f} s (load {os.getloadavg()[0]:.2f}); {f1_text(f1)}",
                 flush=True,
             )
-    keys = list(results[1][0])
-    for key in keys:
+    if sorted(results) != [1, 2]:
+        return
+    for key in results[1][0]:
         one, two = np.array([r[key] for r in results[1]]), np.array([r[key] for r in results[2]])
         print(
             f"{key}: 1 share {one.mean():.3f} (seeds {', '.join(f'{v:.3f}' for v in one)}), "

@@ -12,11 +12,15 @@ pool instead of a backward pass through PointNet++ every step), and the R^b that
 from stays the one BR-Prior-Net serves (the encoder is shared: SR's loss would otherwise move R^b
 with no BR loss watching it).
 
-With `shares` > 1 a BR step's distinct clouds are split into that many shares, each encoded and
-back-propagated by its own single-threaded worker (ghost BatchNorm: a share normalises with its own
-statistics), while the pair head and its loss see every pair of the step. Two independent
-workers beat two intra-op threads, which wait for each other at the end of every small op (on a
-shared machine a descheduled thread stalls the other at each one).
+With `shares` > 1 a BR step's distinct clouds are split into that many shares, each run through
+the set-abstraction levels and back-propagated by its own single-threaded worker (ghost BatchNorm:
+a share normalises with its own statistics), while the encoder's head and the pair head see the
+whole step. Two independent workers beat two intra-op threads, which wait for each other at the end
+of every small op (on a shared machine a descheduled thread stalls the other at each one): the
+default schedule trains about 1.4x faster. The ghost statistics cost held-out accuracy (one job's
+work from the shipped model, bathrooms, seed 0: R^b AP 0.573 -> 0.332, SR-Prior AP 0.753 -> 0.716;
+bench/bench_shares_accuracy.py), so the default is 1. Exact shares would need BatchNorm statistics
+synchronised across the workers at every layer.
 """
 
 from __future__ import annotations
@@ -25,7 +29,7 @@ import copy
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from functools import partial
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 import torch
@@ -169,21 +173,24 @@ def _br_loss(
 class _Shares:
     """BR steps split over n single-threaded workers by cloud (see the module docstring).
 
-    Each worker runs its own copy of the encoder: the copies share the parameters (so every
-    optimiser step reaches them) but not the BatchNorm buffers, so no two threads write one tensor.
-    A step: the step's clouds are dealt into shares at random (`deal`); the workers encode their
-    shares; the head's loss is back-propagated to the features; the workers back-propagate their
-    shares' features to the parameters; the gradients are summed in share order (deterministic);
-    the copies' running statistics are merged into the encoder's as if the shares had run one
-    after another.
+    Each worker runs its own copy of the encoder's set-abstraction levels: the copies share the
+    parameters (so every optimiser step reaches them) but not the BatchNorm buffers, so no two
+    threads write one tensor. A step: the step's clouds are dealt into shares at random (`deal`);
+    the workers run the levels on their shares; the encoder's head (Linear + BN over objects) and
+    the pair head run on all the step's objects at once, so the per-object normalisation sees the
+    whole step as without shares (per share it cost most of R^b's held-out AP: 0.573 -> 0.204,
+    bench/bench_shares_accuracy.py); their loss is back-propagated to the pooled features; the
+    workers back-propagate their shares to the levels' parameters; the gradients are summed in share
+    order (deterministic); the copies' running statistics are merged into the encoder's as if the
+    shares had run one after another.
     """
 
     def __init__(self, encoder: PointNet2Encoder, n: int, seed: int) -> None:
         self.n, self.encoder = n, encoder
         self.rng = torch.Generator().manual_seed(seed)
-        self.params = list(encoder.parameters())
+        self.params = list(encoder.sa.parameters())
         self.copies = [_sharing_parameters(encoder) for _ in range(n)]
-        self.norms = [m for m in encoder.modules() if isinstance(m, torch.nn.BatchNorm1d)]
+        self.norms = [m for m in encoder.sa.modules() if isinstance(m, torch.nn.BatchNorm1d)]
         if any(m.momentum is None for m in self.norms):
             raise ValueError("shares need BatchNorm with a momentum (a cumulative average cannot be merged)")
         self.workers = ObjectShards(n)
@@ -196,11 +203,11 @@ class _Shares:
         def encode(k: int) -> Tensor:
             with torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bfloat16"):
                 rows = clouds[parts[k]]
-                return self.copies[k](pool.xyz[rows], pool.nbhd.select(rows)).float()
+                return self.copies[k].pooled(pool.xyz[rows], pool.nbhd.select(rows)).float()
 
         feats = self._map(encode)
         leaves = [f.detach().requires_grad_(True) for f in feats]
-        loss = loss_of(torch.cat(leaves)[undeal(parts)])
+        loss = loss_of(self.encoder.top(torch.cat(leaves)[undeal(parts)]))
         loss.backward()  # the head's parameters and the features
 
         def backward(k: int) -> tuple[Tensor, ...]:
@@ -222,7 +229,7 @@ class _Shares:
     def _merge_statistics(self) -> None:
         """Running mean and variance after the shares in turn: with momentum m, share k moved the
         encoder's r to (1 - m) r + m s_k; applying m s_k = r_k - (1 - m) r to the shares in order."""
-        copies = [[m for m in enc.modules() if isinstance(m, torch.nn.BatchNorm1d)] for enc in self.copies]
+        copies = [[m for m in enc.sa.modules() if isinstance(m, torch.nn.BatchNorm1d)] for enc in self.copies]
         for i, norm in enumerate(self.norms):
             keep = 1.0 - float(norm.momentum or 0.0)  # never None: checked in __init__
             for name in ("running_mean", "running_var"):
@@ -254,7 +261,10 @@ def undeal(parts: list[Tensor]) -> Tensor:
     return back
 
 
-def _sharing_parameters(module: torch.nn.Module) -> torch.nn.Module:
+_M = TypeVar("_M", bound=torch.nn.Module)
+
+
+def _sharing_parameters(module: _M) -> _M:
     """A deep copy of module whose parameters are module's own (buffers stay copies)."""
     twin = copy.deepcopy(module)
     for name, sub in module.named_modules():

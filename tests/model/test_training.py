@@ -121,8 +121,9 @@ def test_auto_precision_is_bfloat16_only_where_the_cpu_has_it_natively() -> None
 
 
 def test_shared_br_step_equals_its_shares_encoded_in_turn(trajectories):
-    """shares=2: the same loss, gradients and BatchNorm running statistics as one encoder that
-    encodes the two shares of the step's clouds one after the other (ghost BatchNorm per share)."""
+    """shares=2: the same loss, gradients and BatchNorm running statistics as one encoder that runs
+    its levels on the two shares of the step's clouds one after the other (ghost BatchNorm per share)
+    and its head on all of them at once."""
     data = TrainingData.build(trajectories, TINY)
     scene = data.scenes[0]
     pairs = torch.arange(scene.rows.numel() * scene.n)
@@ -135,7 +136,8 @@ def test_shared_br_step_equals_its_shares_encoded_in_turn(trajectories):
     def halves(xyz, nbhd):
         parts = deal(xyz.shape[0], 2, torch.Generator().manual_seed(7))
         assert not torch.equal(torch.cat(parts), torch.arange(xyz.shape[0]))  # dealt, not in order
-        return torch.cat([in_turn.br.encoder(xyz[p], nbhd.select(p)) for p in parts])[undeal(parts)]
+        encoder = in_turn.br.encoder  # the levels share by share, the head on the whole step
+        return encoder.top(torch.cat([encoder.pooled(xyz[p], nbhd.select(p)) for p in parts])[undeal(parts)])
 
     in_turn.br.encode = halves
     expected = _br_loss(in_turn, data.pool, [scene], "float32", pairs, None)
@@ -144,7 +146,8 @@ def test_shared_br_step_equals_its_shares_encoded_in_turn(trajectories):
         assert torch.allclose(a.grad, b.grad, rtol=1e-4, atol=1e-7), name
     for (name, a), b in zip(shared.br.named_buffers(), in_turn.br.buffers(), strict=True):
         assert torch.allclose(a.float(), b.float(), rtol=1e-5, atol=1e-7), name
-    assert in_turn.br.encoder.head_bn.num_batches_tracked.item() == 2  # the statistics did move
+    assert in_turn.br.encoder.sa[0].bns[0].num_batches_tracked.item() == 2  # the statistics did move, per share
+    assert shared.br.encoder.head_bn.num_batches_tracked.item() == 1  # the head: once, on the whole step
 
 
 def test_train_br_in_shares_learns_and_is_deterministic(trajectories):

@@ -161,8 +161,8 @@ class JobRequest(StrictModel):
         ge=1,
         le=64,
         description="single-threaded workers that split each BR step's clouds among them, each share "
-        "normalised with its own BatchNorm statistics: about 1.4x faster training on 2 cores, held-out "
-        "accuracy not yet shown equal (README, Speed); 1: one batch on the worker's intra-op threads",
+        "normalised with its own BatchNorm statistics: about 1.4x faster training on 2 cores, at a measured "
+        "cost in held-out accuracy (README, Speed); 1: one batch on the worker's intra-op threads",
     )
     precision: Literal["auto", "float32", "bfloat16"] = Field(
         "auto",

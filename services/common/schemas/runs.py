@@ -62,7 +62,7 @@ class RunRequest(StrictModel):
         ge=1,
         le=64,
         description="BR training in this many single-threaded shares per step (the job request's `shares`); "
-        "2 trains about 1.4x faster on 2 cores, its accuracy not yet shown equal (README, Speed)",
+        "2 trains about 1.4x faster on 2 cores, at a measured cost in held-out accuracy (README, Speed)",
     )
     promote: bool = Field(
         default=True,

@@ -269,11 +269,18 @@ class PointNet2Encoder(nn.Module):
         self.head_bn = nn.BatchNorm1d(config.feat_dim)
 
     def forward(self, xyz: Tensor, nbhd: Neighbourhoods | None = None) -> Tensor:
+        return self.top(self.pooled(xyz, nbhd))
+
+    def pooled(self, xyz: Tensor, nbhd: Neighbourhoods | None = None) -> Tensor:
+        """The set-abstraction levels alone: -> [B, C] per-object features before the head."""
         if nbhd is None:
             nbhd = build_neighbourhoods(xyz, self.config)
         nb = nbhd.long()
         l_xyz, l_feats = xyz, xyz
         for sa, c_idx, g_idx in zip(self.sa, nb.centres, nb.groups, strict=True):
             l_xyz, l_feats = sa(l_xyz, l_feats, c_idx, g_idx)
-        pooled = l_feats.amax(dim=1)  # the last level has one centre; pool in case a config has more
+        return l_feats.amax(dim=1)  # the last level has one centre; pool in case a config has more
+
+    def top(self, pooled: Tensor) -> Tensor:
+        """The head: Linear + BN + ReLU over objects, [B, C] -> [B, feat_dim]."""
         return torch.relu(self.head_bn(self.head(pooled)))
