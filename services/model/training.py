@@ -190,7 +190,8 @@ class _Shares:
         self.rng = torch.Generator().manual_seed(seed)
         self.params = list(encoder.sa.parameters())
         self.copies = [_sharing_parameters(encoder) for _ in range(n)]
-        self.norms = [m for m in encoder.sa.modules() if isinstance(m, torch.nn.BatchNorm1d)]
+        self.norms = _norms(encoder)
+        self.copy_norms = [_norms(enc) for enc in self.copies]
         if any(m.momentum is None for m in self.norms):
             raise ValueError("shares need BatchNorm with a momentum (a cumulative average cannot be merged)")
         self.workers = ObjectShards(n)
@@ -229,13 +230,12 @@ class _Shares:
     def _merge_statistics(self) -> None:
         """Running mean and variance after the shares in turn: with momentum m, share k moved the
         encoder's r to (1 - m) r + m s_k; applying m s_k = r_k - (1 - m) r to the shares in order."""
-        copies = [[m for m in enc.sa.modules() if isinstance(m, torch.nn.BatchNorm1d)] for enc in self.copies]
         for i, norm in enumerate(self.norms):
             keep = 1.0 - float(norm.momentum or 0.0)  # never None: checked in __init__
             for name in ("running_mean", "running_var"):
                 start = getattr(norm, name).clone()
                 merged = start.clone()
-                for share in copies:
+                for share in self.copy_norms:
                     merged.mul_(keep).add_(getattr(share[i], name) - keep * start)
                 getattr(norm, name).copy_(merged)
             if norm.num_batches_tracked is not None:
@@ -245,11 +245,17 @@ class _Shares:
         self.workers.close()
 
 
+def _norms(encoder: PointNet2Encoder) -> list[torch.nn.BatchNorm1d]:
+    """The BatchNorm layers of the set-abstraction levels, in module order."""
+    return [m for m in encoder.sa.modules() if isinstance(m, torch.nn.BatchNorm1d)]
+
+
 def deal(count: int, n: int, rng: torch.Generator) -> list[Tensor]:
     """Positions 0..count-1 dealt into n shares at random. Not in order: a scene may list its
     objects grouped by kind (the benchmark's order, a robot's), and a share of one kind would have
-    that kind normalised away by its own BatchNorm statistics (measured: in order, held-out F1 fell
-    from 0.42 to 0.00 on bathrooms)."""
+    that kind normalised away by its own BatchNorm statistics (measured: loop 0 of the default
+    schedule on the same replay validated at F1 0.561 split in order, 0.687 dealt, 0.693 in one
+    batch; bench/bench_orchestrator.py)."""
     return list(torch.tensor_split(torch.randperm(count, generator=rng), n))
 
 
