@@ -161,6 +161,7 @@ def _br_loss(
         logits = bundle.br.head(feats[slot[trig]], feats[slot[resp]], same)
         return weighted_bce(logits, target, bundle.config.pos_weight)
 
+    # a step of fewer than two clouds per share runs as one batch: BatchNorm needs two values per share
     if shares is None or clouds.shape[0] < 2 * shares.n:
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bfloat16"):
             feats = bundle.br.encode(pool.xyz[clouds], pool.nbhd.select(clouds))
