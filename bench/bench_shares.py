@@ -1,4 +1,4 @@
-"""BR training steps in shares (single-threaded workers, ghost BatchNorm) against one batch on
+"""BR training steps in shares (single-threaded workers, BatchNorm synchronised across them) against one batch on
 torch's intra-op threads, side by side, on real benchmark scenes.
 
     .venv/bin/python bench/bench_shares.py [--data-dir var/data] [--room-type bathroom] [--scenes 12]

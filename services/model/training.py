@@ -13,19 +13,21 @@ from stays the one BR-Prior-Net serves (the encoder is shared: SR's loss would o
 with no BR loss watching it).
 
 With `shares` > 1 a BR step's distinct clouds are split into that many shares, each run through
-the set-abstraction levels and back-propagated by its own single-threaded worker (ghost BatchNorm:
-a share normalises with its own statistics), while the encoder's head and the pair head see the
-whole step. Two independent workers beat two intra-op threads, which wait for each other at the end
-of every small op (on a shared machine a descheduled thread stalls the other at each one): the
-default schedule trains about 1.4x faster. The ghost statistics cost held-out accuracy (one job's
-work from the shipped model, bathrooms, seed 0: R^b AP 0.573 -> 0.332, SR-Prior AP 0.753 -> 0.716;
-bench/bench_shares_accuracy.py), so the default is 1. Exact shares would need BatchNorm statistics
-synchronised across the workers at every layer.
+the set-abstraction levels and back-propagated by its own single-threaded worker, while the
+encoder's head and the pair head see the whole step. Two independent workers beat two intra-op
+threads, which wait for each other at the end of every small op (on a shared machine a descheduled
+thread stalls the other at each one). The levels' BatchNorm statistics are gathered across the
+workers at every layer (nets/synced_norm.py), so a step in shares is the step in one batch up to
+float rounding. Without that (ghost BatchNorm, each share normalised alone) held-out accuracy fell
+(one job's work from the shipped model, bathrooms, seed 0: R^b AP 0.573 -> 0.332, SR-Prior AP
+0.753 -> 0.716; bench/bench_shares_accuracy.py).
 """
 
 from __future__ import annotations
 
+import concurrent.futures
 import copy
+import threading
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from functools import partial
@@ -48,7 +50,8 @@ from services.model.datasets import (
 from services.model.nets.bundle import ModelBundle
 from services.model.nets.edges import edges_from_config, write_observed_rows
 from services.model.nets.fast import FastEncoder, ObjectShards, bf16_supported
-from services.model.nets.pointnet2 import PointNet2Encoder
+from services.model.nets.pointnet2 import PointNet2Encoder, SetAbstraction
+from services.model.nets.synced_norm import NormGroup, SyncedNorm
 
 __all__ = [
     "PRECISIONS",
@@ -174,38 +177,31 @@ def _br_loss(
 class _Shares:
     """BR steps split over n single-threaded workers by cloud (see the module docstring).
 
-    Each worker runs its own copy of the encoder's set-abstraction levels: the copies share the
-    parameters (so every optimiser step reaches them) but not the BatchNorm buffers, so no two
-    threads write one tensor. A step: the step's clouds are dealt into shares at random (`deal`);
-    the workers run the levels on their shares; the encoder's head (Linear + BN over objects) and
-    the pair head run on all the step's objects at once, so the per-object normalisation sees the
-    whole step as without shares (per share it cost most of R^b's held-out AP: 0.573 -> 0.204,
-    bench/bench_shares_accuracy.py); their loss is back-propagated to the pooled features; the
-    workers back-propagate their shares to the levels' parameters; the gradients are summed in share
-    order (deterministic); the copies' running statistics are merged into the encoder's as if the
-    shares had run one after another.
+    Each worker runs its own view of the encoder's set-abstraction levels: the views share the
+    parameters (so every optimiser step reaches them), and their BatchNorm layers are SyncedNorm
+    views of the encoder's, which normalise with the statistics of the whole step. A step: the
+    step's clouds are dealt into shares at random (`deal`); the workers run the levels on their
+    shares; the encoder's head and the pair head run on all the step's objects at once; their loss
+    is back-propagated to the pooled features; the workers back-propagate their shares to the
+    levels' parameters; the gradients are summed in share order (deterministic). The result is the
+    step in one batch, up to float rounding.
     """
 
     def __init__(self, encoder: PointNet2Encoder, n: int, seed: int) -> None:
         self.n, self.encoder = n, encoder
         self.rng = torch.Generator().manual_seed(seed)
         self.params = list(encoder.sa.parameters())
-        self.copies = [_sharing_parameters(encoder) for _ in range(n)]
-        self.norms = _norms(encoder)
-        self.copy_norms = [_norms(enc) for enc in self.copies]
-        if any(m.momentum is None for m in self.norms):
-            raise ValueError("shares need BatchNorm with a momentum (a cumulative average cannot be merged)")
+        self.group = NormGroup(n)
+        self.views = [_synced_view(encoder, self.group, rank) for rank in range(n)]
         self.workers = ObjectShards(n)
 
     def step(self, pool: CloudPool, clouds: Tensor, precision: str, loss_of: Callable[[Tensor], Tensor]) -> float:
         parts = deal(clouds.shape[0], self.n, self.rng)
-        for enc in self.copies:
-            enc.load_state_dict(self.encoder.state_dict(), strict=True)  # buffers; parameters are shared
 
         def encode(k: int) -> Tensor:
             with torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bfloat16"):
                 rows = clouds[parts[k]]
-                return self.copies[k].pooled(pool.xyz[rows], pool.nbhd.select(rows)).float()
+                return self.views[k].pooled(pool.xyz[rows], pool.nbhd.select(rows)).float()
 
         feats = self._map(encode)
         leaves = [f.detach().requires_grad_(True) for f in feats]
@@ -220,35 +216,39 @@ class _Shares:
             for g in grads[1:]:
                 total = total + g
             p.grad = total if p.grad is None else p.grad + total
-        self._merge_statistics()
         return loss.item()
 
     def _map(self, fn: Callable[[int], Any]) -> list[Any]:
-        futures = [self.workers.pool.submit(fn, k) for k in range(self.n)]
-        return [f.result() for f in futures]
+        """fn(k) for every share at once; a failing share aborts the others' waits at the norms."""
 
-    @torch.no_grad()
-    def _merge_statistics(self) -> None:
-        """Running mean and variance after the shares in turn: with momentum m, share k moved the
-        encoder's r to (1 - m) r + m s_k; applying m s_k = r_k - (1 - m) r to the shares in order."""
-        for i, norm in enumerate(self.norms):
-            keep = 1.0 - float(norm.momentum or 0.0)  # never None: checked in __init__
-            for name in ("running_mean", "running_var"):
-                start = getattr(norm, name).clone()
-                merged = start.clone()
-                for share in self.copy_norms:
-                    merged.mul_(keep).add_(getattr(share[i], name) - keep * start)
-                getattr(norm, name).copy_(merged)
-            if norm.num_batches_tracked is not None:
-                norm.num_batches_tracked.add_(self.n)
+        def run(k: int) -> Any:
+            try:
+                return fn(k)
+            except BaseException:
+                self.group.abort()
+                raise
+
+        futures = [self.workers.pool.submit(run, k) for k in range(self.n)]
+        concurrent.futures.wait(futures)
+        errors = [e for e in (f.exception() for f in futures) if e is not None]
+        if errors:
+            self.group.reset()  # the barrier is broken: ready it for the next step
+            # the cause, not the others' broken barrier
+            raise next((e for e in errors if not isinstance(e, threading.BrokenBarrierError)), errors[0])
+        return [f.result() for f in futures]
 
     def close(self) -> None:
         self.workers.close()
 
 
-def _norms(encoder: PointNet2Encoder) -> list[torch.nn.BatchNorm1d]:
-    """The BatchNorm layers of the set-abstraction levels, in module order."""
-    return [m for m in encoder.sa.modules() if isinstance(m, torch.nn.BatchNorm1d)]
+def _synced_view(encoder: PointNet2Encoder, group: NormGroup, rank: int) -> PointNet2Encoder:
+    """A copy of encoder sharing its parameters, whose set-abstraction BatchNorm layers are
+    SyncedNorm views of encoder's own (rank `rank` of `group`)."""
+    view = _sharing_parameters(encoder)
+    for mine, theirs in zip(view.sa, encoder.sa, strict=True):
+        assert isinstance(mine, SetAbstraction) and isinstance(theirs, SetAbstraction)
+        mine.bns = torch.nn.ModuleList(SyncedNorm(bn, group, rank) for bn in theirs.bns)  # type: ignore[arg-type]
+    return view.train()
 
 
 def deal(count: int, n: int, rng: torch.Generator) -> list[Tensor]:

@@ -120,34 +120,71 @@ def test_auto_precision_is_bfloat16_only_where_the_cpu_has_it_natively() -> None
         resolve_precision("float16")
 
 
-def test_shared_br_step_equals_its_shares_encoded_in_turn(trajectories):
-    """shares=2: the same loss, gradients and BatchNorm running statistics as one encoder that runs
-    its levels on the two shares of the step's clouds one after the other (ghost BatchNorm per share)
-    and its head on all of them at once."""
+@pytest.mark.parametrize("n", [2, 3])
+def test_shared_br_step_equals_the_step_in_one_batch(trajectories, n):
+    """shares=n: the same loss, gradients and BatchNorm running statistics as the step in one batch
+    (the norms' statistics span the shares), up to float rounding."""
     data = TrainingData.build(trajectories, TINY)
     scene = data.scenes[0]
     pairs = torch.arange(scene.rows.numel() * scene.n)
-    shared, in_turn = ModelBundle.random_init(TINY, seed=0), ModelBundle.random_init(TINY, seed=0)
-    shared.br.train(), in_turn.br.train()
-    shares = _Shares(shared.br.encoder, 2, seed=7)
+    shared, whole = ModelBundle.random_init(TINY, seed=0), ModelBundle.random_init(TINY, seed=0)
+    shared.br.train(), whole.br.train()
+    shares = _Shares(shared.br.encoder, n, seed=7)
     loss = _br_loss(shared, data.pool, [scene], "float32", pairs, shares)
+    again = _br_loss(shared, data.pool, [scene], "float32", pairs, shares)  # the views follow the encoder
     shares.close()
+    expected = _br_loss(whole, data.pool, [scene], "float32", pairs, None)
+    assert loss == pytest.approx(expected, rel=5e-5)  # 1 and 2 threads differ by 1e-5
+    assert again == pytest.approx(expected, rel=5e-5)  # the running statistics do not enter a training step
+    # two steps' gradients accumulated; the tolerance is float rounding, relative to a tensor's largest
+    # entry: one batch on 1 thread and on 2 differ by up to 2e-4 of it (measured), shares by 7e-5. A
+    # Linear's bias before a BatchNorm has a true gradient of 0: rounding alone, hence the absolute term
+    scale = max(p.grad.abs().max().item() for p in whole.br.parameters())
+    for (name, a), b in zip(shared.br.named_parameters(), whole.br.parameters(), strict=True):
+        assert (a.grad - 2 * b.grad).abs().max() <= 1e-3 * (2 * b.grad).abs().max() + 1e-4 * scale, name
+    _br_loss(whole, data.pool, [scene], "float32", pairs, None)
+    for (name, a), b in zip(shared.br.named_buffers(), whole.br.buffers(), strict=True):
+        assert torch.allclose(a.float(), b.float(), rtol=1e-4, atol=1e-5), name
+    assert shared.br.encoder.sa[0].bns[0].num_batches_tracked.item() == 2  # once per step, not per share
+
+
+def test_ghost_statistics_would_differ(trajectories):
+    """What the test above rules out: per-share statistics (a share normalised alone) change the
+    loss, so equality there is not an accident of a tiny net."""
+    data = TrainingData.build(trajectories, TINY)
+    scene = data.scenes[0]
+    pairs = torch.arange(scene.rows.numel() * scene.n)
+    ghost, whole = ModelBundle.random_init(TINY, seed=0), ModelBundle.random_init(TINY, seed=0)
+    ghost.br.train(), whole.br.train()
 
     def halves(xyz, nbhd):
         parts = deal(xyz.shape[0], 2, torch.Generator().manual_seed(7))
-        assert not torch.equal(torch.cat(parts), torch.arange(xyz.shape[0]))  # dealt, not in order
-        encoder = in_turn.br.encoder  # the levels share by share, the head on the whole step
+        encoder = ghost.br.encoder
         return encoder.top(torch.cat([encoder.pooled(xyz[p], nbhd.select(p)) for p in parts])[undeal(parts)])
 
-    in_turn.br.encode = halves
-    expected = _br_loss(in_turn, data.pool, [scene], "float32", pairs, None)
-    assert loss == pytest.approx(expected, rel=1e-6)
-    for (name, a), b in zip(shared.br.named_parameters(), in_turn.br.parameters(), strict=True):
-        assert torch.allclose(a.grad, b.grad, rtol=1e-4, atol=1e-7), name
-    for (name, a), b in zip(shared.br.named_buffers(), in_turn.br.buffers(), strict=True):
-        assert torch.allclose(a.float(), b.float(), rtol=1e-5, atol=1e-7), name
-    assert in_turn.br.encoder.sa[0].bns[0].num_batches_tracked.item() == 2  # the statistics did move, per share
-    assert shared.br.encoder.head_bn.num_batches_tracked.item() == 1  # the head: once, on the whole step
+    ghost.br.encode = halves
+    assert _br_loss(ghost, data.pool, [scene], "float32", pairs, None) != pytest.approx(
+        _br_loss(whole, data.pool, [scene], "float32", pairs, None), rel=1e-3
+    )
+
+
+def test_a_failing_share_fails_the_step_and_the_next_step_runs(trajectories, monkeypatch):
+    """One worker's error reaches the caller (the others are released from the norms' barrier, not
+    left waiting), and the shares work again afterwards."""
+    data = TrainingData.build(trajectories, TINY)
+    scene = data.scenes[0]
+    pairs = torch.arange(scene.rows.numel() * scene.n)
+    bundle = ModelBundle.random_init(TINY, seed=0)
+    bundle.br.train()
+    shares = _Shares(bundle.br.encoder, 2, seed=7)
+    view = shares.views[1]
+    real = view.pooled
+    monkeypatch.setattr(view, "pooled", lambda *a: (_ for _ in ()).throw(RuntimeError("share 1 broke")))
+    with pytest.raises(RuntimeError, match="share 1 broke"):
+        _br_loss(bundle, data.pool, [scene], "float32", pairs, shares)
+    monkeypatch.setattr(view, "pooled", real)
+    assert np.isfinite(_br_loss(bundle, data.pool, [scene], "float32", pairs, shares))
+    shares.close()
 
 
 def test_train_br_in_shares_learns_and_is_deterministic(trajectories):
