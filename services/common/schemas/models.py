@@ -160,9 +160,9 @@ class JobRequest(StrictModel):
         1,
         ge=1,
         le=64,
-        description="single-threaded workers that split each BR step's clouds among them, each share "
-        "normalised with its own BatchNorm statistics: about 1.4x faster training on 2 cores, at a measured "
-        "cost in held-out accuracy (README, Speed); 1: one batch on the worker's intra-op threads",
+        description="single-threaded workers that split each BR step's clouds among them, BatchNorm "
+        "statistics gathered across them (the step in one batch, up to float rounding); 1: one batch on the "
+        "worker's intra-op threads. On 2 cores both take about as long end to end (README, Speed)",
     )
     precision: Literal["auto", "float32", "bfloat16"] = Field(
         "auto",

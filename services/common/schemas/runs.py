@@ -61,8 +61,8 @@ class RunRequest(StrictModel):
         default=1,
         ge=1,
         le=64,
-        description="BR training in this many single-threaded shares per step (the job request's `shares`); "
-        "2 trains about 1.4x faster on 2 cores, at a measured cost in held-out accuracy (README, Speed)",
+        description="BR training in this many single-threaded shares per step (the job request's `shares`): "
+        "the same steps as one batch, up to float rounding; on 2 cores about as fast end to end (README, Speed)",
     )
     promote: bool = Field(
         default=True,
