@@ -87,7 +87,9 @@ def start(
     ),
     epochs: int = typer.Option(8),
     precision: str = typer.Option("auto", help="auto | float32 | bfloat16 (auto: bfloat16 where the CPU has it)"),
-    shares: int = typer.Option(1, help="BR training in shares per step (the same steps as one batch, on single-threaded workers)"),
+    shares: int = typer.Option(
+        1, help="BR training in shares per step (one batch's steps, on single-threaded workers)"
+    ),
     run_id: str | None = typer.Option(None, help="client-chosen id (idempotent)"),
     wait: bool = typer.Option(True, help="show a progress bar until the run ends"),
 ) -> None:
