@@ -2,7 +2,7 @@
 torch's intra-op threads, side by side, on real benchmark scenes.
 
     .venv/bin/python bench/bench_shares.py [--data-dir var/data] [--room-type bathroom] [--scenes 12]
-        [--preset cpu] [--rounds 2]
+        [--preset cpu] [--rounds 2] [--allocator tuned|default]
 
 One step per scene, every row of the scene observed (the ground-truth rows), Adam, float32: what a
 training job does per scene. Each round times, over the same scenes: one batch with 2 intra-op
@@ -29,6 +29,7 @@ from services.env.benchmark.store import BenchmarkStore  # noqa: E402
 from services.model.datasets import TrainingData, Trajectory  # noqa: E402
 from services.model.nets.bundle import ModelBundle  # noqa: E402
 from services.model.nets.config import NetConfig  # noqa: E402
+from services.model.nets.fast import tune_allocator  # noqa: E402
 from services.model.training import train_br  # noqa: E402
 
 
@@ -65,13 +66,22 @@ def main() -> None:
     ap.add_argument("--scenes", type=int, default=12)
     ap.add_argument("--preset", default="cpu", choices=["cpu", "paper", "tiny"])
     ap.add_argument("--rounds", type=int, default=2)
+    ap.add_argument(
+        "--allocator",
+        choices=["tuned", "default"],
+        default="tuned",
+        help="tuned: glibc malloc as the training worker sets it (nets/fast.py tune_allocator); default: glibc's own",
+    )
     args = ap.parse_args()
+    if args.allocator == "tuned":
+        tune_allocator()
     config = NetConfig.preset(args.preset)
     data = TrainingData.build(trajectories(BenchmarkStore(args.data_dir), args.room_type, args.scenes), config)
     objects = sum(s.n for s in data.scenes)
     print(
         f"{len(data.scenes)} {args.room_type} training scenes ({objects} objects; held-out scenes are "
-        f"encoded once per epoch too), preset {args.preset}, load {os.getloadavg()[0]:.2f}",
+        f"encoded once per epoch too), preset {args.preset}, {args.allocator} allocator, load "
+        f"{os.getloadavg()[0]:.2f}",
         flush=True,
     )
     runs = {"one batch, 2 threads": (2, 1), "one batch, 1 thread": (1, 1), "2 shares": (2, 2)}

@@ -14,13 +14,13 @@ with no BR loss watching it).
 
 With `shares` > 1 a BR step's distinct clouds are split into that many shares, each run through
 the set-abstraction levels and back-propagated by its own single-threaded worker, while the
-encoder's head and the pair head see the whole step. Two independent workers beat two intra-op
-threads, which wait for each other at the end of every small op (on a shared machine a descheduled
-thread stalls the other at each one). The levels' BatchNorm statistics are gathered across the
-workers at every layer (nets/synced_norm.py), so a step in shares is the step in one batch up to
-float rounding. Without that (ghost BatchNorm, each share normalised alone) held-out accuracy fell
-(one job's work from the shipped model, bathrooms, seed 0: R^b AP 0.573 -> 0.332, SR-Prior AP
-0.753 -> 0.716; bench/bench_shares_accuracy.py).
+encoder's head and the pair head see the whole step. The levels' BatchNorm statistics are gathered
+across the workers at every layer (nets/synced_norm.py), so a step in shares is the step in one
+batch up to float rounding. Why workers at all: two intra-op threads wait for each other at the end
+of every small op. Measured on 2 cores (README, Speed): BR steps alone x1.5-1.8 faster in shares,
+yet the default schedule end to end x0.91 (1,116 s against 1,011 s), so the default is 1. Without
+the synchronisation (ghost BatchNorm, each share normalised alone) held-out accuracy fell (R^b AP
+0.573 -> 0.332 at equal data; bench/bench_shares_accuracy.py).
 """
 
 from __future__ import annotations
