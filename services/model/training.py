@@ -17,10 +17,11 @@ the set-abstraction levels and back-propagated by its own single-threaded worker
 encoder's head and the pair head see the whole step. The levels' BatchNorm statistics are gathered
 across the workers at every layer (nets/synced_norm.py), so a step in shares is the step in one
 batch up to float rounding. Why workers at all: two intra-op threads wait for each other at the end
-of every small op. Measured on 2 cores (README, Speed): BR steps alone x1.5-1.8 faster in shares,
-yet the default schedule end to end x0.91 (1,116 s against 1,011 s), so the default is 1. Without
-the synchronisation (ghost BatchNorm, each share normalised alone) held-out accuracy fell (R^b AP
-0.573 -> 0.332 at equal data; bench/bench_shares_accuracy.py).
+of every small op. Measured on 2 cores (README, Speed), with the worker's allocator: BR steps in
+shares x0.84 of one batch, the default schedule end to end x0.91 (1,116 s against 1,011 s), so the
+default is 1 (more cores may differ; not measured). Without the synchronisation (ghost BatchNorm,
+each share normalised alone) held-out accuracy fell (R^b AP 0.573 -> 0.332 at equal data;
+bench/bench_shares_accuracy.py).
 """
 
 from __future__ import annotations
