@@ -6,7 +6,7 @@
 One training job's work (BR then SR, `--epochs` each, on `--interactions` of random-exploration
 replay with ground-truth rows, as bench/bench_train.py builds it) starting from the shipped model,
 once per seed with `shares` 1 and 2; the replay and the start are the same for all, so the seed (the
-order of the steps, and the deal of the shares) and `shares` are all that differ. Prints, per run,
+order of the steps) and `shares` are all that differ. Prints, per run,
 its time and the held-out F1 (at tau and at 0.5) and average precision of R^b and the SR-Prior on
 test scenes of the room, then the mean difference 2 shares minus 1 and the spread between seeds
 of the same setting. From the shipped model, not from scratch: from scratch a short run takes off

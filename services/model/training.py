@@ -181,32 +181,31 @@ class _Shares:
     Each worker runs its own view of the encoder's set-abstraction levels: the views share the
     parameters (so every optimiser step reaches them), and their BatchNorm layers are SyncedNorm
     views of the encoder's, which normalise with the statistics of the whole step. A step: the
-    step's clouds are dealt into shares at random (`deal`); the workers run the levels on their
-    shares; the encoder's head and the pair head run on all the step's objects at once; their loss
-    is back-propagated to the pooled features; the workers back-propagate their shares to the
-    levels' parameters; the gradients are summed in share order (deterministic). The result is the
-    step in one batch, up to float rounding.
+    step's clouds are split into n shares in order (the statistics span the shares, so which cloud
+    goes where does not matter); the workers run the levels on their shares; the encoder's head and
+    the pair head run on all the step's objects at once; their loss is back-propagated to the pooled
+    features; the workers back-propagate their shares to the levels' parameters; the gradients are
+    summed in share order (deterministic). The result is the step in one batch, up to float rounding.
     """
 
-    def __init__(self, encoder: PointNet2Encoder, n: int, seed: int) -> None:
+    def __init__(self, encoder: PointNet2Encoder, n: int) -> None:
         self.n, self.encoder = n, encoder
-        self.rng = torch.Generator().manual_seed(seed)
         self.params = list(encoder.sa.parameters())
         self.group = NormGroup(n)
         self.views = [_synced_view(encoder, self.group, rank) for rank in range(n)]
         self.workers = ObjectShards(n)
 
     def step(self, pool: CloudPool, clouds: Tensor, precision: str, loss_of: Callable[[Tensor], Tensor]) -> float:
-        parts = deal(clouds.shape[0], self.n, self.rng)
+        parts = torch.tensor_split(clouds, self.n)
 
         def encode(k: int) -> Tensor:
             with torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bfloat16"):
-                rows = clouds[parts[k]]
+                rows = parts[k]
                 return self.views[k].pooled(pool.xyz[rows], pool.nbhd.select(rows)).float()
 
         feats = self._map(encode)
         leaves = [f.detach().requires_grad_(True) for f in feats]
-        loss = loss_of(self.encoder.top(torch.cat(leaves)[undeal(parts)]))
+        loss = loss_of(self.encoder.top(torch.cat(leaves)))
         loss.backward()  # the head's parameters and the features
 
         def backward(k: int) -> tuple[Tensor, ...]:
@@ -250,23 +249,6 @@ def _synced_view(encoder: PointNet2Encoder, group: NormGroup, rank: int) -> Poin
         assert isinstance(mine, SetAbstraction) and isinstance(theirs, SetAbstraction)
         mine.bns = torch.nn.ModuleList(SyncedNorm(bn, group, rank) for bn in theirs.bns)  # type: ignore[arg-type]
     return view.train()
-
-
-def deal(count: int, n: int, rng: torch.Generator) -> list[Tensor]:
-    """Positions 0..count-1 dealt into n shares at random. Not in order: a scene may list its
-    objects grouped by kind (the benchmark's order, a robot's), and a share of one kind would have
-    that kind normalised away by its own BatchNorm statistics (measured: loop 0 of the default
-    schedule on the same replay validated at F1 0.561 split in order, 0.687 dealt, 0.693 in one
-    batch; bench/bench_orchestrator.py)."""
-    return list(torch.tensor_split(torch.randperm(count, generator=rng), n))
-
-
-def undeal(parts: list[Tensor]) -> Tensor:
-    """The index that puts the concatenated shares back in position order."""
-    order = torch.cat(parts)
-    back = torch.empty_like(order)
-    back[order] = torch.arange(order.numel())
-    return back
 
 
 _M = TypeVar("_M", bound=torch.nn.Module)
@@ -362,7 +344,7 @@ def train_br(
     data = _data(bundle, data)
     rng = np.random.default_rng(seed)
 
-    workers = _Shares(bundle.br.encoder, shares, seed) if shares > 1 else None
+    workers = _Shares(bundle.br.encoder, shares) if shares > 1 else None
 
     def batches() -> Iterator[Callable[[], float]]:
         for scenes in scene_steps(data.scenes, scenes_per_step, rng):

@@ -5,7 +5,7 @@ import torch
 from services.model.datasets import TrainingData, heldout_scenes, sr_batch
 from services.model.nets.bundle import ModelBundle
 from services.model.nets.config import NetConfig
-from services.model.training import EpochReport, _br_loss, _Shares, deal, train_br, train_sr, undeal
+from services.model.training import EpochReport, _br_loss, _Shares, train_br, train_sr
 from tests.model._model_data import trajectory
 
 TINY = NetConfig.tiny()
@@ -129,7 +129,7 @@ def test_shared_br_step_equals_the_step_in_one_batch(trajectories, n):
     pairs = torch.arange(scene.rows.numel() * scene.n)
     shared, whole = ModelBundle.random_init(TINY, seed=0), ModelBundle.random_init(TINY, seed=0)
     shared.br.train(), whole.br.train()
-    shares = _Shares(shared.br.encoder, n, seed=7)
+    shares = _Shares(shared.br.encoder, n)
     loss = _br_loss(shared, data.pool, [scene], "float32", pairs, shares)
     again = _br_loss(shared, data.pool, [scene], "float32", pairs, shares)  # the views follow the encoder
     shares.close()
@@ -158,9 +158,9 @@ def test_ghost_statistics_would_differ(trajectories):
     ghost.br.train(), whole.br.train()
 
     def halves(xyz, nbhd):
-        parts = deal(xyz.shape[0], 2, torch.Generator().manual_seed(7))
+        parts = torch.tensor_split(torch.arange(xyz.shape[0]), 2)
         encoder = ghost.br.encoder
-        return encoder.top(torch.cat([encoder.pooled(xyz[p], nbhd.select(p)) for p in parts])[undeal(parts)])
+        return encoder.top(torch.cat([encoder.pooled(xyz[p], nbhd.select(p)) for p in parts]))
 
     ghost.br.encode = halves
     assert _br_loss(ghost, data.pool, [scene], "float32", pairs, None) != pytest.approx(
@@ -176,7 +176,7 @@ def test_a_failing_share_fails_the_step_and_the_next_step_runs(trajectories, mon
     pairs = torch.arange(scene.rows.numel() * scene.n)
     bundle = ModelBundle.random_init(TINY, seed=0)
     bundle.br.train()
-    shares = _Shares(bundle.br.encoder, 2, seed=7)
+    shares = _Shares(bundle.br.encoder, 2)
     view = shares.views[1]
     real = view.pooled
     monkeypatch.setattr(view, "pooled", lambda *a: (_ for _ in ()).throw(RuntimeError("share 1 broke")))
