@@ -52,7 +52,7 @@ from services.model.nets.bundle import ModelBundle
 from services.model.nets.edges import edges_from_config, write_observed_rows
 from services.model.nets.fast import FastEncoder, ObjectShards, bf16_supported
 from services.model.nets.pointnet2 import PointNet2Encoder, SetAbstraction
-from services.model.nets.synced_norm import NormGroup, SyncedNorm
+from services.model.nets.synced_norm import NormGroup, SyncedNorm, ordered_sum
 
 __all__ = [
     "PRECISIONS",
@@ -212,9 +212,7 @@ class _Shares:
             return torch.autograd.grad(feats[k], self.params, leaves[k].grad)
 
         for p, *grads in zip(self.params, *self._map(backward), strict=True):
-            total = grads[0]
-            for g in grads[1:]:
-                total = total + g
+            total = ordered_sum(grads)
             p.grad = total if p.grad is None else p.grad + total
         return loss.item()
 

@@ -19,7 +19,7 @@ from typing import Any
 import torch
 from torch import Tensor, nn
 
-__all__ = ["NormGroup", "SyncedNorm"]
+__all__ = ["NormGroup", "SyncedNorm", "ordered_sum"]
 
 
 class NormGroup:
@@ -70,8 +70,8 @@ class SyncedNorm(nn.Module):
             mean, var = torch.batch_norm_update_stats(x.float(), None, None, 0.0)
             parts = self.group.gather(self.rank, (x.shape[0], mean, var))
             total = sum(n for n, _, _ in parts)
-            g_mean = _ordered_sum([n * m for n, m, _ in parts]) / total
-            g_var = _ordered_sum([n * (v + (m - g_mean) ** 2) for n, m, v in parts]) / total
+            g_mean = ordered_sum([n * m for n, m, _ in parts]) / total
+            g_var = ordered_sum([n * (v + (m - g_mean) ** 2) for n, m, v in parts]) / total
             if self.rank == 0:
                 self._update_running(g_mean, g_var, total)
         out: Tensor = _Normalise.apply(x, self.bn.weight, self.bn.bias, g_mean, g_var, self.bn.eps, total, self)
@@ -86,7 +86,8 @@ class SyncedNorm(nn.Module):
             bn.num_batches_tracked.add_(1)
 
 
-def _ordered_sum(parts: list[Tensor]) -> Tensor:
+def ordered_sum(parts: list[Tensor]) -> Tensor:
+    """parts[0] + parts[1] + ..., in that order: the same result on every rank, run after run."""
     total = parts[0]
     for p in parts[1:]:
         total = total + p
@@ -117,8 +118,8 @@ class _Normalise(torch.autograd.Function):
             g, x32, w, None, None, mean, invstd, True, 0.0, [False, True, True]
         )
         parts = ctx.norm.group.gather(ctx.norm.rank, (sum_g, sum_gxhat))
-        all_g = _ordered_sum([p[0] for p in parts])
-        all_gxhat = _ordered_sum([p[1] for p in parts])
+        all_g = ordered_sum([p[0] for p in parts])
+        all_gxhat = ordered_sum([p[1] for p in parts])
         # dx = k g - (k / n)(sum g + xhat sum(g xhat)), k = w invstd, xhat = (x - mean) invstd:
         # as k g + a x + c, two fused passes over the rows
         k = w * invstd
