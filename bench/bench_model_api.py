@@ -1,10 +1,13 @@
 """Model service over HTTP against the in-process Predictor, side by side in one run.
 
     .venv/bin/python bench/bench_model_api.py [--objects 70] [--repeats 7] [--threads 2] [--presets cpu,paper]
+        [--data-dir var/data]
 
 Per preset, starts a private redis-server and a real model service (``python -m services.model``,
 fresh store, no shipped model: a random-init version of the preset), then measures with the
-binary encoding:
+binary encoding, on scenes of real benchmark objects (test scenes of every room type, built where
+`--data-dir` lacks them; each cloud used once, so neither the feature cache nor the per-cloud
+sampling cache can answer), every scene made before its clock starts:
   (a) scene prior of a new scene (every request encodes its N objects), end to end over HTTP;
   (b) the same scene again (the encoder-feature cache answers);
   (c) a robot-session posterior update (POST an observation): round trip, and server side from the
@@ -17,6 +20,7 @@ Figures, not assertions.
 from __future__ import annotations
 
 import argparse
+import itertools
 import os
 import re
 import secrets
@@ -24,7 +28,7 @@ import statistics
 import sys
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import httpx
@@ -38,13 +42,14 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 from services.common.auth import issue_token  # noqa: E402
 from services.common.clients.model import ModelClient  # noqa: E402
+from services.env.benchmark.store import BenchmarkStore  # noqa: E402
 from services.model.nets.predictor import Predictor  # noqa: E402
 from services.model.store import ModelStore  # noqa: E402
 from services.stack.processes import spawn, stop, wait_ready  # noqa: E402
 from services.stack.redis_server import RedisServer, free_port  # noqa: E402
 
 
-def scene(n: int, n_points: int, seed: int) -> dict[str, np.ndarray]:
+def synthetic_scene(n: int, n_points: int, seed: int) -> dict[str, np.ndarray]:
     """Unit-sized clouds (spheres, discs, rods), centres in a 6 x 6 x 2.5 m room."""
     rng = np.random.default_rng(seed)
     clouds = []
@@ -59,6 +64,28 @@ def scene(n: int, n_points: int, seed: int) -> dict[str, np.ndarray]:
         clouds.append((0.5 * p / np.abs(p).max()).astype(np.float32))
     centres = rng.uniform([0, 0, 0], [6, 6, 2.5], (n, 3)).astype(np.float32)
     return {"points": np.stack(clouds), "centres": centres, "scales": rng.uniform(0.1, 1.5, n).astype(np.float32)}
+
+
+def scene_source(data_dir: Path, n: int, n_points: int) -> Iterator[dict[str, np.ndarray]]:
+    """New scenes of n objects, forever: the benchmark's test scenes in a seeded order, their
+    objects taken n at a time (no cloud repeats until all 17k are used), centres and scales as
+    their scenes place them; synthetic_scene for a preset whose clouds are not 2,048 points."""
+    store = BenchmarkStore(data_dir)
+    scenes = store.list_scenes(split="test") if n_points == 2048 else []
+    if not scenes:
+        print(f"{n_points}-point clouds: synthetic scenes")
+        yield from (synthetic_scene(n, n_points, seed) for seed in itertools.count())
+        return
+    print(f"real clouds: the test scenes of {data_dir}")
+    order = np.random.default_rng(0).permutation(len(scenes))
+    pending: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+    for i in itertools.cycle(order):
+        sc = store.load(scenes[int(i)].scene_id)
+        pending += zip(sc.points, np.asarray(sc.centres), np.asarray(sc.scales).reshape(-1), strict=True)
+        while len(pending) >= n:
+            taken, pending = pending[:n], pending[n:]
+            points, centres, scales = (np.stack([t[k] for t in taken]).astype(np.float32) for k in range(3))
+            yield {"points": points, "centres": centres, "scales": scales}
 
 
 def timed(fn: Callable[[int], object], repeats: int) -> list[float]:
@@ -114,24 +141,26 @@ def local_prior(predictor: Predictor, s: dict[str, np.ndarray]) -> None:
     predictor.scene_prior(feats, s["centres"], s["scales"], predictor.binary_prior(feats))
 
 
-def bench_priors(client: ModelClient, predictor: Predictor, n: int, n_points: int, repeats: int):
+def bench_priors(client: ModelClient, predictor: Predictor, scenes: Iterator[dict[str, np.ndarray]], repeats: int):
     """New scenes, alternately over HTTP and in process (the machine's load hits both alike); then
     one seen scene over HTTP. Every scene is new to whoever measures it: no cache helps."""
-    client.prior(scene=scene(n, n_points, seed=10_000))  # warm-up: first-call allocations
-    local_prior(predictor, scene(n, n_points, seed=10_001))
+    client.prior(scene=next(scenes))  # warm-up: first-call allocations
+    local_prior(predictor, next(scenes))
     http, local = [], []
-    for k in range(repeats):
-        http += timed(lambda _: client.prior(scene=scene(n, n_points, seed=2 * k)), 1)  # noqa: B023
-        local += timed(lambda _: local_prior(predictor, scene(n, n_points, seed=2 * k + 1)), 1)  # noqa: B023
-    seen = scene(n, n_points, seed=0)
+    for _ in range(repeats):
+        remote, here = next(scenes), next(scenes)
+        http += timed(lambda _: client.prior(scene=remote), 1)  # noqa: B023
+        local += timed(lambda _: local_prior(predictor, here), 1)  # noqa: B023
+    seen = next(scenes)
+    client.prior(scene=seen)
     cached = timed(lambda _: client.prior(scene=seen), repeats)
     return {"cold": http, "cached": cached}, {"cold": local}
 
 
-def bench_posteriors(client: ModelClient, predictor: Predictor, n: int, n_points: int, repeats: int):
+def bench_posteriors(client: ModelClient, predictor: Predictor, s: dict[str, np.ndarray], repeats: int):
     """Session observations over HTTP (server side from the service's histogram) and the same
     posterior on the Predictor with cached features."""
-    s = scene(n, n_points, seed=0)
+    n = s["points"].shape[0]
     state = client.create_session(scene=s, budget=n)  # the default 10% would end the session early
     rng = np.random.default_rng(0)
     order = [int(i) for i in rng.permutation(n)][: min(n, 5 * repeats)]
@@ -180,6 +209,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=7)
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--presets", default="cpu,paper", help="comma-separated: cpu, paper, tiny")
+    parser.add_argument("--data-dir", type=Path, default=Path(os.environ.get("IFR_DATA_DIR", "var/data")))
     args = parser.parse_args()
     for preset in args.presets.split(","):
         run_preset(argparse.Namespace(**{**vars(args), "preset": preset}))
@@ -194,10 +224,9 @@ def run_preset(args: argparse.Namespace) -> None:
             page = client.models()
             n_points = int(page.items[0].config["n_points"])
             predictor = Predictor(ModelStore(root / "models").load(str(page.serving)), threads=args.threads)
-            http, local = bench_priors(client, predictor, args.objects, n_points, args.repeats)
-            http["observe"], local["posterior"] = bench_posteriors(
-                client, predictor, args.objects, n_points, args.repeats
-            )
+            scenes = scene_source(args.data_dir, args.objects, n_points)
+            http, local = bench_priors(client, predictor, scenes, args.repeats)
+            http["observe"], local["posterior"] = bench_posteriors(client, predictor, next(scenes), args.repeats)
             metrics = httpx.get(f"{url}/metrics").text
             server = {
                 "observe": server_mean(metrics, "/v1/sessions/{session_id}/observations"),

@@ -43,6 +43,11 @@ class ModelSettings(ServiceSettings):
     init_preset: Literal["cpu", "paper", "tiny"] = Field("cpu", description="NetConfig of that random init")
     init_overrides: dict[str, Any] = Field(default_factory=dict, description="NetConfig fields to change")
     job_threads: int | None = Field(None, ge=1, description="torch threads of a training worker")
+    job_spin_wait: bool = Field(
+        True,
+        description="a training worker's OpenMP threads spin a while between ops before they sleep "
+        "(OMP_WAIT_POLICY=ACTIVE, GOMP_SPINCOUNT=10M); False: they sleep at once (PASSIVE)",
+    )
     job_heartbeat_ttl_s: float = Field(
         10.0, gt=0, description="a RUNNING job whose runner is silent this long is failed as orphaned"
     )

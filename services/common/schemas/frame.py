@@ -38,7 +38,10 @@ def check_unit_clouds(points: np.ndarray) -> np.ndarray:
         return points
     if points.dtype.kind != "f":
         return points
-    low, high = points.min(axis=1).astype(np.float64), points.max(axis=1).astype(np.float64)
+    # reduced along contiguous rows: numpy's min over the middle axis of [N, P, 3] is 20x slower
+    # (7 ms of a 70-object request, on the client and again on the server)
+    rows = np.ascontiguousarray(points.transpose(0, 2, 1))
+    low, high = rows.min(axis=2).astype(np.float64), rows.max(axis=2).astype(np.float64)
     diagonal = np.linalg.norm(high - low, axis=1)
     offset = np.linalg.norm((high + low) / 2, axis=1)
     off_centre = np.flatnonzero(offset > CLOUD_CENTRE_TOLERANCE)

@@ -38,9 +38,21 @@ def _die_with_parent() -> None:
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
 
 
-def worker_environment() -> dict[str, str]:
-    """The service's environment, with OpenMP threads that sleep when idle unless told otherwise:
-    spinning workers would take the cores the service's own inference needs."""
+SPIN_COUNT = "10000000"
+"""Spins of an idle OpenMP thread before it sleeps (libgomp counts iterations: about a quarter of a
+second here, then the thread gives its core back)."""
+
+
+def worker_environment(spin_wait: bool) -> dict[str, str]:
+    """The service's environment for a training worker. With `spin_wait` its OpenMP threads spin
+    between ops for a bounded while instead of sleeping at once: a BR step is hundreds of small
+    parallel ops, and waking a sleeping thread for each cost ~40% of the time (2 cores, 5,000
+    bathroom interactions, an epoch 22-23 s sleeping against 13-14 s spinning; the default schedule's
+    figures are in the README). The service itself keeps PASSIVE: its inference runs on its own
+    single-threaded workers. Without `spin_wait`: OMP_WAIT_POLICY as the service has it (PASSIVE
+    unless told otherwise)."""
+    if spin_wait:
+        return {**os.environ, "OMP_WAIT_POLICY": "ACTIVE", "GOMP_SPINCOUNT": SPIN_COUNT}
     return {**os.environ, "OMP_WAIT_POLICY": os.environ.get("OMP_WAIT_POLICY", "PASSIVE")}
 
 
@@ -157,7 +169,7 @@ class JobRunner:
             # its own process group: a signal to the service's group (Ctrl-C, `make down`) reaches
             # the service, whose shutdown then fails the job with the reason
             start_new_session=True,
-            env=worker_environment(),
+            env=worker_environment(self.settings.job_spin_wait),
         )
 
     async def _run(self, job_id: str) -> None:
