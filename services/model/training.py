@@ -16,10 +16,11 @@ With `shares` > 1 a BR step's distinct clouds are split into that many shares, e
 the set-abstraction levels and back-propagated by its own single-threaded worker, while the
 encoder's head and the pair head see the whole step. The levels' BatchNorm statistics are gathered
 across the workers at every layer (nets/synced_norm.py), so a step in shares is the step in one
-batch up to float rounding. Why workers at all: two intra-op threads wait for each other at the end
-of every small op. Measured on 2 cores (README, Speed), with the worker's allocator: BR steps in
-shares x0.84 of one batch, the default schedule end to end x0.91 (1,116 s against 1,011 s), so the
-default is 1 (more cores may differ; not measured). Without the synchronisation (ghost BatchNorm,
+batch up to float rounding. Why workers at all: intra-op threads meet at the end of every small op,
+which costs dearly when the idle one has gone to sleep (the training worker's threads now spin a
+bounded while instead: jobs/runner.py). Measured on 2 cores with sleeping threads (README, Speed):
+BR steps in shares x0.84 of one batch, the default schedule x0.91 (1,116 s against 1,011 s), so the
+default is 1; with spinning threads one batch keeps both cores busy (shares not remeasured). Without the synchronisation (ghost BatchNorm,
 each share normalised alone) held-out accuracy fell (R^b AP 0.573 -> 0.332 at equal data;
 bench/bench_shares_accuracy.py).
 """
