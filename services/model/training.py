@@ -20,9 +20,9 @@ batch up to float rounding. Why workers at all: intra-op threads meet at the end
 which costs dearly when the idle one has gone to sleep (the training worker's threads now spin a
 bounded while instead: jobs/runner.py). Measured on 2 cores with sleeping threads (README, Speed):
 BR steps in shares x0.84 of one batch, the default schedule x0.91 (1,116 s against 1,011 s), so the
-default is 1; with spinning threads one batch keeps both cores busy (shares not remeasured). Without the synchronisation (ghost BatchNorm,
-each share normalised alone) held-out accuracy fell (R^b AP 0.573 -> 0.332 at equal data;
-bench/bench_shares_accuracy.py).
+default is 1; with spinning threads one batch keeps both cores busy (shares not remeasured).
+Without the synchronisation (ghost BatchNorm, each share normalised alone) held-out accuracy fell
+(R^b AP 0.573 -> 0.332 at equal data; bench/bench_shares_accuracy.py).
 """
 
 from __future__ import annotations

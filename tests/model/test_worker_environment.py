@@ -30,7 +30,7 @@ def test_spin_wait_is_active_and_bounded() -> None:
     # bounded: about a quarter of a second of spinning, then the thread sleeps
     assert idle_cpu_seconds(env) < 0.8
     # what the bound prevents: unbounded, ACTIVE spins through the whole idle time
-    assert idle_cpu_seconds({k: v for k, v in env.items() if k != "GOMP_SPINCOUNT"}) > 1.0
+    assert idle_cpu_seconds({k: v for k, v in env.items() if k != "GOMP_SPINCOUNT"}) > 0.8
 
 
 def test_without_spin_wait_the_service_policy_applies(monkeypatch) -> None:

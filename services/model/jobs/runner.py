@@ -46,11 +46,11 @@ second here, then the thread gives its core back)."""
 def worker_environment(spin_wait: bool) -> dict[str, str]:
     """The service's environment for a training worker. With `spin_wait` its OpenMP threads spin
     between ops for a bounded while instead of sleeping at once: a BR step is hundreds of small
-    parallel ops, and waking a sleeping thread for each cost ~40% of the time (2 cores, 5,000
-    bathroom interactions, an epoch 22-23 s sleeping against 13-14 s spinning; the default schedule's
-    figures are in the README). The service itself keeps PASSIVE: its inference runs on its own
-    single-threaded workers. Without `spin_wait`: OMP_WAIT_POLICY as the service has it (PASSIVE
-    unless told otherwise)."""
+    parallel ops, and waking a sleeping thread for each one made BR epochs 1.8-1.9x slower on 2
+    cores (bench/bench_wait_policy.py; the default schedule took 916 s against 698 s, README
+    Speed). The service itself keeps PASSIVE: its inference runs on its own single-threaded
+    workers. Without `spin_wait`: OMP_WAIT_POLICY as the service has it (PASSIVE unless told
+    otherwise)."""
     if spin_wait:
         return {**os.environ, "OMP_WAIT_POLICY": "ACTIVE", "GOMP_SPINCOUNT": SPIN_COUNT}
     return {**os.environ, "OMP_WAIT_POLICY": os.environ.get("OMP_WAIT_POLICY", "PASSIVE")}
