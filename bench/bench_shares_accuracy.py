@@ -10,8 +10,8 @@ once per seed and setting (every `shares` with every BR `precision`); the replay
 the same for all, so the seed (the order of the steps) and the setting are all that differ. Prints,
 per run, its time and the held-out F1 (at tau and at 0.5) and average precision of R^b and the
 SR-Prior on test scenes of the room, then each setting's mean difference from the first and the
-spread between seeds of the same setting. From the shipped model, not from scratch: from scratch a short run takes off
-or does not, which says nothing about shares. Figures, not assertions.
+spread between seeds of the same setting. From the shipped model, not from scratch: from scratch a
+short run takes off or does not, which says nothing about a setting. Figures, not assertions.
 """
 
 from __future__ import annotations
@@ -87,6 +87,7 @@ def main() -> None:
                 f"difference {vals.mean() - base.mean():+.3f}"
             )
         print(line)
+
 
 if __name__ == "__main__":
     main()

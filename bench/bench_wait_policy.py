@@ -27,14 +27,14 @@ POLICIES = ("passive", "spin", "default")
 
 
 def environment(policy: str) -> dict[str, str]:
-    from services.model.jobs.runner import worker_environment  # noqa: PLC0415 (imports torch: parent only)
+    """The child's environment: the worker's own for "spin"; PASSIVE; or neither variable set
+    ("default": libgomp's own short spin)."""
+    from services.model.jobs.runner import worker_environment  # noqa: PLC0415
 
+    if policy == "spin":
+        return worker_environment(spin_wait=True)
     env = {k: v for k, v in os.environ.items() if k not in {"OMP_WAIT_POLICY", "GOMP_SPINCOUNT"}}
-    if policy == "passive":
-        env["OMP_WAIT_POLICY"] = "PASSIVE"
-    elif policy == "spin":
-        env = {**env, **{k: worker_environment(True)[k] for k in ("OMP_WAIT_POLICY", "GOMP_SPINCOUNT")}}
-    return env  # "default": neither set, libgomp's own short spin
+    return {**env, "OMP_WAIT_POLICY": "PASSIVE"} if policy == "passive" else env
 
 
 def child(args: argparse.Namespace) -> None:
