@@ -137,7 +137,13 @@ def _when(at: float) -> str:
     return datetime.fromtimestamp(at, UTC).strftime("%Y-%m-%d %H:%M UTC")
 
 
+_TEXT_LABELS = {"name": "method", "participant": "participant", "finished_at": "finished"}
+
+
 def column_label(key: str) -> str:
+    """A column's heading: 'F1 @20%' for a metric column, the text columns' own words for theirs."""
+    if key in _TEXT_LABELS:
+        return _TEXT_LABELS[key]
     metric, _, budget = key.partition("@")
     return f"{_LABELS.get(metric, metric)} @{float(budget) * 100:g}%"
 
@@ -145,9 +151,9 @@ def column_label(key: str) -> str:
 def render_board(board: Leaderboard, phases: list[str]) -> str:
     e = html.escape
     nav = " ".join(f'<a href="/leaderboard?phase={p}">{p}</a>' for p in phases)
-    heads = [("rank", "#", False), ("name", "method", True), ("participant", "participant", True)]
+    heads = [("rank", "#", False), *[(c, column_label(c), True) for c in ("name", "participant")]]
     heads += [(c, column_label(c), False) for c in board.columns]
-    heads += [("finished_at", "finished", True)]
+    heads += [("finished_at", column_label("finished_at"), True)]
     cells = []
     for key, label, text in heads:
         flip = "asc" if board.sort == key and board.order == "desc" else "desc"

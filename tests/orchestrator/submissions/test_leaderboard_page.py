@@ -81,9 +81,13 @@ def test_the_page_links_each_entry_to_its_per_room_breakdown(eval_stack, board) 
     breakdown = httpx.get(f"{url}/leaderboard/{board[1]}")
     assert breakdown.status_code == 200
     assert "bathroom" in breakdown.text and "bedroom" in breakdown.text and "zeta-random" in breakdown.text
-    server_sorted = httpx.get(f"{url}/leaderboard", params={"phase": "dev", "sort": "name", "order": "asc"}).text
-    names = [name.lower() for _, name in _rows(server_sorted)]
-    assert names == sorted(names)
+    for column in ("name", "participant", "finished_at"):  # the text columns' headings too (once a 500)
+        by_column = httpx.get(f"{url}/leaderboard", params={"phase": "dev", "sort": column, "order": "asc"})
+        assert by_column.status_code == 200, by_column.text
+        assert len(_rows(by_column.text)) == len(rows)
+        if column == "name":
+            names = [name.lower() for _, name in _rows(by_column.text)]
+            assert names == sorted(names)
     assert httpx.get(f"{url}/leaderboard/sub-unknown").status_code == 404
 
 
