@@ -7,7 +7,8 @@ STAMP := $(VENV)/.installed
 
 .PHONY: setup up down logs status demo test test-fast lint compose-check images bench clean
 
-$(STAMP): pyproject.toml
+# setup.py and the C file: the sampling kernel is compiled by the install
+$(STAMP): pyproject.toml setup.py services/model/nets/_sampling.c
 	@command -v $(PY) >/dev/null || { echo "need $(PY) (Python 3.11) on PATH"; exit 1; }
 	@test -d $(VENV) || $(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip

@@ -1,11 +1,12 @@
 """Sampling and grouping of new clouds (what a cold scene prior pays before any network runs), on
-real benchmark scenes: farthest point sampling and ball query per level, with the ball query's
-prefix search against searching every ball whole, side by side.
+real benchmark scenes: farthest point sampling and ball query of every level, the C kernel
+(nets/_sampling.c) against the torch formulation it replaced (nets/reference_sampling.py, its ball
+query searching a prefix first), side by side in one run.
 
     .venv/bin/python bench/bench_sampling.py [--data-dir var/data] [--scenes 12] [--presets cpu,paper]
 
-One thread (a serving shard's share). Checks that both ball queries give the same neighbours and
-prints milliseconds per scene of each step and the ratio. Figures, not assertions.
+One thread (a serving shard's share). Checks that both give the same centres and neighbours and
+prints milliseconds per scene of each step and the ratios. Figures, not assertions.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from services.env.benchmark.store import BenchmarkStore  # noqa: E402
+from services.model.nets import reference_sampling as torch_ops  # noqa: E402
 from services.model.nets.config import NetConfig  # noqa: E402
 from services.model.nets.pointnet2 import ball_query, farthest_point_sample, index_points  # noqa: E402
 
@@ -43,29 +45,36 @@ def main() -> None:
     )
     for preset in args.presets.split(","):
         config = NetConfig.preset(preset)
-        spent = {"fps": 0.0, "ball, prefix first": 0.0, "ball, whole clouds": 0.0}
+        spent = {"fps, kernel": 0.0, "fps, torch": 0.0, "ball, kernel": 0.0, "ball, torch": 0.0}
         identical = True
         for xyz in clouds:
             level = xyz
             for npoint, radius in zip(config.sa_npoints, config.sa_radii, strict=True):
                 started = time.perf_counter()
-                centres = index_points(level, farthest_point_sample(level, npoint))
-                spent["fps"] += time.perf_counter() - started
+                idx = farthest_point_sample(level, npoint)
+                spent["fps, kernel"] += time.perf_counter() - started
                 started = time.perf_counter()
-                fast = ball_query(radius, config.sa_nsample, level, centres)
-                spent["ball, prefix first"] += time.perf_counter() - started
+                identical &= torch.equal(idx, torch_ops.farthest_point_sample(level, npoint))
+                spent["fps, torch"] += time.perf_counter() - started
+                centres = index_points(level, idx)
                 started = time.perf_counter()
-                whole = ball_query(radius, config.sa_nsample, level, centres, prefix=False)
-                spent["ball, whole clouds"] += time.perf_counter() - started
-                identical &= torch.equal(fast, whole)
+                groups = ball_query(radius, config.sa_nsample, level, centres)
+                spent["ball, kernel"] += time.perf_counter() - started
+                started = time.perf_counter()
+                identical &= torch.equal(groups, torch_ops.ball_query(radius, config.sa_nsample, level, centres))
+                spent["ball, torch"] += time.perf_counter() - started
                 level = centres
         per_scene = {k: v / len(clouds) * 1e3 for k, v in spent.items()}
         print(f"{preset}: " + ", ".join(f"{k} {v:.1f} ms" for k, v in per_scene.items()) + " per scene")
-        ratio = per_scene["ball, whole clouds"] / per_scene["ball, prefix first"]
-        total = per_scene["fps"] + per_scene["ball, prefix first"]
+        kernel = per_scene["fps, kernel"] + per_scene["ball, kernel"]
+        baseline = per_scene["fps, torch"] + per_scene["ball, torch"]
+        fps_ratio = per_scene["fps, torch"] / per_scene["fps, kernel"]
+        ball_ratio = per_scene["ball, torch"] / per_scene["ball, kernel"]
+        rate = objects / len(clouds) / kernel * 1e3
         print(
-            f"{preset}: same neighbours {identical}; prefix-first ball query x{ratio:.2f}; "
-            f"sampling + grouping {total:.1f} ms per scene ({objects / len(clouds) / total * 1e3:.0f} objects/s)"
+            f"{preset}: same centres and neighbours {identical}; fps x{fps_ratio:.2f}, ball x{ball_ratio:.2f}; "
+            f"sampling + grouping {kernel:.1f} ms per scene against {baseline:.1f} (x{baseline / kernel:.2f}; "
+            f"{rate:.0f} objects/s)"
         )
     print(f"load at the end {os.getloadavg()[0]:.2f}")
 

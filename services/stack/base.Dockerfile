@@ -10,6 +10,9 @@ RUN useradd --create-home --uid 10001 app
 WORKDIR /app
 COPY pyproject.toml README.md ./
 COPY services ./services
-RUN pip install --extra-index-url "${TORCH_INDEX_URL}" torch==2.13.0 && pip install .
+# gcc only while installing: it compiles the sampling kernel (services/model/nets/_sampling.c)
+RUN apt-get update && apt-get install -y --no-install-recommends gcc libc6-dev \
+ && pip install --extra-index-url "${TORCH_INDEX_URL}" torch==2.13.0 && pip install . \
+ && apt-get purge -y gcc libc6-dev && apt-get autoremove -y && rm -rf /var/lib/apt/lists/*
 RUN mkdir -p /data/benchmark /data/models && chown app:app /data/benchmark /data/models
 USER app

@@ -1,17 +1,18 @@
 import numpy as np
 import torch
 
+from services.model.nets import reference_sampling
 from services.model.nets.config import NetConfig
 from services.model.nets.pointnet2 import (
     PointNet2Encoder,
     ball_query,
     build_neighbourhoods,
     farthest_point_sample,
-    first_in_ball,
     index_points,
     priority_order,
 )
 from services.model.nets.reference import ReferenceEncoder
+from services.model.nets.reference_sampling import first_in_ball
 from tests.model._model_data import cloud, randomise_bn
 
 TINY = NetConfig.tiny()
@@ -70,15 +71,16 @@ def test_ball_query_is_the_first_k_in_priority_order_within_radius():
             assert idx[b, s].tolist() == first + [first[0]] * (8 - len(first))
 
 
-def test_ball_query_searching_a_prefix_first_answers_as_the_whole_cloud():
-    # 1,200 points, nsample 8: the first 256 in priority order are searched first, and a ball with
-    # fewer than 8 of them (small radius: many) is searched whole; both kinds must occur here
+def test_reference_ball_query_searching_a_prefix_first_answers_as_the_whole_cloud():
+    # the torch oracle of the kernel: 1,200 points, nsample 8: the first 256 in priority order are
+    # searched first, and a ball with fewer than 8 of them (small radius: many) is searched whole;
+    # both kinds must occur here
     xyz = _clouds(2, 1200, seed=5)
     centres = index_points(xyz, farthest_point_sample(xyz, 40))
     order = priority_order(xyz)
     kinds = set()
     for radius in (0.12, 0.3):
-        idx = ball_query(radius, 8, xyz, centres)
+        idx = reference_sampling.ball_query(radius, 8, xyz, centres)
         for b in range(2):
             ranked = xyz[b, order[b]].double()
             for s in range(40):

@@ -1,73 +1,41 @@
-"""PointNet++ (single-scale grouping) object encoder in pure PyTorch; CPU first, no compiled kernels.
+"""PointNet++ (single-scale grouping) object encoder in PyTorch; CPU first.
 
 Sampling and grouping depend only on the cloud, never on weights: they are free functions whose
 result (`Neighbourhoods`) is computed once per cloud and reused by every training epoch and by the
-fast inference path (nets/fast.py). Layers work channels-last ([..., C]) with nn.Linear.
+fast inference path (nets/fast.py). Their sequential loops are the one compiled part of the system
+(nets/_sampling.c, built by `pip install`); layers are torch, channels-last ([..., C]) with nn.Linear.
 """
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass
 
-import numpy as np
 import torch
 from torch import Tensor, nn
 
 from services.model.nets.config import NetConfig
 
-
-def _fps_steps(planes: Tensor, far: Tensor, npoint: int) -> Tensor:
-    """The sequential loop of farthest_point_sample: planes [3, B, N], far [B] -> idx [npoint, B].
-
-    Three [B, N] coordinate planes and preallocated buffers updated in place: a few vector ops
-    per step, npoint steps.
-    """
-    b, n = planes.shape[1], planes.shape[2]
-    flat = planes.permute(1, 2, 0).reshape(-1, 3)
-    offset = torch.arange(b) * n
-    idx = torch.empty(npoint, b, dtype=torch.long)
-    nearest = torch.full((b, n), float("inf"))
-    d, tmp = torch.empty(b, n), torch.empty(b, n)
-    for k in range(npoint):
-        idx[k] = far
-        p = flat.index_select(0, far + offset)  # [B, 3]
-        torch.sub(planes[0], p[:, 0:1], out=d).square_()
-        torch.sub(planes[1], p[:, 1:2], out=tmp)
-        d.addcmul_(tmp, tmp)
-        torch.sub(planes[2], p[:, 2:3], out=tmp)
-        d.addcmul_(tmp, tmp)
-        torch.minimum(nearest, d, out=nearest)
-        far = torch.max(nearest, 1)[1]  # the first maximum; max is 3x faster than argmax here
-    return idx
+try:
+    from services.model.nets import _sampling  # type: ignore[attr-defined]
+except ImportError as exc:  # a source tree used without `pip install`, which compiles it
+    raise ImportError("the sampling kernel services/model/nets/_sampling.c is not built: run `make setup`") from exc
 
 
-# Scripted, the loop runs without Python and so without the GIL: two threads sampling two shards
-# of objects at once (ObjectShards) no longer wait on each other at every one of their ~5000 small
-# ops (measured: 0.09 s for both shards as Python, 0.055 s scripted, 0.035 s for one alone; the
-# cold 70-object encode gains 0.02-0.04 s). TorchScript is deprecated in favour of torch.compile,
-# which needs a C++ toolchain at run time; the warning is silenced here, once.
-with warnings.catch_warnings():
-    warnings.simplefilter("ignore", DeprecationWarning)
-    _fps_steps_scripted = torch.jit.script(_fps_steps)
-
-
-def farthest_point_sample(xyz: Tensor, npoint: int) -> Tensor:
+def farthest_point_sample(xyz: Tensor, npoint: int, simd: bool = True) -> Tensor:
     """Farthest point sampling.
 
     xyz: [B, N, 3] -> idx: [B, npoint] (long), indices into N.
     Starts at the point farthest from the centroid (not at index 0) so that the sample, and with
-    it the encoder, does not depend on the order of the points. The loop is _fps_steps.
+    it the encoder, does not depend on the order of the points. The loop is the C kernel's
+    (nets/_sampling.c); it equals the torch formulation (nets/reference_sampling.py) bit for bit.
+    simd=False runs the kernel's portable loop, as on a CPU without AVX2 (the tests check both).
     """
-    xyz = xyz.detach().float()
+    xyz = xyz.detach().float().contiguous()
+    b, n, _ = xyz.shape
     far = (xyz - xyz.mean(1, keepdim=True)).square().sum(-1).argmax(-1)
-    return _fps_steps_scripted(xyz.permute(2, 0, 1).contiguous(), far, npoint).T.contiguous()
-
-
-def square_distance(a: Tensor, b: Tensor) -> Tensor:
-    """a: [B, S, 3], b: [B, N, 3] -> [B, S, N] squared distances (one batched matmul; cdist is slower)."""
-    d = torch.baddbmm(b.square().sum(-1)[:, None, :], a, b.transpose(1, 2), alpha=-2.0)
-    return d.add_(a.square().sum(-1)[:, :, None])
+    idx = torch.empty(b, npoint, dtype=torch.long)
+    _sampling.fps(xyz.numpy(), far.numpy(), idx.numpy(), b, n, npoint, simd)
+    return idx
 
 
 def priority_order(xyz: Tensor) -> Tensor:
@@ -82,41 +50,7 @@ def priority_order(xyz: Tensor) -> Tensor:
     return (key ^ (key >> 32)).argsort(dim=1)
 
 
-_BLOCK = 1 << 18
-"""Ball-query mask elements per block: 1 MB of float32 dot products, which stays in L2."""
-
-
-def first_in_ball(inside: np.ndarray, k: int) -> np.ndarray:
-    """inside: [R, N] bool -> [R, k] int64, the column positions of each row's first k trues.
-
-    Slots beyond a row's count repeat its first position; a row with no true gets 0.
-    """
-    return _first_in_ball(inside, k)[0]
-
-
-def _first_in_ball(inside: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
-    """first_in_ball, and each row's number of trues.
-
-    The numpy/torch split is by speed: torch's int16 row cumsum is ~4x numpy's, numpy's compares
-    and flatnonzero are ~10x torch's on bool arrays.
-    """
-    r, n = inside.shape
-    count = torch.from_numpy(inside).cumsum(-1, dtype=torch.int16 if n < 32767 else torch.int32).numpy()
-    keep = count <= k
-    keep &= inside
-    flat = np.flatnonzero(keep)  # row-major, so each row's first min(k, count) positions in order
-    if flat.size == r * k:  # every row has k or more (rows hold at most k): the common case
-        return flat.reshape(r, k) % n, count[:, -1]
-    sizes = np.minimum(count[:, -1], k).astype(np.int64)
-    start = np.cumsum(sizes) - sizes
-    slot = np.arange(k)
-    pos = np.where(slot < sizes[:, None], start[:, None] + slot, start[:, None])
-    out = flat[np.minimum(pos, flat.size - 1)] % n if flat.size else np.zeros((r, k), dtype=np.int64)
-    out[sizes == 0] = 0
-    return out, count[:, -1]
-
-
-def ball_query(radius: float, nsample: int, xyz: Tensor, new_xyz: Tensor, prefix: bool = True) -> Tensor:
+def ball_query(radius: float, nsample: int, xyz: Tensor, new_xyz: Tensor, simd: bool = True) -> Tensor:
     """PointNet++ ball query: the first `nsample` points within `radius` of each centre.
 
     xyz: [B, N, 3], new_xyz: [B, S, 3] -> idx: [B, S, nsample] (long) into N.
@@ -124,42 +58,21 @@ def ball_query(radius: float, nsample: int, xyz: Tensor, new_xyz: Tensor, prefix
     depend on the order of the points; with shuffled clouds both are a random subset of the ball.
     Slots beyond the points inside the ball repeat the first one (max pooling ignores repeats); an
     empty ball (a centre that is not a point of xyz) gets the top-priority point.
-    Inside the ball as c.p - |p|^2 / 2 >= (|c|^2 - r^2) / 2: one matmul and one compare per block
-    of centres, blocks of objects or centres sized to stay in cache, then first_in_ball.
-    Where that is a quarter of the cloud or less, only the first 32 x nsample points in priority
-    order are searched at first: the answer is theirs whenever they hold nsample of the ball (on
-    benchmark clouds at the `cpu` preset's first level, all but 0.2% of balls, which hold 418 of
-    2,048 points on average); the other balls are searched whole. The result is the same as
-    searching every ball whole; the `cpu` preset's ball queries take half the time (the `paper`
-    preset's 32 neighbours of 0.1 m balls gain nothing: it searches whole clouds). prefix=False
-    searches every ball whole (bench/bench_sampling.py's baseline).
+    Inside the ball as c.p - |p|^2 / 2 >= (|c|^2 - r^2) / 2, the form the torch formulation
+    computes with one matmul (nets/reference_sampling.py); the C kernel (nets/_sampling.c) scans
+    each ball's points in priority order and stops at the nsample-th, with the same arithmetic.
+    simd as in farthest_point_sample.
     """
     b, n, _ = xyz.shape
     s = new_xyz.shape[1]
-    xyz, new_xyz = xyz.detach().float(), new_xyz.detach().float()
+    xyz, new_xyz = xyz.detach().float(), new_xyz.detach().float().contiguous()
     order = priority_order(xyz)
-    pts = index_points(xyz, order)  # columns in priority order
+    pts = index_points(xyz, order)  # rows in priority order
     p_side = torch.cat([pts, -0.5 * pts.square().sum(-1, keepdim=True)], -1).mT.contiguous()  # [B, 4, N]
-    c_side = torch.cat([new_xyz, torch.ones_like(new_xyz[..., :1])], -1)  # [B, S, 4]
-    thresh = (0.5 * (new_xyz.square().sum(-1) - radius * radius))[..., None].numpy()  # [B, S, 1]
-    m = 32 * nsample if prefix and 128 * nsample <= n else n  # a prefix only where it is a quarter of the cloud or less
-    head = p_side[..., :m].contiguous()
-    objects, rows = max(1, _BLOCK // (s * m)), max(1, _BLOCK // m)
-    pos = np.empty((b, s, nsample), dtype=np.int64)
-    found = np.empty((b, s), dtype=np.int64)
-    for i in range(0, b, objects):
-        for j in range(0, s, rows):
-            dots = torch.bmm(c_side[i : i + objects, j : j + rows], head[i : i + objects]).numpy()
-            inside = dots >= thresh[i : i + objects, j : j + rows]
-            part, count = _first_in_ball(inside.reshape(-1, m), nsample)
-            pos[i : i + objects, j : j + rows] = part.reshape(*inside.shape[:2], nsample)
-            found[i : i + objects, j : j + rows] = count.reshape(inside.shape[:2])
-    if m < n:
-        for obj in np.flatnonzero((found < nsample).any(1)):
-            short = np.flatnonzero(found[obj] < nsample)
-            dots = (c_side[obj, short] @ p_side[obj]).numpy()
-            pos[obj, short] = first_in_ball(dots >= thresh[obj, short], nsample)
-    return order.gather(1, torch.from_numpy(pos).view(b, -1)).view(b, s, nsample)
+    thresh = (0.5 * (new_xyz.square().sum(-1) - radius * radius)).contiguous()  # [B, S]
+    pos = torch.empty(b, s, nsample, dtype=torch.long)
+    _sampling.ball_query(p_side.numpy(), new_xyz.numpy(), thresh.numpy(), pos.numpy(), b, n, s, nsample, simd)
+    return order.gather(1, pos.view(b, -1)).view(b, s, nsample)
 
 
 def index_points(points: Tensor, idx: Tensor) -> Tensor:

@@ -1,8 +1,8 @@
 """A straightforward eager PointNet++ port, kept only as the bench's baseline and a test oracle.
 
-Sampling and grouping on the fly in every forward, [B, C, K, S] tensors through 1x1 Conv2d +
-BatchNorm2d, float32: the way the usual pure-PyTorch ports are written. Built from (and equal in
-function to) a PointNet2Encoder. Never used for serving.
+Sampling and grouping on the fly in every forward, in torch ops (nets/reference_sampling.py),
+[B, C, K, S] tensors through 1x1 Conv2d + BatchNorm2d, float32: the way the usual pure-PyTorch
+ports are written. Built from (and equal in function to) a PointNet2Encoder. Never used for serving.
 """
 
 from __future__ import annotations
@@ -11,13 +11,8 @@ import torch
 from torch import Tensor, nn
 
 from services.model.nets.config import NetConfig
-from services.model.nets.pointnet2 import (
-    PointNet2Encoder,
-    SetAbstraction,
-    ball_query,
-    farthest_point_sample,
-    index_points,
-)
+from services.model.nets.pointnet2 import PointNet2Encoder, SetAbstraction, index_points
+from services.model.nets.reference_sampling import ball_query, farthest_point_sample
 
 
 class ReferenceSA(nn.Module):
