@@ -100,8 +100,19 @@ def test_the_kernel_refuses_buffers_of_the_wrong_size():
         _sampling.fps(xyz, np.array([0, 16], dtype=np.int64), out, 2, 16, 4)
     with pytest.raises(ValueError, match="m <= n"):
         _sampling.fps(xyz, start, np.zeros((2, 17), dtype=np.int64), 2, 16, 17)
-    points, centres = np.zeros((2, 16, 4), dtype=np.float32), np.zeros((2, 3, 3), dtype=np.float32)
+    order, pw = np.tile(np.arange(16), (2, 1)), np.zeros((2, 16), dtype=np.float32)
+    centres, thresh, groups = (
+        np.zeros((2, 3, 3), np.float32),
+        np.zeros((2, 3), np.float32),
+        np.zeros((2, 3, 4), np.int64),
+    )
+    _sampling.ball_query(xyz, order, pw, centres, thresh, groups, 2, 16, 3, 4)  # the right sizes pass
     with pytest.raises(ValueError, match="thresh"):
-        _sampling.ball_query(points, centres, np.zeros(5, dtype=np.float32), np.zeros((2, 3, 4), np.int64), 2, 16, 3, 4)
+        _sampling.ball_query(xyz, order, pw, centres, np.zeros(5, np.float32), groups, 2, 16, 3, 4)
+    with pytest.raises(ValueError, match="order"):
+        _sampling.ball_query(xyz, order[:, :8].copy(), pw, centres, thresh, groups, 2, 16, 3, 4)
+    order[1, 5] = 16
+    with pytest.raises(ValueError, match="out of range"):
+        _sampling.ball_query(xyz, order, pw, centres, thresh, groups, 2, 16, 3, 4)
     with pytest.raises(TypeError):  # read-only output
         _sampling.fps(xyz, start, b"\0" * 64, 2, 16, 4)

@@ -95,58 +95,50 @@ static int cpu_has_avx2_fma(void) {
 }
 #endif
 
-/* Every ball: scan the points in order until k members are found (an average ball of the `cpu`
- * preset's first level holds a fifth of the cloud, so ~80 points are read, not n). points are
- * planes [b][4][n]: x, y, z, -|p|^2/2. Without FMA hardware fmaf is a libm call: same result. */
-static void ball_rows_scalar(const float *points, const float *centres, const float *thresh, int64_t *out,
-                             int64_t b, int64_t n, int64_t s, int64_t k) {
-    for (int64_t obj = 0; obj < b; obj++) {
-        const float *px = points + obj * 4 * n, *py = px + n, *pz = py + n, *pw = pz + n;
-        for (int64_t c = 0; c < s; c++) {
-            const int64_t row = obj * s + c;
-            const float cx = centres[3 * row], cy = centres[3 * row + 1], cz = centres[3 * row + 2];
-            const float t = thresh[row];
-            int64_t *dst = out + row * k;
-            int64_t got = 0;
-            for (int64_t i = 0; i < n && got < k; i++) {
-                if (fmaf(cz, pz[i], fmaf(cy, py[i], cx * px[i])) + pw[i] >= t) dst[got++] = i;
-            }
-            const int64_t pad = got ? dst[0] : 0;
-            for (int64_t j = got; j < k; j++) dst[j] = pad;
+/* One object's balls: scan its points in priority order until k members are found (an average
+ * ball of the `cpu` preset's first level holds a fifth of the cloud, so ~80 points are read, not n).
+ * planes [4][n]: x, y, z, -|p|^2/2 in priority order; out [s][k] positions in that order. Without
+ * FMA hardware fmaf is a libm call: same result. */
+static void balls_scalar(const float *planes, int64_t n, const float *centres, const float *thresh, int64_t s,
+                         int64_t k, int64_t *out) {
+    const float *px = planes, *py = px + n, *pz = py + n, *pw = pz + n;
+    for (int64_t c = 0; c < s; c++) {
+        const float cx = centres[3 * c], cy = centres[3 * c + 1], cz = centres[3 * c + 2], t = thresh[c];
+        int64_t *dst = out + c * k;
+        int64_t got = 0;
+        for (int64_t i = 0; i < n && got < k; i++) {
+            if (fmaf(cz, pz[i], fmaf(cy, py[i], cx * px[i])) + pw[i] >= t) dst[got++] = i;
         }
+        const int64_t pad = got ? dst[0] : 0;
+        for (int64_t j = got; j < k; j++) dst[j] = pad;
     }
 }
 
 #ifdef HAVE_AVX2_PATH
 /* The same scan, 8 points per compare; the members of a block are taken in order off its mask. */
-__attribute__((target("avx2,fma"))) static void ball_rows_avx2(const float *points, const float *centres,
-                                                              const float *thresh, int64_t *out, int64_t b,
-                                                              int64_t n, int64_t s, int64_t k) {
-    for (int64_t obj = 0; obj < b; obj++) {
-        const float *px = points + obj * 4 * n, *py = px + n, *pz = py + n, *pw = pz + n;
-        for (int64_t c = 0; c < s; c++) {
-            const int64_t row = obj * s + c;
-            const float cx = centres[3 * row], cy = centres[3 * row + 1], cz = centres[3 * row + 2];
-            const float t = thresh[row];
-            const __m256 vx = _mm256_set1_ps(cx), vy = _mm256_set1_ps(cy), vz = _mm256_set1_ps(cz);
-            const __m256 vt = _mm256_set1_ps(t);
-            int64_t *dst = out + row * k;
-            int64_t got = 0, i = 0;
-            for (; i + 8 <= n && got < k; i += 8) {
-                const __m256 xy = _mm256_fmadd_ps(vy, _mm256_loadu_ps(py + i), _mm256_mul_ps(vx, _mm256_loadu_ps(px + i)));
-                const __m256 dot = _mm256_add_ps(_mm256_fmadd_ps(vz, _mm256_loadu_ps(pz + i), xy), _mm256_loadu_ps(pw + i));
-                unsigned mask = (unsigned)_mm256_movemask_ps(_mm256_cmp_ps(dot, vt, _CMP_GE_OQ));
-                while (mask && got < k) {
-                    dst[got++] = i + __builtin_ctz(mask);
-                    mask &= mask - 1;
-                }
+__attribute__((target("avx2,fma"))) static void balls_avx2(const float *planes, int64_t n, const float *centres,
+                                                          const float *thresh, int64_t s, int64_t k, int64_t *out) {
+    const float *px = planes, *py = px + n, *pz = py + n, *pw = pz + n;
+    for (int64_t c = 0; c < s; c++) {
+        const float cx = centres[3 * c], cy = centres[3 * c + 1], cz = centres[3 * c + 2], t = thresh[c];
+        const __m256 vx = _mm256_set1_ps(cx), vy = _mm256_set1_ps(cy), vz = _mm256_set1_ps(cz);
+        const __m256 vt = _mm256_set1_ps(t);
+        int64_t *dst = out + c * k;
+        int64_t got = 0, i = 0;
+        for (; i + 8 <= n && got < k; i += 8) {
+            const __m256 xy = _mm256_fmadd_ps(vy, _mm256_loadu_ps(py + i), _mm256_mul_ps(vx, _mm256_loadu_ps(px + i)));
+            const __m256 dot = _mm256_add_ps(_mm256_fmadd_ps(vz, _mm256_loadu_ps(pz + i), xy), _mm256_loadu_ps(pw + i));
+            unsigned mask = (unsigned)_mm256_movemask_ps(_mm256_cmp_ps(dot, vt, _CMP_GE_OQ));
+            while (mask && got < k) {
+                dst[got++] = i + __builtin_ctz(mask);
+                mask &= mask - 1;
             }
-            for (; i < n && got < k; i++) {
-                if (fmaf(cz, pz[i], fmaf(cy, py[i], cx * px[i])) + pw[i] >= t) dst[got++] = i;
-            }
-            const int64_t pad = got ? dst[0] : 0;
-            for (int64_t j = got; j < k; j++) dst[j] = pad;
         }
+        for (; i < n && got < k; i++) {
+            if (fmaf(cz, pz[i], fmaf(cy, py[i], cx * px[i])) + pw[i] >= t) dst[got++] = i;
+        }
+        const int64_t pad = got ? dst[0] : 0;
+        for (int64_t j = got; j < k; j++) dst[j] = pad;
     }
 }
 #endif
@@ -223,39 +215,77 @@ done:
     return result;
 }
 
-/* ball_query(points, centres, thresh, out, b, n, s, k, simd=1):
- * points float32 [b, 4, n] (planes x, y, z, -|p|^2/2, in the order to search), centres float32 [b, s, 3],
- * thresh float32 [b, s], out int64 [b, s, k] positions into n. A ball's first k members in order; later slots repeat its first member; an empty ball
- * gets position 0. simd=0 as in fps. */
+/* ball_query(xyz, order, pw, centres, thresh, out, b, n, s, k, simd=1): xyz float32 [b, n, 3];
+ * order int64 [b, n], the priority order (a permutation of each object's points); pw float32 [b, n],
+ * -|p|^2/2 of each point; centres float32 [b, s, 3]; thresh float32 [b, s]; out int64 [b, s, k],
+ * indices into n: each ball's first k members in priority order, later slots repeating its first
+ * member; an empty ball gets the top-priority point. simd=0 as in fps. */
 static PyObject *py_ball_query(PyObject *self, PyObject *args) {
-    Py_buffer points, centres, thresh, out;
+    Py_buffer xyz, order, pw, centres, thresh, out;
     Py_ssize_t b, n, s, k;
-    int simd = 1;
+    int simd = 1, bad_order = 0;
     (void)self;
-    if (!PyArg_ParseTuple(args, "y*y*y*w*nnnn|p", &points, &centres, &thresh, &out, &b, &n, &s, &k, &simd))
+    if (!PyArg_ParseTuple(args, "y*y*y*y*y*w*nnnn|p", &xyz, &order, &pw, &centres, &thresh, &out, &b, &n, &s, &k,
+                          &simd))
         return NULL;
     PyObject *result = NULL;
+    float *planes = NULL;
     if (b < 0 || n < 1 || s < 0 || k < 1) {
         PyErr_SetString(PyExc_ValueError, "ball_query: need b >= 0, n >= 1, s >= 0 and k >= 1");
         goto done;
     }
-    if (check_buffer(&points, b * n * 4, 4, "points") || check_buffer(&centres, b * s * 3, 4, "centres") ||
+    if (check_buffer(&xyz, b * n * 3, 4, "xyz") || check_buffer(&order, b * n, 8, "order") ||
+        check_buffer(&pw, b * n, 4, "pw") || check_buffer(&centres, b * s * 3, 4, "centres") ||
         check_buffer(&thresh, b * s, 4, "thresh") || check_buffer(&out, b * s * k, 8, "out"))
         goto done;
+    planes = malloc(sizeof(float) * 4 * (size_t)n);
+    if (planes == NULL) {
+        PyErr_NoMemory();
+        goto done;
+    }
     Py_BEGIN_ALLOW_THREADS;
 #ifdef HAVE_AVX2_PATH
-    if (simd && cpu_has_avx2_fma())
-        ball_rows_avx2(points.buf, centres.buf, thresh.buf, out.buf, b, n, s, k);
-    else
+    const int wide = simd && cpu_has_avx2_fma();
 #else
     (void)simd;
 #endif
-        ball_rows_scalar(points.buf, centres.buf, thresh.buf, out.buf, b, n, s, k);
+    for (Py_ssize_t obj = 0; obj < b && !bad_order; obj++) {
+        const float *p = (const float *)xyz.buf + obj * n * 3, *w = (const float *)pw.buf + obj * n;
+        const int64_t *rank = (const int64_t *)order.buf + obj * n;
+        for (Py_ssize_t i = 0; i < n; i++) {
+            const int64_t at = rank[i];
+            if (at < 0 || at >= n) {
+                bad_order = 1;
+                break;
+            }
+            planes[i] = p[3 * at];
+            planes[n + i] = p[3 * at + 1];
+            planes[2 * n + i] = p[3 * at + 2];
+            planes[3 * n + i] = w[at];
+        }
+        if (bad_order) break;
+        const float *c = (const float *)centres.buf + obj * s * 3, *t = (const float *)thresh.buf + obj * s;
+        int64_t *dst = (int64_t *)out.buf + obj * s * k;
+#ifdef HAVE_AVX2_PATH
+        if (wide)
+            balls_avx2(planes, n, c, t, s, k, dst);
+        else
+#endif
+            balls_scalar(planes, n, c, t, s, k, dst);
+        for (Py_ssize_t j = 0; j < s * k; j++) dst[j] = rank[dst[j]]; /* positions -> point indices */
+    }
     Py_END_ALLOW_THREADS;
+    if (bad_order) {
+        PyErr_SetString(PyExc_ValueError, "ball_query: order holds an index out of range");
+        goto done;
+    }
     result = Py_None;
     Py_INCREF(result);
 done:
-    PyBuffer_Release(&points);
+    free(planes);
+    PyBuffer_Release(&xyz);
+    PyBuffer_Release(&order);
+    PyBuffer_Release(&pw);
     PyBuffer_Release(&centres);
     PyBuffer_Release(&thresh);
     PyBuffer_Release(&out);
@@ -265,7 +295,7 @@ done:
 static PyMethodDef methods[] = {
     {"fps", py_fps, METH_VARARGS, "fps(xyz, start, out, b, n, m, simd=1): farthest point sampling into out."},
     {"ball_query", py_ball_query, METH_VARARGS,
-     "ball_query(points, centres, thresh, out, b, n, s, k, simd=1): first k members of each ball."},
+     "ball_query(xyz, order, pw, centres, thresh, out, b, n, s, k, simd=1): first k members of each ball."},
     {NULL, NULL, 0, NULL},
 };
 
