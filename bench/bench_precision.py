@@ -20,6 +20,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from bench.worker_openmp import as_training_worker  # noqa: E402
 from services.model.nets.br_prior import BRPriorNet  # noqa: E402
 from services.model.nets.config import NetConfig  # noqa: E402
 from services.model.nets.fast import bf16_supported  # noqa: E402
@@ -43,6 +44,7 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--threads", type=int, default=2)
     args = ap.parse_args()
+    as_training_worker()
     torch.set_num_threads(args.threads)
     torch.manual_seed(0)
     config = NetConfig.preset(args.preset)

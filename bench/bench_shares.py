@@ -23,8 +23,8 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
+from bench.worker_openmp import as_training_worker  # noqa: E402
 from services.env.benchmark.store import BenchmarkStore  # noqa: E402
 from services.model.datasets import TrainingData, Trajectory  # noqa: E402
 from services.model.nets.bundle import ModelBundle  # noqa: E402
@@ -73,6 +73,7 @@ def main() -> None:
         help="tuned: glibc malloc as the training worker sets it (nets/fast.py tune_allocator); default: glibc's own",
     )
     args = ap.parse_args()
+    as_training_worker()
     if args.allocator == "tuned":
         tune_allocator()
     config = NetConfig.preset(args.preset)

@@ -26,9 +26,9 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 from bench.bench_train import f1_text, heldout_f1, replay_loops  # noqa: E402
+from bench.worker_openmp import as_training_worker  # noqa: E402
 from services.env.benchmark.store import BenchmarkStore  # noqa: E402
 from services.model import shipped  # noqa: E402
 from services.model.datasets import TrainingData  # noqa: E402
@@ -47,6 +47,7 @@ def main() -> None:
     ap.add_argument("--test-scenes", type=int, default=30)
     ap.add_argument("--data-seed", type=int, default=0)
     args = ap.parse_args()
+    as_training_worker()
     torch.set_num_threads(2)
     store = BenchmarkStore(args.data_dir)
     (replay,) = replay_loops(store, args.room, 1, args.interactions, args.data_seed)

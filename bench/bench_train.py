@@ -33,6 +33,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from bench.worker_openmp import as_training_worker  # noqa: E402
 from services.env.benchmark.scene import Scene  # noqa: E402
 from services.env.benchmark.store import BENCHMARK_VERSION, BenchmarkStore  # noqa: E402
 from services.model.datasets import NeighbourhoodFiles, TrainingData, Trajectory  # noqa: E402
@@ -214,6 +215,7 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
+    as_training_worker()
     torch.set_num_threads(args.threads)
     config = NetConfig.cpu_wide() if args.preset == "cpu_wide" else NetConfig.preset(args.preset)
     store = BenchmarkStore(args.data_dir)
