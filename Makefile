@@ -10,6 +10,11 @@ STAMP := $(VENV)/.installed
 # setup.py and the C file: the sampling kernel is compiled by the install
 $(STAMP): pyproject.toml setup.py services/model/nets/_sampling.c
 	@command -v $(PY) >/dev/null || { echo "need $(PY) (Python 3.11) on PATH"; exit 1; }
+	@command -v cc >/dev/null && $(PY) -c "import os, sysconfig; assert os.path.exists(sysconfig.get_paths()['include'] + '/Python.h')" 2>/dev/null || { \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+	    echo "a C compiler or Python's headers are missing (the sampling kernel is compiled): installing gcc and $(PY)-dev..."; \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq gcc $(PY)-dev; \
+	  else echo "need a C compiler and Python's headers: sudo apt-get install gcc $(PY)-dev"; exit 1; fi; }
 	@test -d $(VENV) || $(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
 	# torch is pinned to 2.13.0 in pyproject.toml: the CPU build; anything else pulls CUDA
