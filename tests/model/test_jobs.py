@@ -16,6 +16,7 @@ from services.model.config import ModelSettings
 from services.model.jobs.records import JobRecords
 from services.model.jobs.runner import ORPHAN_MESSAGE
 from services.model.main import create_app
+from services.model.training import resolve_precision
 from tests.model._api_data import bearer, wait_ready
 from tests.model._env_data import ENV_POINTS, small_scenes
 
@@ -92,6 +93,9 @@ def test_tiny_job_end_to_end_lowers_the_loss(jobs_client, tokens, play_replay, e
     version = job["result_version"]
     listed = jobs_client.get("/v1/models", headers=bearer(ev)).json()
     assert version in [m["version"] for m in listed["items"]]
+    # the card names the precision BR trained in, resolved on this machine ("auto" asked)
+    card = jobs_client.get(f"/v1/models/{version}", headers=bearer(ev)).json()["card"]
+    assert card["br_precision"] == resolve_precision("auto") and '"precision":"auto"' in card["training_command"]
     assert jobs_client.post(f"/v1/models/{version}/promote", headers=bearer(ev)).status_code == 403
     promoted = jobs_client.post(f"/v1/models/{version}/promote", headers=bearer(admin))
     assert promoted.status_code == 200 and promoted.json()["trained"] is True

@@ -250,6 +250,9 @@ class ModelCard(BaseModel):
     heldout: dict[str, float] = Field(default_factory=dict, description="held-out scores (F1, MCC, ...)")
     replay: dict[str, Any] | None = Field(None, description="stream, newest entry id and records trained on")
     weights_dtype: str | None = Field(None, description="dtype of the stored weights (float16 for shipped ones)")
+    br_precision: str | None = Field(
+        None, description="float32 or bfloat16: what BR trained in (a job's precision `auto`, resolved where it ran)"
+    )
     notes: str | None = None
 
 

@@ -215,6 +215,8 @@ def run(task: WorkerTask) -> None:
         card={
             "heldout": {k: v for k, v in metrics.items() if k.startswith("heldout") or k.endswith("_f1")},
             "training_command": f"POST /v1/jobs {request.model_dump_json(exclude_none=True)}",
+            # what "auto" meant on the machine that trained: results built on this version can say
+            "br_precision": resolve_precision(request.precision) if request.kind in ("br", "both") else None,
             "replay": {"stream": snapshot.stream, "upto": snapshot.upto, "records": len(snapshot.records)},
         },
     )
