@@ -45,7 +45,7 @@ def test_ties_and_odd_sizes_equal_the_torch_formulation(simd):
     # both must pick the first maximum
     rng = np.random.default_rng(7)
     base = np.stack([cloud(k % 3, 301, rng) for k in range(4)])
-    dup = np.concatenate([base[:, :150], base[:, :150], base[:, :4]], axis=1)  # [4, 304, 3]: every point twice
+    dup = np.concatenate([base[:, :150], base[:, :150], base[:, :4]], axis=1)  # [4, 304, 3]: each point 2-3 times
     for xyz in (torch.from_numpy(base), torch.from_numpy(np.ascontiguousarray(dup))):
         for npoint in (1, 37, xyz.shape[1]):
             assert torch.equal(farthest_point_sample(xyz, npoint, simd), reference.farthest_point_sample(xyz, npoint))

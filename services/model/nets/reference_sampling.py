@@ -3,7 +3,10 @@ replaced, kept as its test oracle and the bench's baseline (bench/bench_sampling
 for serving or training.
 
 Their results are the encoder's definition: trained models and the neighbourhood files on disk
-(datasets.NeighbourhoodFiles) were built with them, so the kernel must equal them bit for bit.
+(datasets.NeighbourhoodFiles) were built with them, so the kernel must equal them bit for bit. One
+caveat, measured: torch's matmul sums in another order for a single centre than for blocks of
+them, so for one centre this ball query can disagree with itself in the last bit; the kernel
+follows the blocks, and the only level with one centre (the last) has a ball holding every point.
 """
 
 from __future__ import annotations
@@ -42,11 +45,9 @@ def _fps_steps(planes: Tensor, far: Tensor, npoint: int) -> Tensor:
     return idx
 
 
-# Scripted, the loop runs without Python and so without the GIL: two threads sampling two shards
-# of objects at once (ObjectShards) no longer wait on each other at every one of their ~5000 small
-# ops (measured: 0.09 s for both shards as Python, 0.055 s scripted, 0.035 s for one alone; the
-# cold 70-object encode gains 0.02-0.04 s). TorchScript is deprecated in favour of torch.compile,
-# which needs a C++ toolchain at run time; the warning is silenced here, once.
+# Scripted, as it ran when it served (the bench's baseline is the code the kernel replaced): without
+# Python, and so without the GIL, between its ~10 small ops per step. TorchScript is deprecated in
+# favour of torch.compile, which needs a C++ toolchain at run time; the warning is silenced, once.
 with warnings.catch_warnings():
     warnings.simplefilter("ignore", DeprecationWarning)
     _fps_steps_scripted = torch.jit.script(_fps_steps)
