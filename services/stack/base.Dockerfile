@@ -8,11 +8,13 @@ ENV PYTHONUNBUFFERED=1 PIP_NO_CACHE_DIR=1 PIP_DISABLE_PIP_VERSION_CHECK=1
 
 RUN useradd --create-home --uid 10001 app
 WORKDIR /app
-COPY pyproject.toml README.md ./
+COPY pyproject.toml setup.py README.md ./
 COPY services ./services
-# gcc only while installing: it compiles the sampling kernel (services/model/nets/_sampling.c)
+# gcc only while installing: it compiles the sampling kernel (services/model/nets/_sampling.c).
+# Editable, as `make setup` installs: the services run from /app, whose `services` comes first on
+# sys.path, so the compiled kernel must sit in that tree (a plain install puts it in site-packages only)
 RUN apt-get update && apt-get install -y --no-install-recommends gcc libc6-dev \
- && pip install --extra-index-url "${TORCH_INDEX_URL}" torch==2.13.0 && pip install . \
+ && pip install --extra-index-url "${TORCH_INDEX_URL}" torch==2.13.0 && pip install -e . \
  && apt-get purge -y gcc libc6-dev && apt-get autoremove -y && rm -rf /var/lib/apt/lists/*
 RUN mkdir -p /data/benchmark /data/models && chown app:app /data/benchmark /data/models
 USER app
