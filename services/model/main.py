@@ -8,7 +8,6 @@ made by other replicas, and starts the job runner (which first fails jobs orphan
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
@@ -18,6 +17,7 @@ import anyio
 from fastapi import FastAPI
 
 from services.common.app import ReadyCheck, ServiceLifespan, create_service_app
+from services.common.tasks import cancel_and_wait
 from services.model import shipped
 from services.model.api import jobs, models, priors, sessions
 from services.model.api.limits import InferenceLimits
@@ -120,9 +120,7 @@ def _lifespan(settings: ModelSettings) -> ServiceLifespan:
             yield
         finally:
             for task in tasks:
-                task.cancel()
-                with contextlib.suppress(asyncio.CancelledError, Exception):
-                    await task
+                await cancel_and_wait(task)  # their errors were logged where they happened
             await runner.shutdown()
             serving.close()
             await app.state.env_scenes.aclose()

@@ -6,7 +6,7 @@ and the explore-train runs (``/v1/runs``), which a worker task in this process d
 from __future__ import annotations
 
 import asyncio
-import contextlib
+import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from typing import Any
@@ -22,6 +22,7 @@ from services.common.clients.env import AsyncEnvClient
 from services.common.clients.model import AsyncModelClient
 from services.common.errors import RETRY_AFTER_S, error_response
 from services.common.http_client import AsyncServiceClient
+from services.common.tasks import cancel_and_wait
 from services.orchestrator.api.leaderboard import router as leaderboard_router
 from services.orchestrator.api.runs import router as runs_router
 from services.orchestrator.api.submissions import router as submissions_router
@@ -30,6 +31,8 @@ from services.orchestrator.loop import RunDeps
 from services.orchestrator.runs import RunStore
 from services.orchestrator.submissions import runtime as evaluation
 from services.orchestrator.worker import RunWorker
+
+log = logging.getLogger("ifr.orchestrator")
 
 VERSION = "0.1.0"
 DEPENDENCIES = ("env", "model")
@@ -105,9 +108,8 @@ def create_app(settings: OrchestratorSettings | None = None) -> FastAPI:
             yield
         finally:
             for task in [*evaluators, *([worker] if worker is not None else [])]:
-                task.cancel()
-                with contextlib.suppress(asyncio.CancelledError):
-                    await task
+                if (error := await cancel_and_wait(task)) is not None:
+                    log.error("a background task had ended with an error", exc_info=error)
             await asyncio.gather(*(c.aclose() for c in app.state.clients.values()))
 
     def ready_check(name: str):  # noqa: ANN202

@@ -19,6 +19,7 @@ import uuid
 import httpx
 
 from services.common.errors import ApiError
+from services.common.tasks import cancel_and_wait
 from services.orchestrator.loop import ExploreTrainRun, RunDeps, RunStopped
 
 log = logging.getLogger("ifr.orchestrator.runs")
@@ -53,11 +54,14 @@ class RunWorker:
                 await asyncio.wait({drive}, timeout=self.lease_s / 3)
                 if not drive.done() and not await self.deps.store.take_lease(run_id, self.token, self.lease_s):
                     log.warning("lost the lease of run %s; leaving it to its new holder", run_id)
-                    drive.cancel()
-            with contextlib.suppress(asyncio.CancelledError):
-                await drive
+                    break
         finally:
+            # ended already, or the lease is lost, or this process is shutting down: stopped for sure
+            # (a lost cancel would leave two holders driving one run)
+            error = await cancel_and_wait(drive)
             await self.deps.store.release_lease(run_id, self.token)
+        if error is not None:  # drive() records its own failures; this is Redis gone at its last save
+            log.error("driving run %s ended with an error; the next poll takes it up again", run_id, exc_info=error)
 
     async def drive(self, run_id: str) -> None:
         status = await self.deps.store.get(run_id)

@@ -23,6 +23,7 @@ from dataclasses import asdict
 from typing import Any
 
 from services.common.schemas.models import EpochProgress
+from services.common.tasks import cancel_and_wait
 from services.model.config import ModelSettings
 from services.model.jobs.records import JobRecords
 from services.model.jobs.worker import WorkerTask
@@ -133,9 +134,7 @@ class JobRunner:
         proc, job_id = self._proc, self._job_id  # cancelling the loop clears them
         for task in (self._task, self._heartbeat):
             if task is not None:
-                task.cancel()
-                with contextlib.suppress(asyncio.CancelledError, Exception):
-                    await task
+                await cancel_and_wait(task)
         if proc is not None and job_id is not None:
             if proc.returncode is None:
                 proc.kill()

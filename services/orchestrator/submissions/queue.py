@@ -3,13 +3,16 @@
 one consumer: more workers take more submissions, with no other change.
 
 An entry stays pending until its worker acknowledges it, after the submission ended. A worker renews
-its claim while it evaluates (XCLAIM of its own entry resets the idle time); an entry idle for longer
+its claim while it evaluates (``kept``: XCLAIM of its own entry resets the idle time); an entry idle for longer
 than ``claim_idle_s`` belongs to a worker that died, and the next worker to look takes it over with
 XAUTOCLAIM and resumes the submission from its committed tasks.
 """
 
 from __future__ import annotations
 
+import asyncio
+import contextlib
+from collections.abc import AsyncIterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -60,6 +63,32 @@ class EvaluationQueue:
 
     async def renew(self, entry_id: str) -> None:
         await self.redis.xclaim(STREAM, GROUP, self.consumer, min_idle_time=0, message_ids=[entry_id], justid=True)
+
+    @contextlib.asynccontextmanager
+    async def kept(self, entry_id: str, every_s: float) -> AsyncIterator[None]:
+        """Renews this consumer's claim on ``entry_id`` every ``every_s`` while the block runs.
+
+        The renewer is stopped by an event, never cancelled: a cancel that lands while redis-py sends
+        the XCLAIM can be lost on Python 3.11 (services/common/tasks.py), and a renewer that outlived
+        its block once kept the worker waiting for it forever. A failed renewal is retried at the
+        next tick: if Redis stays away, the entry goes idle and another worker takes it over."""
+        done = asyncio.Event()
+
+        async def renew() -> None:
+            while True:
+                with contextlib.suppress(TimeoutError):
+                    await asyncio.wait_for(done.wait(), every_s)
+                if done.is_set():
+                    return
+                with contextlib.suppress(Exception):
+                    await self.renew(entry_id)
+
+        renewer = asyncio.create_task(renew())
+        try:
+            yield
+        finally:
+            done.set()
+            await asyncio.wait({renewer})  # at most one XCLAIM in flight; a cancel of ours still propagates
 
     async def ack(self, entry_id: str) -> None:
         await self.redis.xack(STREAM, GROUP, entry_id)

@@ -10,7 +10,6 @@ system's (``infra_error``: env down beyond the retries, or a bug here), which gi
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import logging
 import os
 import socket
@@ -122,8 +121,13 @@ class EvaluationWorker:
                 log.warning("evaluation queue unavailable; retrying", exc_info=True)
                 await asyncio.sleep(self.settings.poll_s)
                 continue
-            if delivery is not None:
+            if delivery is None:
+                continue
+            try:
                 await self.handle(delivery)
+            except Exception:  # noqa: BLE001 - Redis away mid-way: the entry stays pending, taken over once idle
+                log.warning("handling submission %s failed; it will be resumed", delivery.submission_id, exc_info=True)
+                await asyncio.sleep(self.settings.poll_s)
 
     async def handle(self, delivery: Delivery) -> None:
         submission = await self.store.get(delivery.submission_id)
@@ -132,20 +136,9 @@ class EvaluationWorker:
             return
         if delivery.reclaimed:
             log.info("worker %s resumes submission %s", self.name, submission.submission_id)
-        renewer = asyncio.create_task(self._renew(delivery.entry_id))
-        try:
+        async with self.queue.kept(delivery.entry_id, self.settings.claim_idle_s / 3):
             await self.evaluate(submission)
-        finally:
-            renewer.cancel()
-            with contextlib.suppress(asyncio.CancelledError):
-                await renewer
         await self.queue.ack(delivery.entry_id)
-
-    async def _renew(self, entry_id: str) -> None:
-        while True:
-            await asyncio.sleep(self.settings.claim_idle_s / 3)
-            with contextlib.suppress(Exception):
-                await self.queue.renew(entry_id)
 
     async def evaluate(self, submission: Submission) -> None:
         submission.status = "running"
