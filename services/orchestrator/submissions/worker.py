@@ -114,6 +114,7 @@ class EvaluationWorker:
 
     async def serve(self) -> None:
         await self.queue.ensure_group()
+        log.info("worker %s reads the evaluation queue", self.name)
         while True:
             try:
                 delivery = await self.queue.next(self.settings.poll_s)

@@ -4,14 +4,28 @@ to the orchestrator's own worker, and two submissions made together are evaluate
 
 from __future__ import annotations
 
+import socket
 import sys
+import time
+from pathlib import Path
 
 import redis as redis_sync
 
 from services.common.schemas.submissions import SubmissionCreate
 from services.orchestrator.submissions.records import TaskResult
-from services.stack.processes import spawn, stop
+from services.stack.processes import alive, spawn, stop
 from tests.orchestrator.submissions.conftest import wait_ended
+
+
+def wait_joined(pid: int, log_path: Path, timeout: float = 60.0) -> None:
+    """Until the worker says it reads the queue: two submissions made before it has joined would both
+    go to the orchestrator's worker. (XINFO CONSUMERS cannot tell: the Redis here listed no consumer at
+    all, not even the orchestrator's, for workers that had read the group for a minute without an entry.)"""
+    deadline = time.monotonic() + timeout
+    while f"worker {socket.gethostname()}-{pid}-" not in (log_path.read_text() if log_path.exists() else ""):
+        assert alive(pid), log_path.read_text(errors="replace")[-2000:]
+        assert time.monotonic() < deadline, f"the standalone worker did not start reading in {timeout} s"
+        time.sleep(0.1)
 
 
 def test_a_standalone_worker_takes_submissions_beside_the_orchestrators(eval_stack, start_policy) -> None:
@@ -20,6 +34,7 @@ def test_a_standalone_worker_takes_submissions_beside_the_orchestrators(eval_sta
     worker = spawn([sys.executable, "-m", "services.orchestrator.submissions"], env=env, log_path=log_path,
                    pid_path=None)
     try:
+        wait_joined(worker, log_path)
         slow = start_policy("tests.orchestrator.submissions.misbehaving", "--kind", "slow", "--delay", "0.05")
         client = eval_stack.client(eval_stack.token())
         request = SubmissionCreate(phase="dev", mode="policy_server", name="side-by-side", policy_url=slow.url)
