@@ -31,8 +31,9 @@ def wait_joined(pid: int, log_path: Path, timeout: float = 60.0) -> None:
 def test_a_standalone_worker_takes_submissions_beside_the_orchestrators(eval_stack, start_policy) -> None:
     log_path = eval_stack.root / "evaluator-standalone.log"
     env = {**eval_stack.orchestrator.env, "IFR_LOG_FILE": str(log_path)}
-    worker = spawn([sys.executable, "-m", "services.orchestrator.submissions"], env=env, log_path=log_path,
-                   pid_path=None)
+    worker = spawn(
+        [sys.executable, "-m", "services.orchestrator.submissions"], env=env, log_path=log_path, pid_path=None
+    )
     try:
         wait_joined(worker, log_path)
         slow = start_policy("tests.orchestrator.submissions.misbehaving", "--kind", "slow", "--delay", "0.05")
