@@ -3,7 +3,8 @@
 On Python 3.11 a cancel can be lost: when it lands in the loop step in which the future an
 ``asyncio.wait_for`` inside the task awaits completes, ``wait_for`` returns that result and the
 ``CancelledError`` is gone (CPython gh-86296, fixed in 3.12). redis-py sends every command through a
-``wait_for``, so any task that talks to Redis can lose a cancel now and then; it then runs on, and
+``wait_for`` when a socket timeout is set (``open_redis`` sets one), so any task that talks to Redis
+can lose a cancel now and then; it then runs on, and
 ``task.cancel(); await task`` waits for it forever. That wedged the evaluation worker on CI (its
 claim renewer lived on after its submission ended) and kept the orchestrator from shutting down.
 """
