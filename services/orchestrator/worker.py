@@ -4,7 +4,8 @@ a time, and drives it (loop.py). A run whose process died (kill -9) keeps its st
 expires after ``lease_s`` and the next process to look takes it over from the last completed step.
 
 Errors that a restart of another service causes (connection refused, 5xx) retry the step, which is
-idempotent; anything else fails the run with the reason.
+idempotent; anything else fails the run with the reason. While Redis is away the worker keeps looking
+at every poll (the runs wait in Redis), so runs started once it is back are taken up.
 """
 
 from __future__ import annotations
@@ -40,9 +41,12 @@ class RunWorker:
 
     async def serve(self) -> None:
         while True:
-            for run_id in await self.deps.store.active():
-                if await self.deps.store.take_lease(run_id, self.token, self.lease_s):
-                    await self._drive_leased(run_id)
+            try:
+                for run_id in await self.deps.store.active():
+                    if await self.deps.store.take_lease(run_id, self.token, self.lease_s):
+                        await self._drive_leased(run_id)
+            except Exception:  # noqa: BLE001 - Redis away: the runs wait there; look again at the next poll
+                log.warning("looking for runs failed; retrying", exc_info=True)
             with contextlib.suppress(TimeoutError):
                 await asyncio.wait_for(self.wake.wait(), self.poll_s)
             self.wake.clear()

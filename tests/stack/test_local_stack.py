@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import json
 import os
+import time
 from pathlib import Path
 
 import httpx
@@ -13,6 +15,8 @@ from services.cli.main import app as cli
 from services.stack.local import PREFIXES, SERVICES, LocalStack
 from services.stack.processes import alive, group_alive
 from services.stack.redis_server import free_port
+
+REDIS_AWAY_S = 12.0
 
 
 @pytest.fixture
@@ -66,9 +70,21 @@ def test_up_brings_everything_to_ready_and_down_leaves_nothing(stack: LocalStack
     for url in urls.values():
         r = httpx.get(f"{url}/readyz", timeout=10)
         assert r.status_code == 503 and "redis" in r.json()["error"]["message"]
+    time.sleep(REDIS_AWAY_S)  # longer than redis-py's own retries of a command
     redis.start()
     for url in urls.values():
         assert httpx.get(f"{url}/readyz", timeout=10).status_code == 200
+    # ...and the orchestrator's background workers survived it: a run started now is taken up
+    started = _cli(stack_env, "run", "start", "--loops", "1", "--interactions", "10", "--epochs", "1",
+                   "--run-id", "after-redis", "--no-wait")
+    assert started.exit_code == 0, started.output
+    deadline = time.monotonic() + 60
+    status = ["run", "status", "after-redis", "--json"]
+    while (state := json.loads(_cli(stack_env, *status).output)["status"]) == "PENDING":
+        assert time.monotonic() < deadline, "a run started after Redis came back stayed PENDING"
+        time.sleep(0.5)
+    assert state in {"RUNNING", "SUCCEEDED"}, state
+    assert _cli(stack_env, "run", "stop", "after-redis").exit_code == 0
 
     assert set(stack.down()) == {*SERVICES, "redis"}
     assert not any(alive(pid) for pid in pids.values())
