@@ -3,9 +3,9 @@ resume after a restart: a task that takes the lease of each PENDING or RUNNING r
 a time, and drives it (loop.py). A run whose process died (kill -9) keeps its state in Redis; its lease
 expires after ``lease_s`` and the next process to look takes it over from the last completed step.
 
-Errors that a restart of another service causes (connection refused, 5xx) retry the step, which is
-idempotent; anything else fails the run with the reason. While Redis is away the worker keeps looking
-at every poll (the runs wait in Redis), so runs started once it is back are taken up.
+Errors that a restart of another service or of Redis causes (connection refused, 5xx) retry the
+step, which is idempotent; anything else fails the run with the reason. While Redis is away the
+worker keeps looking at every poll (the runs wait in Redis), and takes them up once it is back.
 """
 
 from __future__ import annotations
@@ -18,6 +18,8 @@ import traceback
 import uuid
 
 import httpx
+from redis.exceptions import ConnectionError as RedisConnectionError
+from redis.exceptions import TimeoutError as RedisTimeoutError
 
 from services.common.errors import ApiError
 from services.common.tasks import cancel_and_wait
@@ -28,7 +30,10 @@ TRANSIENT_RETRIES = 120
 
 
 def _transient(exc: BaseException) -> bool:
-    return isinstance(exc, httpx.HTTPError) or (isinstance(exc, ApiError) and exc.status >= 500)
+    # Redis away (or loading its AOF after a restart) is an outage, like a service's 5xx: the step waits it out
+    if isinstance(exc, httpx.HTTPError | RedisConnectionError | RedisTimeoutError):
+        return True
+    return isinstance(exc, ApiError) and exc.status >= 500
 
 
 class RunWorker:
@@ -45,8 +50,8 @@ class RunWorker:
                 for run_id in await self.deps.store.active():
                     if await self.deps.store.take_lease(run_id, self.token, self.lease_s):
                         await self._drive_leased(run_id)
-            except Exception:  # noqa: BLE001 - Redis away: the runs wait there; look again at the next poll
-                log.warning("looking for runs failed; retrying", exc_info=True)
+            except Exception as exc:  # noqa: BLE001 - Redis away: the runs wait there; look again at the next poll
+                log.warning("looking for runs failed (%s: %s); retrying", exc.__class__.__name__, exc)
             with contextlib.suppress(TimeoutError):
                 await asyncio.wait_for(self.wake.wait(), self.poll_s)
             self.wake.clear()

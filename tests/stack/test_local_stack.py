@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import httpx
@@ -23,8 +24,12 @@ REDIS_AWAY_S = 12.0
 def stack_env(tmp_path: Path, data_dir: Path) -> dict[str, str]:
     env = {k: v for k, v in os.environ.items() if not k.startswith("IFR_")}
     env.update({f"{PREFIXES[n]}PORT": str(free_port()) for n in SERVICES})
-    env.update(IFR_REDIS_PORT=str(free_port()), IFR_DATA_DIR=str(data_dir), OMP_NUM_THREADS="1",
-               IFR_VAR_DIR=str(tmp_path / "var"))
+    env.update(
+        IFR_REDIS_PORT=str(free_port()),
+        IFR_DATA_DIR=str(data_dir),
+        OMP_NUM_THREADS="1",
+        IFR_VAR_DIR=str(tmp_path / "var"),
+    )
     return env
 
 
@@ -37,6 +42,14 @@ def stack(tmp_path: Path, stack_env: dict[str, str]):
 
 def _cli(env: dict[str, str], *args: str):
     return CliRunner().invoke(cli, list(args), env=env)
+
+
+def _wait_state(env: dict[str, str], run_id: str, until: Callable[[str], bool], timeout: float = 60.0) -> str:
+    deadline = time.monotonic() + timeout
+    while not until(state := json.loads(_cli(env, "run", "status", run_id, "--json").output)["status"]):
+        assert time.monotonic() < deadline, f"run {run_id} still {state} after {timeout} s"
+        time.sleep(0.5)
+    return state
 
 
 def test_up_brings_everything_to_ready_and_down_leaves_nothing(stack: LocalStack, stack_env) -> None:
@@ -54,16 +67,19 @@ def test_up_brings_everything_to_ready_and_down_leaves_nothing(stack: LocalStack
 
     # the main job: a test scene played like a robot would, scored, and drawn; then a (short) live run
     picture_dir = stack.root / "demo"
-    played = _cli(
-        stack_env, "demo", "--out", str(picture_dir), "--live-interactions", "40", "--test-scenes", "2"
-    )
+    played = _cli(stack_env, "demo", "--out", str(picture_dir), "--live-interactions", "40", "--test-scenes", "2")
     assert played.exit_code == 0, played.output
     touches = [line for line in played.output.splitlines() if line.strip().startswith("touch")]
     assert touches and "stopped:" in played.output and "random init: after" in played.output
     assert "before (random init)" in played.output and "after the live run" in played.output
     assert list(picture_dir.glob("*.png"))
 
-    # Redis goes away: every service reports 503 with the reason, then recovers when it is back
+    # Redis goes away mid-run: every service reports 503 with the reason, then recovers when it is
+    # back, and the run in flight waits the outage out instead of failing
+    one_loop = ["--loops", "1", "--interactions", "400", "--epochs", "1"]
+    started = _cli(stack_env, "run", "start", *one_loop, "--run-id", "through-redis", "--no-wait")
+    assert started.exit_code == 0, started.output
+    assert _wait_state(stack_env, "through-redis", lambda s: s != "PENDING") == "RUNNING"
     redis = stack.redis()
     redis.pid = pids["redis"]
     redis.stop()
@@ -74,17 +90,16 @@ def test_up_brings_everything_to_ready_and_down_leaves_nothing(stack: LocalStack
     redis.start()
     for url in urls.values():
         assert httpx.get(f"{url}/readyz", timeout=10).status_code == 200
-    # ...and the orchestrator's background workers survived it: a run started now is taken up
-    started = _cli(stack_env, "run", "start", "--loops", "1", "--interactions", "10", "--epochs", "1",
-                   "--run-id", "after-redis", "--no-wait")
-    assert started.exit_code == 0, started.output
-    deadline = time.monotonic() + 60
-    status = ["run", "status", "after-redis", "--json"]
-    while (state := json.loads(_cli(stack_env, *status).output)["status"]) == "PENDING":
-        assert time.monotonic() < deadline, "a run started after Redis came back stayed PENDING"
-        time.sleep(0.5)
-    assert state in {"RUNNING", "SUCCEEDED"}, state
-    assert _cli(stack_env, "run", "stop", "after-redis").exit_code == 0
+
+    def went_on(state: str) -> bool:
+        assert state != "FAILED", _cli(stack_env, "run", "logs", "through-redis").output
+        logs = _cli(stack_env, "run", "logs", "through-redis").output
+        return state == "SUCCEEDED" or "resumed" in logs or "retrying" in logs
+
+    _wait_state(stack_env, "through-redis", went_on, timeout=120)
+    assert _cli(stack_env, "run", "stop", "through-redis").exit_code == 0
+    ended = _wait_state(stack_env, "through-redis", lambda s: s not in {"PENDING", "RUNNING"})
+    assert ended in {"STOPPED", "SUCCEEDED"}
 
     assert set(stack.down()) == {*SERVICES, "redis"}
     assert not any(alive(pid) for pid in pids.values())

@@ -118,8 +118,8 @@ class EvaluationWorker:
         while True:
             try:
                 delivery = await self.queue.next(self.settings.poll_s)
-            except Exception:  # noqa: BLE001 - Redis away: wait, the entries stay in the stream
-                log.warning("evaluation queue unavailable; retrying", exc_info=True)
+            except Exception as exc:  # noqa: BLE001 - Redis away: wait, the entries stay in the stream
+                log.warning("evaluation queue unavailable (%s: %s); retrying", exc.__class__.__name__, exc)
                 await asyncio.sleep(self.settings.poll_s)
                 continue
             if delivery is None:
