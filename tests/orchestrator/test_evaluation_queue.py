@@ -18,7 +18,7 @@ async def _idle_ms(queue: EvaluationQueue, entry_id: str) -> int:
 
 
 def test_kept_renews_the_claim_only_while_its_block_runs(redis_url: str) -> None:
-    async def scenario() -> tuple[int, int, int, set[asyncio.Task]]:
+    async def scenario() -> tuple[int, int, bool, set[asyncio.Task]]:
         redis = open_redis(redis_url)
         queue = EvaluationQueue(redis, "worker-a", claim_idle_s=1.0)
         await queue.ensure_group()
@@ -44,7 +44,7 @@ def test_kept_renews_the_claim_only_while_its_block_runs(redis_url: str) -> None
         other = EvaluationQueue(redis, "worker-b", claim_idle_s=0.4)
         taken = await other.next(0.1)
         await redis.aclose()
-        return inside, after, int(taken is not None and taken.reclaimed), left
+        return inside, after, taken is not None and taken.reclaimed, left
 
     inside, after, taken_over, left = asyncio.run(scenario())
     assert inside < 250  # renewed every 50 ms while the block ran
