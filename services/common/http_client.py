@@ -16,6 +16,14 @@ from services.common.errors import ApiError
 
 R = TypeVar("R", bound=BaseModel)
 
+# uvicorn closes a connection that has been idle for SERVER_KEEP_ALIVE_S. A client that reuses it at
+# that very moment loses the request (RemoteProtocolError: in CI, a readiness probe between two of the
+# services answered 503 so). The services' clients therefore drop an idle connection well before a
+# server would, and open a new one: a millisecond on a local network.
+SERVER_KEEP_ALIVE_S = 5.0
+CLIENT_KEEP_ALIVE_S = 1.0
+POOL_LIMITS = httpx.Limits(keepalive_expiry=CLIENT_KEEP_ALIVE_S)
+
 
 @dataclass
 class Call(Generic[R]):
@@ -92,7 +100,7 @@ class ServiceClient:
     ) -> None:
         self.base_url = base_url.rstrip("/")
         self.token = token
-        self._http = httpx.Client(base_url=self.base_url, timeout=timeout, transport=transport)
+        self._http = httpx.Client(base_url=self.base_url, timeout=timeout, limits=POOL_LIMITS, transport=transport)
 
     def request(
         self, method: str, path: str, *, body: dict[str, Any] | None = None,
@@ -128,7 +136,7 @@ class AsyncServiceClient:
     ) -> None:
         self.base_url = base_url.rstrip("/")
         self.token = token
-        self._http = httpx.AsyncClient(base_url=self.base_url, timeout=timeout, transport=transport)
+        self._http = httpx.AsyncClient(base_url=self.base_url, timeout=timeout, limits=POOL_LIMITS, transport=transport)
 
     async def request(
         self, method: str, path: str, *, body: dict[str, Any] | None = None,

@@ -9,6 +9,7 @@ from typing import TypeVar
 import uvicorn
 from fastapi import FastAPI
 
+from services.common.http_client import SERVER_KEEP_ALIVE_S
 from services.common.settings import ServiceSettings
 
 S = TypeVar("S", bound=ServiceSettings)
@@ -24,4 +25,5 @@ def serve(create_app: Callable[[S], FastAPI], settings: S) -> None:
         log_config=None,  # uvicorn's own lines go through the service's JSON handler too
         access_log=False,  # the request-id middleware already logs errors; metrics count the rest
         timeout_graceful_shutdown=10,
+        timeout_keep_alive=SERVER_KEEP_ALIVE_S,  # longer than the clients keep an idle connection
     )

@@ -13,6 +13,7 @@ from typing import Any, Protocol
 from fastapi import FastAPI, Request
 
 from services.common.errors import install_error_handlers
+from services.common.http_client import SERVER_KEEP_ALIVE_S
 from services.common.middleware import RequestContextMiddleware
 from services.common.negotiation import body_doc, parse_body, register_body_schemas
 from services.common.schemas.policy import EpisodeEnd, PolicyAction, PolicyInfo, PolicyObservation, PolicyPrediction
@@ -110,4 +111,6 @@ def arguments(description: str) -> argparse.ArgumentParser:
 def run(app: FastAPI, host: str, port: int) -> None:
     import uvicorn
 
-    uvicorn.run(app, host=host, port=port, log_level="warning", access_log=False)
+    uvicorn.run(
+        app, host=host, port=port, log_level="warning", access_log=False, timeout_keep_alive=SERVER_KEEP_ALIVE_S
+    )

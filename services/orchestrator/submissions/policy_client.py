@@ -22,6 +22,7 @@ import httpx
 from pydantic import BaseModel, ValidationError
 
 from services.common.codec import BINARY_MEDIA_TYPE, pack
+from services.common.http_client import POOL_LIMITS
 from services.common.schemas.policy import EpisodeEnd, PolicyAction, PolicyObservation, PolicyPrediction
 from services.orchestrator.submissions.addresses import Target
 
@@ -56,6 +57,7 @@ class PolicyClient:
         self._http = httpx.AsyncClient(
             base_url=target.base_url,
             timeout=call_timeout_s,
+            limits=POOL_LIMITS,  # a connection the policy server is closing is not reused
             follow_redirects=False,
             trust_env=False,  # no HTTP(S)_PROXY: the request goes to the checked address, nowhere else
             headers={"host": target.host_header},
