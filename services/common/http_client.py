@@ -16,11 +16,11 @@ from services.common.errors import ApiError
 
 R = TypeVar("R", bound=BaseModel)
 
-# uvicorn closes a connection that has been idle for SERVER_KEEP_ALIVE_S. A client that reuses it at
-# that very moment loses the request (RemoteProtocolError: in CI, a readiness probe between two of the
-# services answered 503 so). The services' clients therefore drop an idle connection well before a
-# server would, and open a new one: a millisecond on a local network.
-SERVER_KEEP_ALIVE_S = 5.0
+# uvicorn closes a connection that has been idle for SERVER_KEEP_ALIVE_S. A client that reuses it in
+# that instant loses the request (RemoteProtocolError or ReadError). In CI the model's readiness probe of
+# env was lost so, and the orchestrator's /readyz answered 503 with every service up. The services'
+# clients therefore drop an idle connection well before a server would, and open a new one instead.
+SERVER_KEEP_ALIVE_S = 5  # whole seconds: uvicorn's setting is an int
 CLIENT_KEEP_ALIVE_S = 1.0
 POOL_LIMITS = httpx.Limits(keepalive_expiry=CLIENT_KEEP_ALIVE_S)
 
