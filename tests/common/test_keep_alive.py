@@ -6,7 +6,7 @@ orchestrator's /readyz answered 503 with every service up."""
 from __future__ import annotations
 
 import asyncio
-import socket
+import http.client
 import threading
 import time
 from collections.abc import Iterator
@@ -98,13 +98,19 @@ def test_a_client_reuses_a_busy_connection_and_drops_an_idle_one(port_echo, port
 
 
 def test_a_service_keeps_an_idle_connection_open_longer_than_a_client_does(start_service) -> None:  # noqa: ANN001
-    """On the real env process (``serve``): one socket, two requests with the clients' idle time between."""
+    """On the real env process (``serve``): one connection, two requests with the clients' idle time between."""
     env = start_service("env")
     host, port = env.url.removeprefix("http://").split(":")
-    request = f"GET /healthz HTTP/1.1\r\nHost: {host}\r\n\r\n".encode()
-    with socket.create_connection((host, int(port)), timeout=5) as sock:
-        sock.sendall(request)
-        assert sock.recv(65536).startswith(b"HTTP/1.1 200")
-        time.sleep(IDLE_S)
-        sock.sendall(request)
-        assert sock.recv(65536).startswith(b"HTTP/1.1 200")  # still open: the client drops it first
+    conn = http.client.HTTPConnection(host, int(port), timeout=5)  # reads whole answers, keeps the socket
+    try:
+        answers, local_ports = [], []
+        for pause in (0, IDLE_S):
+            time.sleep(pause)
+            conn.request("GET", "/healthz")  # a socket the server had closed: RemoteDisconnected here
+            response = conn.getresponse()
+            answers.append((response.status, response.read()))
+            local_ports.append(conn.sock.getsockname()[1])
+    finally:
+        conn.close()
+    assert [status for status, _ in answers] == [200, 200]
+    assert local_ports[0] == local_ports[1]  # still the first connection: the client drops it first
