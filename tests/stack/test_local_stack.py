@@ -92,8 +92,8 @@ def test_up_brings_everything_to_ready_and_down_leaves_nothing(stack: LocalStack
         assert httpx.get(f"{url}/readyz", timeout=10).status_code == 200
 
     def went_on(state: str) -> bool:
-        assert state != "FAILED", _cli(stack_env, "run", "logs", "through-redis").output
         logs = _cli(stack_env, "run", "logs", "through-redis").output
+        assert state != "FAILED", logs
         return state == "SUCCEEDED" or "resumed" in logs or "retrying" in logs
 
     _wait_state(stack_env, "through-redis", went_on, timeout=120)
