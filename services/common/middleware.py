@@ -10,6 +10,7 @@ import uuid
 from typing import Any
 
 from starlette.exceptions import HTTPException
+from starlette.requests import ClientDisconnect
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from services.common.errors import error_response
@@ -18,6 +19,7 @@ from services.common.metrics import LATENCY, REQUESTS
 
 log = logging.getLogger("ifr.http")
 _VALID_ID = re.compile(r"^[A-Za-z0-9._:-]{1,128}$")
+CLIENT_CLOSED_REQUEST = 499  # nginx's status for a request its client abandoned (never sent: it is gone)
 
 
 class RequestContextMiddleware:
@@ -46,13 +48,15 @@ class RequestContextMiddleware:
 
         try:
             await self.app(scope, receive, send_with_id)
+        except ClientDisconnect:
+            # the client went away mid-body: its doing, not a server error; nobody is left to answer
+            status["code"] = CLIENT_CLOSED_REQUEST
+            log.info("client went away during %s %s", scope.get("method"), scope.get("path"))
         except Exception as exc:
             log.exception("unhandled error on %s %s: %s", scope.get("method"), scope.get("path"), exc)
             if status["sent"]:
                 raise
-            response = error_response(
-                500, "internal_error", "internal error; quote the request id when reporting it"
-            )
+            response = error_response(500, "internal_error", "internal error; quote the request id when reporting it")
             await response(scope, receive, send_with_id)
         finally:
             route, method = _route_template(scope), scope.get("method", "")

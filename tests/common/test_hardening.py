@@ -200,3 +200,45 @@ def test_docs_need_no_cdn(client: TestClient) -> None:
         assert f"/docs/assets/{asset}" in page.text
         served = client.get(f"/docs/assets/{asset}")
         assert served.status_code == 200 and len(served.content) > 10_000
+
+
+def _count(route: str, status: str) -> float:
+    from services.common.metrics import REQUESTS
+
+    return REQUESTS.labels("test", "POST", route, status)._value.get()
+
+
+def test_a_client_gone_mid_body_is_499_not_a_server_error(redis_url: str, auth_secret: str) -> None:
+    """A robot that drops its connection half-way through a cloud upload is not the server failing."""
+    import socket
+    import threading
+    import time
+
+    import uvicorn
+
+    from services.stack.redis_server import free_port
+
+    settings = ServiceSettings(redis_url=redis_url, auth_secret=auth_secret, max_body_bytes=100_000)
+    app = create_service_app(service="test", version="0", settings=settings, description="t", routers=[router])
+    port = free_port()
+    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    try:
+        deadline = time.monotonic() + 20
+        while not server.started and time.monotonic() < deadline:
+            time.sleep(0.05)
+        before = _count("/v1/parsed", "500"), _count("/v1/parsed", "499")
+        with socket.create_connection(("127.0.0.1", port)) as conn:
+            conn.sendall(
+                b"POST /v1/parsed HTTP/1.1\r\nhost: x\r\ncontent-type: application/json\r\n"
+                b"content-length: 5000\r\n\r\n" + b'{"text": "' + b"a" * 100
+            )
+            time.sleep(0.2)  # the route is reading the body when the client goes
+        while _count("/v1/parsed", "499") == before[1] and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert _count("/v1/parsed", "499") == before[1] + 1
+        assert _count("/v1/parsed", "500") == before[0]
+    finally:
+        server.should_exit = True
+        thread.join(10)

@@ -62,7 +62,8 @@ def test_pages_cover_every_scene_once(api: TestClient, auth: dict, store: Benchm
 
 
 def test_listing_rejects_bad_parameters(api: TestClient, auth: dict) -> None:
-    for params in ({"limit": 0}, {"split": "validation"}, {"room_type": "garage"}):
+    made_up = {"page_token": "zzz-made-up"}  # once answered as an empty page, as if the listing had ended
+    for params in ({"limit": 0}, {"split": "validation"}, {"room_type": "garage"}, made_up):
         response = api.get("/v1/scenes", params=params, headers=auth["participant"])
         assert response.status_code == 422, params
         assert _error_code(response) == "validation_error"

@@ -153,8 +153,8 @@ def test_client_chosen_id_is_idempotent(jobs_client, tokens) -> None:
     assert jobs_client.post("/v1/jobs", json=spec, headers=bearer(tokens["participant"])).status_code == 403
 
 
-# "²" passes str.isdigit() but not int(); the last overflows Redis's integers
-@pytest.mark.parametrize("token", ["x1", "²", "1" * 40])
+# "²" passes str.isdigit() but not int(); "1" * 40 overflows Redis's integers; "999" is past the end
+@pytest.mark.parametrize("token", ["x1", "²", "1" * 40, "999"])
 def test_a_page_token_this_service_never_gave_is_a_422(jobs_client, tokens, token) -> None:
     answer = jobs_client.get("/v1/jobs", params={"page_token": token}, headers=bearer(tokens["evaluator"]))
     assert answer.status_code == 422 and answer.json()["error"]["code"] == "validation_error"

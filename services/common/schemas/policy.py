@@ -45,7 +45,7 @@ class PolicyObservation(StrictModel):
 
 class PolicyAction(StrictModel):
     action: Literal["act", "stop"]
-    object_id: int | None = Field(default=None, description="for 'act': the object, 0 <= id < num_objects")
+    object_id: int | None = Field(default=None, ge=0, description="for 'act': the object, 0 <= id < num_objects")
 
     @model_validator(mode="after")
     def _object_with_act(self) -> PolicyAction:

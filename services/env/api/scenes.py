@@ -9,7 +9,7 @@ from fastapi import APIRouter, Query, Request, Response
 from starlette.concurrency import run_in_threadpool
 
 from services.common.auth import EvaluatorDep, ParticipantDep
-from services.common.errors import ErrorResponse
+from services.common.errors import ApiError, ErrorResponse
 from services.common.negotiation import BINARY_RESPONSE_DOC, respond
 from services.common.schemas.scenes import GroundTruth, RoomType, ScenePage, SceneSummary, SceneView, Split
 from services.env.api.deps import ScenesDep, SettingsDep, load_scene
@@ -39,6 +39,8 @@ async def list_scenes(
     ordered = await run_in_threadpool(scenes.summaries, room_type, split)
     # the token is the last scene id of the previous page: pages stay consistent if scenes are added
     if page_token is not None:
+        if not any(s.scene_id == page_token for s in ordered):  # a made-up token is no empty page
+            raise ApiError.for_field(422, "validation_error", "page_token", "not a token this listing gave")
         ordered = [s for s in ordered if s.scene_id > page_token]
     page = ordered[:limit]
     items = [

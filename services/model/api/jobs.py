@@ -87,6 +87,8 @@ async def list_jobs(
             raise ApiError(422, "validation_error", "page_token is not one this service gave")
         start = int(page_token)
     ids = await records.ids(start, limit + 1)
+    if start > 0 and not ids:  # a token is given only when more jobs follow: an empty page was never one
+        raise ApiError(422, "validation_error", "page_token is not one this service gave")
     items = [s for s in [await records.get(i) for i in ids[:limit]] if s and may_access(principal, s.owner)]
     return JobPage(items=items, next_page_token=str(start + limit) if len(ids) > limit else None)
 

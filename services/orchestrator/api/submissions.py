@@ -152,7 +152,10 @@ async def list_submissions(
         except ValueError:
             raise ApiError.for_field(422, "validation_error", "page_token", "not a token this API gave") from None
     owner = None if principal.has("evaluator") else principal.subject
-    items, token = await ctx.store.page(owner, limit, page_token)
+    try:
+        items, token = await ctx.store.page(owner, limit, page_token)
+    except ValueError as exc:
+        raise ApiError.for_field(422, "validation_error", "page_token", str(exc)) from None
     return SubmissionPage(items=[public(s) for s in items], next_page_token=token)
 
 

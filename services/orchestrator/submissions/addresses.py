@@ -16,6 +16,8 @@ from collections.abc import Awaitable, Callable, Iterable
 from dataclasses import dataclass
 from urllib.parse import urlsplit
 
+import httpx
+
 IPAddress = ipaddress.IPv4Address | ipaddress.IPv6Address
 Resolver = Callable[[str, int], Awaitable[list[str]]]
 
@@ -101,6 +103,8 @@ class AllowedAddresses:
         host = parts.hostname
         if not host:
             raise AddressRefused("the URL has no host")
+        if not host.isascii():
+            raise AddressRefused(f"host {host!r} is not ASCII: give its IDNA form (xn--...)")
         port = port or 80
         try:
             addresses = await self.resolver(host, port)
@@ -120,4 +124,9 @@ class AllowedAddresses:
         host_header = host if port == 80 else f"{host}:{port}"
         if ":" in host:
             host_header = f"[{host}]" if port == 80 else f"[{host}]:{port}"
-        return Target(url, str(checked[0]), port, host_header, parts.path.rstrip("/"))
+        target = Target(url, str(checked[0]), port, host_header, parts.path.rstrip("/"))
+        try:  # what the evaluation's HTTP client will be given: refused now, not when it is first called
+            httpx.URL(target.base_url)
+        except httpx.InvalidURL as exc:
+            raise AddressRefused(f"not a URL the evaluator can call: {exc}") from None
+        return target

@@ -36,7 +36,7 @@ def graph_from_edges(edges: list[list[int]], n: int) -> np.ndarray | str:
     """The [N, N] adjacency of ``edges``, or the reason they are not a graph of this scene."""
     graph = np.zeros((n, n), dtype=bool)
     for trigger, responder in edges:
-        if trigger >= n or responder >= n:
+        if not (0 <= trigger < n and 0 <= responder < n):
             return f"edge [{trigger}, {responder}] names an object outside the scene (ids 0..{n - 1})"
         graph[trigger, responder] = True
     return graph
@@ -108,7 +108,7 @@ async def play_task(
                 break
             else:
                 object_id = int(answer.object_id)  # type: ignore[arg-type]  # 'act' carries one
-                if object_id >= n:
+                if not 0 <= object_id < n:  # never sent to env: its 422 would look like the system failing
                     error = f"object_id {object_id} is not in this scene (ids 0..{n - 1})"
                 elif object_id in observed:
                     error = f"object {object_id} was already acted on"

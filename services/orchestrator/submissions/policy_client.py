@@ -2,10 +2,14 @@
 
 Outcomes of a call, and what the evaluation does with them:
 - a valid answer: used;
-- a malformed one (not JSON, failing the schema, a non-2xx status, a redirect, over the size limit):
-  ``Malformed`` with the reason; the episode records a failed step;
+- a malformed one (not JSON, failing the schema, a non-2xx status, a redirect, over the size limit, a
+  body its own Content-Encoding cannot decode): ``Malformed`` with the reason; a failed step;
 - no complete answer within the per-call timeout: ``PolicyTimeout`` (the submission fails: ``timeout``);
-- no connection at all: ``PolicyUnreachable`` (the submission fails: ``policy_error``).
+- no connection, or one the server broke off mid-answer: ``PolicyUnreachable`` (``policy_error``).
+
+Whatever the server answers, nothing else leaves this module: every way an answer can be wrong is the
+policy's doing, and an exception escaping here would be taken for the system's (``infra_error``, which
+gives the quota slot back after the policy has seen hidden scenes).
 
 Requests go to the address checked by ``AllowedAddresses`` (never re-resolved), without following
 redirects and without any proxy from the environment.
@@ -80,8 +84,12 @@ class PolicyClient:
             status, raw = await asyncio.wait_for(self._send(path, content, media), limit)
         except (TimeoutError, httpx.TimeoutException):
             raise PolicyTimeout(f"no answer from the policy server's {path} within {limit:g} s") from None
-        except httpx.TransportError as exc:
+        except (httpx.ConnectError, httpx.UnsupportedProtocol) as exc:
             raise PolicyUnreachable(f"policy server unreachable at {path}: {exc.__class__.__name__}") from None
+        except httpx.TransportError as exc:
+            raise PolicyUnreachable(f"policy server broke off its answer at {path}: {exc.__class__.__name__}") from None
+        except httpx.HTTPError as exc:  # DecodingError: a body its Content-Encoding does not decode
+            return Malformed(f"{path}: answer could not be decoded ({exc.__class__.__name__})")
         if raw is None:
             return Malformed(f"{path}: answer larger than {MAX_ANSWER_BYTES} bytes")
         if 300 <= status < 400:

@@ -134,7 +134,12 @@ class SubmissionStore:
         ]
         limit = -1 if daily_quota is None else daily_quota
         args: list[str | int | float] = [
-            sid, submission.model_dump_json(), limit, QUOTA_TTL_S, submission.created_at, int(enqueue)
+            sid,
+            submission.model_dump_json(),
+            limit,
+            QUOTA_TTL_S,
+            submission.created_at,
+            int(enqueue),
         ]
         reply = (await self._create(keys=keys, args=args)).decode()
         if reply == "quota":
@@ -203,6 +208,8 @@ class SubmissionStore:
     async def page(self, owner: str | None, limit: int, page_token: str | None) -> tuple[list[Submission], str | None]:
         """Newest first; ``owner`` None lists everyone's. The token is the creation time to continue below."""
         index = ALL if owner is None else f"{_PREFIX}owner:{owner}"
+        if page_token and not await self.redis.zcount(index, page_token, page_token):
+            raise ValueError("not a token this API gave")  # a made-up time would be an empty page
         top = f"({page_token}" if page_token else "+inf"
         rows: Any = await self.redis.zrevrangebyscore(index, top, "-inf", start=0, num=limit + 1, withscores=True)
         items = [s for sid, _ in rows[:limit] if (s := await self.get(sid.decode())) is not None]

@@ -6,7 +6,11 @@
 - ``garbage``: answers act with text that is not the protocol;
 - ``unknown``: names an object that is not in the scene on its very first act, then plays randomly;
 - ``redirect``: answers act with a 307 to ``--target`` (which must never be called);
-- ``record``: plays randomly and appends every request body it receives to ``--record`` (JSON lines).
+- ``record``: plays randomly and appends every request body it receives to ``--record`` (JSON lines);
+- ``negative``: names object -1 on its first act (once sent on to env, whose 422 ended the submission
+  as infra_error and gave the quota back), then plays randomly;
+- ``bad-gzip``: answers act with a body its ``Content-Encoding: gzip`` does not decode (once retried as
+  an infrastructure failure, then infra_error).
 """
 
 from __future__ import annotations
@@ -16,7 +20,7 @@ import asyncio
 import json
 
 from fastapi import Request
-from fastapi.responses import PlainTextResponse, RedirectResponse
+from fastapi.responses import JSONResponse, PlainTextResponse, RedirectResponse, Response
 
 from services.common.codec import BINARY_MEDIA_TYPE, unpack
 from services.common.schemas.policy import EpisodeEnd, PolicyAction, PolicyObservation, PolicyPrediction
@@ -61,7 +65,8 @@ def main() -> None:
     args = parser.parse_args()
     policy = {"slow": lambda: Slow(args.delay), "unknown": Unknown}.get(args.kind, lambda: RandomPolicy(0))()
     app = protocol_app(policy)
-    if args.kind in {"garbage", "redirect", "record"}:
+    fooled = []
+    if args.kind in {"garbage", "redirect", "record", "negative", "bad-gzip"}:
         # a middleware answers before the protocol routes do (and sees every body)
         @app.middleware("http")
         async def misbehave(request: Request, call_next):  # noqa: ANN001, ANN202
@@ -69,13 +74,23 @@ def main() -> None:
                 return PlainTextResponse("<html>surely not json", status_code=200)
             if request.url.path == "/v1/act" and args.kind == "redirect":
                 return RedirectResponse(args.target, status_code=307)
+            if request.url.path == "/v1/act" and args.kind == "negative" and not fooled:
+                fooled.append(True)
+                return JSONResponse({"action": "act", "object_id": -1})
+            if request.url.path == "/v1/act" and args.kind == "bad-gzip":
+                junk = b"this is not gzip"
+                return Response(junk, headers={"content-encoding": "gzip", "content-type": "application/json"})
             if args.kind == "record" and request.method == "POST":
                 body = await request.body()
                 binary = request.headers.get("content-type", "").startswith(BINARY_MEDIA_TYPE)
                 document = unpack(body) if binary else json.loads(body)
                 with open(args.record, "a") as out:
-                    out.write(json.dumps({"path": request.url.path, "headers": dict(request.headers),
-                                          "body": _summary(document)}) + "\n")
+                    out.write(
+                        json.dumps(
+                            {"path": request.url.path, "headers": dict(request.headers), "body": _summary(document)}
+                        )
+                        + "\n"
+                    )
             return await call_next(request)
 
     run(app, args.host, args.port)

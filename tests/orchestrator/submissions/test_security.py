@@ -15,7 +15,7 @@ from services.common.clients.env import EnvClient
 from services.common.errors import ApiError
 from services.common.schemas.submissions import SubmissionCreate
 from services.orchestrator.submissions.addresses import AddressRefused, AllowedAddresses
-from tests.orchestrator.submissions.conftest import wait_ended
+from tests.orchestrator.submissions.conftest import TEST_QUOTA, wait_ended
 
 
 def _bearer(token: str) -> dict[str, str]:
@@ -41,8 +41,16 @@ def test_a_participant_cannot_read_ground_truth_or_states_of_hidden_scenes(eval_
     view = httpx.get(f"{env}/v1/scenes/{hidden}", headers=_bearer(alice))
     assert view.status_code == 200
     document = view.json()
-    assert set(document) == {"scene_id", "room_type", "split", "num_objects", "object_ids", "points", "centres",
-                             "scales"}
+    assert set(document) == {
+        "scene_id",
+        "room_type",
+        "split",
+        "num_objects",
+        "object_ids",
+        "points",
+        "centres",
+        "scales",
+    }
     assert document["scene_id"] == hidden
     # and no episode of its own on a hidden scene (one per task, with the phase's budget)
     own = httpx.post(f"{env}/v1/episodes", json={"scene_id": hidden, "budget_fraction": 1.0}, headers=_bearer(alice))
@@ -156,6 +164,8 @@ def test_a_policy_server_receives_only_what_the_agent_may_see(eval_stack, start_
         "http://user:pw@127.0.0.1:9100",
         "ftp://127.0.0.1/",
         "http://no-such-host.invalid:9100",
+        "http://127.0.0.1:9100/\x00",  # accepted once, then refused by the HTTP client (infra_error)
+        "http://ü.localhost:9100",
     ],
 )
 def test_a_submission_cannot_name_an_address_outside_the_allowed_set(eval_stack, url: str) -> None:
@@ -196,3 +206,40 @@ def test_secrets_never_appear_in_logs(eval_stack) -> None:
     password = redis_sync.Redis.from_url(eval_stack.redis_url).connection_pool.connection_kwargs["password"]
     for secret in (eval_stack.secret, password, eval_stack.hidden_seed, "ifr1."):
         assert secret not in logs
+
+
+@pytest.mark.parametrize("kind", ["negative", "bad-gzip"])
+def test_a_malformed_answer_is_never_the_systems_fault(eval_stack, start_policy, kind: str) -> None:
+    """Each of these answers once ended a test-phase submission as infra_error, which gave its quota
+    slot back after the policy had seen hidden scenes: with them, 5 of 5 submissions against a quota of
+    3. Now each is the policy's failed step, and the submission counts against the quota."""
+    participant = f"quota-{kind}"
+    client = eval_stack.client(eval_stack.token(participant))
+    policy = start_policy("tests.orchestrator.submissions.misbehaving", "--kind", kind)
+    request = SubmissionCreate(phase="test", mode="policy_server", name=kind, policy_url=policy.url)
+    done = wait_ended(client, client.submit(request).submission_id, timeout=120)
+    assert done.failure is None or done.failure.category == "policy_error", done.failure
+    reasons = [e.reason for e in done.step_errors]
+    if kind == "negative":
+        assert done.status == "finished" and done.step_errors_total == 1
+        assert "object_id" in reasons[0] and "greater than or equal to 0" in reasons[0], reasons
+    else:
+        assert done.status == "failed" and "could not be decoded" in reasons[0], reasons
+    for _ in range(TEST_QUOTA - 1):  # the slot stays used: one more fills the quota, the next is refused
+        client.submit(SubmissionCreate(phase="test", mode="client", name="fill"))
+    with pytest.raises(ApiError) as over:
+        client.submit(SubmissionCreate(phase="test", mode="client", name="over"))
+    assert over.value.status == 429
+
+
+def test_pages_of_submissions_take_only_tokens_the_api_gave(eval_stack) -> None:
+    client = eval_stack.client(eval_stack.token("pager"))
+    made = [client.submit(SubmissionCreate(phase="dev", mode="client", name=f"p{i}")).submission_id for i in range(3)]
+    first = client.submissions(limit=2)
+    assert first.next_page_token is not None
+    rest = client.submissions(limit=2, page_token=first.next_page_token)
+    assert [s.submission_id for s in first.items + rest.items] == made[::-1] and rest.next_page_token is None
+    for made_up in ("5", "1e9", "1766400000.25"):  # each once answered as an empty page
+        with pytest.raises(ApiError) as refused:
+            client.submissions(limit=2, page_token=made_up)
+        assert refused.value.status == 422, made_up
