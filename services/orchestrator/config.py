@@ -31,7 +31,12 @@ class OrchestratorSettings(ServiceSettings):
     eval_budgets: str = Field("0.1,0.2", description="budget fractions every scene is played at")
     eval_dev_quota: int = Field(50, ge=0, description="dev submissions per participant and UTC day")
     eval_test_quota: int = Field(3, ge=0, description="test submissions per participant and UTC day")
-    eval_workers: int = Field(1, ge=0, description="evaluation consumers in this process (0: only standalone ones)")
+    eval_workers: int = Field(
+        4,
+        ge=0,
+        description="evaluation consumers in this process (0: only standalone ones); each mostly waits on a "
+        "policy server, so several share a core, and one participant holds at most one of them",
+    )
     eval_claim_idle_s: float = Field(
         60.0, gt=0, description="a submission whose worker sent no heartbeat for this long is taken over"
     )

@@ -1,6 +1,6 @@
-"""``python -m services.orchestrator.submissions``: a standalone evaluation worker (one more consumer of
-the queue's group), for another machine or container; it reads the orchestrator's settings
-(``IFR_ORCH_*`` / ``IFR_*``) and needs Redis and the env service, not the orchestrator itself."""
+"""``python -m services.orchestrator.submissions``: standalone evaluation workers (``IFR_ORCH_EVAL_WORKERS``
+more consumers of the queue's group, at least one), for another machine or container; it reads the
+orchestrator's settings (``IFR_ORCH_*`` / ``IFR_*``) and needs Redis and env, not the orchestrator."""
 
 from __future__ import annotations
 
@@ -22,7 +22,8 @@ async def main() -> None:
     env = AsyncEnvClient(settings.env_url, token, timeout=120.0)
     try:
         ctx = runtime.context(settings, redis, env)
-        await runtime.worker(settings, ctx, redis).serve()
+        workers = [runtime.worker(settings, ctx, redis) for _ in range(max(1, settings.eval_workers))]
+        await asyncio.gather(*(w.serve() for w in workers))
     finally:
         await env.aclose()
         await redis.aclose()

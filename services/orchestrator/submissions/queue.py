@@ -6,6 +6,11 @@ An entry stays pending until its worker acknowledges it, after the submission en
 its claim while it evaluates (``kept``: XCLAIM of its own entry resets the idle time); an entry idle for longer
 than ``claim_idle_s`` belongs to a worker that died, and the next worker to look takes it over with
 XAUTOCLAIM and resumes the submission from its committed tasks.
+
+Fairness between participants: a participant has at most one submission evaluated at a time (its slot,
+``ifr:sub:running:<owner>``, held and renewed like the claim). A worker that takes an entry whose owner's
+slot is held moves it to the back of the queue and takes the next, so a participant with slow policies
+holds one worker, never all of them.
 """
 
 from __future__ import annotations
@@ -21,6 +26,27 @@ from redis.exceptions import ResponseError
 
 STREAM = "ifr:sub:queue"
 GROUP = "ifr:sub:evaluators"
+_SLOT = "ifr:sub:running:"
+
+# KEYS[1] stream; ARGV: group, entry id, submission id. The entry goes to the back: added anew, then
+# acknowledged and deleted, in one step (a crash in between can neither lose it nor queue it twice)
+_DEFER = """
+redis.call('XADD', KEYS[1], '*', 'submission', ARGV[3])
+redis.call('XACK', KEYS[1], ARGV[1], ARGV[2])
+redis.call('XDEL', KEYS[1], ARGV[2])
+return 1
+"""
+# KEYS[1] slot; ARGV: holder, ttl ms. Taken when free or already this holder's (a resumed submission)
+_TAKE = """
+local holder = redis.call('GET', KEYS[1])
+if holder and holder ~= ARGV[1] then return 0 end
+redis.call('SET', KEYS[1], ARGV[1], 'PX', ARGV[2])
+return 1
+"""
+_GIVE_BACK = """
+if redis.call('GET', KEYS[1]) == ARGV[1] then return redis.call('DEL', KEYS[1]) end
+return 0
+"""
 
 
 @dataclass(frozen=True)
@@ -64,9 +90,23 @@ class EvaluationQueue:
     async def renew(self, entry_id: str) -> None:
         await self.redis.xclaim(STREAM, GROUP, self.consumer, min_idle_time=0, message_ids=[entry_id], justid=True)
 
+    async def take_slot(self, owner: str, submission_id: str) -> bool:
+        """The owner's one evaluation slot for ``submission_id``; False while another of its submissions holds it.
+        The slot expires as a claim does, so a dead worker's slot frees itself."""
+        taken: Any = await self.redis.eval(_TAKE, 1, _SLOT + owner, submission_id, self.claim_idle_ms)
+        return bool(taken)
+
+    async def give_back_slot(self, owner: str, submission_id: str) -> None:
+        await self.redis.eval(_GIVE_BACK, 1, _SLOT + owner, submission_id)
+
+    async def defer(self, delivery: Delivery) -> None:
+        """To the back of the queue: its owner has a submission being evaluated."""
+        await self.redis.eval(_DEFER, 1, STREAM, GROUP, delivery.entry_id, delivery.submission_id)
+
     @contextlib.asynccontextmanager
-    async def kept(self, entry_id: str, every_s: float) -> AsyncIterator[None]:
-        """Renews this consumer's claim on ``entry_id`` every ``every_s`` while the block runs.
+    async def kept(self, entry_id: str, every_s: float, slot: tuple[str, str] | None = None) -> AsyncIterator[None]:
+        """Renews this consumer's claim on ``entry_id`` (and the owner's ``slot``: owner, submission id)
+        every ``every_s`` while the block runs.
 
         The renewer is stopped by an event, never cancelled: a cancel that lands while redis-py sends
         the XCLAIM can be lost on Python 3.11 (services/common/tasks.py), and a renewer that outlived
@@ -82,6 +122,8 @@ class EvaluationQueue:
                     return
                 with contextlib.suppress(Exception):
                     await self.renew(entry_id)
+                    if slot is not None:
+                        await self.take_slot(*slot)
 
         renewer = asyncio.create_task(renew())
         try:

@@ -135,11 +135,19 @@ class EvaluationWorker:
         if submission is None or is_terminal(submission):
             await self.queue.ack(delivery.entry_id)
             return
+        slot = (submission.owner, submission.submission_id)
+        if not await self.queue.take_slot(*slot):
+            await self.queue.defer(delivery)  # one evaluation per participant at a time
+            await asyncio.sleep(self.settings.poll_s)  # not a spin when only its submissions wait
+            return
         if delivery.reclaimed:
             log.info("worker %s resumes submission %s", self.name, submission.submission_id)
-        async with self.queue.kept(delivery.entry_id, self.settings.claim_idle_s / 3):
-            await self.evaluate(submission)
-        await self.queue.ack(delivery.entry_id)
+        try:
+            async with self.queue.kept(delivery.entry_id, self.settings.claim_idle_s / 3, slot):
+                await self.evaluate(submission)
+            await self.queue.ack(delivery.entry_id)
+        finally:
+            await self.queue.give_back_slot(*slot)
 
     async def evaluate(self, submission: Submission) -> None:
         submission.status = "running"

@@ -33,6 +33,7 @@ MAX_FAILED_STEPS = 5
 CLAIM_IDLE_S = 3.0
 DEV_QUOTA = 4
 TEST_QUOTA = 2
+EVAL_WORKERS = 2  # the orchestrator's own; one participant may hold only one of them
 
 
 @dataclass
@@ -102,6 +103,7 @@ def eval_stack(redis_server: RedisServer, auth_secret: str, data_dir: Path, tmp_
         IFR_MODEL_INFERENCE_BURST="1000",
         IFR_MODEL_INFERENCE_IN_FLIGHT="8",
         IFR_ORCH_RUN_WORKER="false",
+        IFR_ORCH_EVAL_WORKERS=str(EVAL_WORKERS),
         IFR_ORCH_EVAL_ROOM_TYPES=ROOM_TYPES,
         IFR_ORCH_EVAL_DEV_SCENES=str(SCENES_PER_ROOM),
         IFR_ORCH_EVAL_TEST_SCENES=str(SCENES_PER_ROOM),

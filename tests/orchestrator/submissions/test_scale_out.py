@@ -1,6 +1,7 @@
 """More workers take more submissions with no other change: a standalone evaluation worker
 (``python -m services.orchestrator.submissions``, as on another machine) joins the consumer group next
-to the orchestrator's own worker, and two submissions made together are evaluated side by side."""
+to the orchestrator's own workers, and three submissions made together (by three participants: one
+participant's submissions are evaluated one at a time) are evaluated side by side."""
 
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ import redis as redis_sync
 from services.common.schemas.submissions import SubmissionCreate
 from services.orchestrator.submissions.records import TaskResult
 from services.stack.processes import alive, spawn, stop
-from tests.orchestrator.submissions.conftest import wait_ended
+from tests.orchestrator.submissions.conftest import EVAL_WORKERS, wait_ended
 
 
 def wait_joined(pid: int, log_path: Path, timeout: float = 60.0) -> None:
@@ -30,25 +31,25 @@ def wait_joined(pid: int, log_path: Path, timeout: float = 60.0) -> None:
 
 def test_a_standalone_worker_takes_submissions_beside_the_orchestrators(eval_stack, start_policy) -> None:
     log_path = eval_stack.root / "evaluator-standalone.log"
-    env = {**eval_stack.orchestrator.env, "IFR_LOG_FILE": str(log_path)}
+    env = {**eval_stack.orchestrator.env, "IFR_LOG_FILE": str(log_path), "IFR_ORCH_EVAL_WORKERS": "1"}
     worker = spawn(
         [sys.executable, "-m", "services.orchestrator.submissions"], env=env, log_path=log_path, pid_path=None
     )
     try:
         wait_joined(worker, log_path)
         slow = start_policy("tests.orchestrator.submissions.misbehaving", "--kind", "slow", "--delay", "0.05")
-        client = eval_stack.client(eval_stack.token())
+        clients = [eval_stack.client(eval_stack.token()) for _ in range(EVAL_WORKERS + 1)]
         request = SubmissionCreate(phase="dev", mode="policy_server", name="side-by-side", policy_url=slow.url)
-        first, second = client.submit(request), client.submit(request)
-        for submitted in (first, second):
+        made = [client.submit(request) for client in clients]
+        for client, submitted in zip(clients, made, strict=True):
             assert wait_ended(client, submitted.submission_id, timeout=180).status == "finished"
     finally:
         stop(worker, expect="services.orchestrator.submissions")
     r = redis_sync.Redis.from_url(eval_stack.redis_url)
     by = {}
-    for submitted in (first, second):
+    for submitted in made:
         results = r.hgetall(f"ifr:sub:{submitted.submission_id}:tasks").values()
         by[submitted.submission_id] = {TaskResult.model_validate_json(v).evaluated_by for v in results}
     assert all(len(workers) == 1 for workers in by.values())  # each submission by one worker...
-    assert len(set.union(*by.values())) == 2  # ...and the two by two different ones
+    assert len(set.union(*by.values())) == len(made)  # ...and each by a different one
     assert any(f"-{worker}-" in name for workers in by.values() for name in workers)  # the standalone one
