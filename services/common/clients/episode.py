@@ -167,7 +167,9 @@ class SyncEpisodeSession(_Session):
         budget_fraction: float | None = None,
         replay_stream: str | None = None,
     ) -> SyncEpisodeSession:
-        episode = env.create_episode(scene_id, budget=budget, budget_fraction=budget_fraction, replay_stream=replay_stream)
+        episode = env.create_episode(
+            scene_id, budget=budget, budget_fraction=budget_fraction, replay_stream=replay_stream
+        )
         return cls(env, episode)
 
     def interact(self, object_id: int) -> list[int]:
