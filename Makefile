@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: setup up down logs status demo test test-fast lint compose-check images bench clean
+.PHONY: setup up down logs status demo test test-fast lint compose-check images bench clean docs
 
 # setup.py and the C file: the sampling kernel is compiled by the install
 $(STAMP): pyproject.toml setup.py services/model/nets/_sampling.c
@@ -65,8 +65,17 @@ images: .env
 	docker-compose build base
 	docker-compose build env model orchestrator evaluator
 
-# The README's test command: lint, the compose file, then every suite (slow ones included).
-test: setup lint compose-check
+# The docs site (docs/, mkdocs.yml) into var/site/: --strict fails on any warning, a broken link or anchor
+# included; then every docs/ page (and #anchor) the README links to must exist in the built site.
+docs: setup
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict -d var/site
+	@$(BIN)/python -c "import pathlib, re, sys; links = sorted(set(re.findall(r'\]\((docs/[^)\s]+\.md)(#[^)\s]*)?\)', pathlib.Path('README.md').read_text()))); \
+	bad = [p + a for p, a in links if not pathlib.Path(p).is_file() or a and f'id=\"{a[1:]}\"' not in pathlib.Path('var/site', p[5:-3] + '.html').read_text()]; \
+	print(f'README.md: {len(links)} links into docs/, ' + ('broken: ' + ', '.join(bad) if bad else 'all resolve')); \
+	sys.exit(1 if bad or not links else 0)"
+
+# The README's test command: the docs site, lint, the compose file, then every suite (slow ones included).
+test: setup docs lint compose-check
 	$(BIN)/pytest -q
 
 # Day-to-day: skip the suites marked slow.
