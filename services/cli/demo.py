@@ -18,6 +18,7 @@ from services.cli.run import follow
 from services.common.auth import issue_token
 from services.common.budget import DEFAULT_BUDGET_FRACTION
 from services.common.clients.env import EnvClient
+from services.common.clients.episode import SyncEpisodeSession, play_sync
 from services.common.clients.model import ModelClient
 from services.common.clients.orchestrator import OrchestratorClient
 from services.common.errors import ApiError
@@ -90,24 +91,28 @@ def _play(
     truth = env.ground_truth(scene_id)
     session = model.create_session(scene_id=scene_id, budget_fraction=budget_fraction, model_version=version)
     prior = np.asarray(session.belief) > 0.5
-    episode = env.create_episode(scene_id, budget_fraction=budget_fraction)
     categories = {o.id: o.category for o in truth.objects}
-    if verbose:
-        typer.echo(
-            f"scene {scene_id}: {truth.num_objects} objects, {len(truth.relations)} relations; "
-            f"budget {episode.budget}; model {session.model_version} (trained: {session.trained})"
-        )
-    while not session.stop and session.next_object is not None:
-        i = session.next_object
-        result = env.interact(episode.episode_id, i)
-        changed = [c.object_id for c in result.changed]
+    robot = [session]  # the robot session picks; its latest answer
+
+    def pick(_: SyncEpisodeSession) -> int | None:
+        return None if robot[-1].stop else robot[-1].next_object
+
+    def on_step(i: int, changed: list[int]) -> None:
         if verbose:
             typer.echo(
-                f"  touch {i:>3} ({categories[i]:<16}) uncertainty {session.uncertainty:.3f} -> changed "
+                f"  touch {i:>3} ({categories[i]:<16}) uncertainty {robot[-1].uncertainty:.3f} -> changed "
                 + (", ".join(f"{j} ({categories[j]})" for j in changed) or "nothing")
             )
-        session = model.observe(session.session_id, i, changed)
-    env.close_episode(episode.episode_id)
+        robot.append(model.observe(robot[-1].session_id, i, changed))
+
+    with SyncEpisodeSession.open(env, scene_id, budget_fraction=budget_fraction) as episode:
+        if verbose:
+            typer.echo(
+                f"scene {scene_id}: {truth.num_objects} objects, {len(truth.relations)} relations; "
+                f"budget {episode.budget}; model {session.model_version} (trained: {session.trained})"
+            )
+        play_sync(episode, pick, on_step)
+    session = robot[-1]
     adjacency = np.asarray(truth.adjacency)
     after = score_graph(np.asarray(session.graph), adjacency)
     if verbose:

@@ -1,13 +1,12 @@
-"""The replay record: one interaction in a training scene and the row it revealed (notes §1, §3).
+"""The replay record: one interaction in a training scene and the row it revealed (see
+docs/reference.md, "Replay and loops").
 
-Written to a Redis Stream ``ifr:replay:<name>`` (field ``record``, JSON) by whoever explores (the
-env service, atomically with the interaction, when an episode names a stream), read by the model
-service's training jobs, kept across loops (the release trained each loop on that loop's data only).
-
-The orchestrator's explore-train runs write their own records (with ``run_id``, ``loop``, the reward and
-the belief row it was computed from) through ``append_replay_once``: a record's identity is
-``(episode, object)``, an interaction the env grants once, so a rollout that resumes after a crash
-between the interaction and the write appends what is missing and never a duplicate.
+Written to a Redis Stream ``ifr:replay:<name>`` (field ``record``, JSON) by the env service alone,
+atomically with the interaction that spends the budget, when an episode names a stream; read by the
+model service's training jobs, kept across loops (the release trained each loop on that loop's data
+only). An episode opened by an explore-train run also names its ``ReplayTags`` (run, loop, model and
+policy versions), which env copies into every record. What PPO needs beyond the record (the belief
+the decision was made on, the reward) is the run's trajectory, kept in the run's own store.
 """
 
 from __future__ import annotations
@@ -25,7 +24,16 @@ STREAM_FIELD = b"record"
 _NAME = re.compile(r"^[a-z0-9][a-z0-9._-]{0,63}$")
 
 
-class ReplayRecord(BaseModel):
+class ReplayTags(BaseModel):
+    """Who made an episode's interactions: set when the episode is opened, copied into each record."""
+
+    run_id: str | None = Field(default=None, max_length=128, description="the explore-train run")
+    loop: int | None = Field(default=None, ge=0, description="the run's loop (0-based)")
+    model_version: str | None = Field(default=None, max_length=128, description="the model that chose")
+    policy_version: str | None = Field(default=None, max_length=128, description="the policy that chose")
+
+
+class ReplayRecord(ReplayTags):
     schema_version: Literal[1] = 1
     scene_id: str
     episode_id: str
@@ -33,15 +41,7 @@ class ReplayRecord(BaseModel):
     object_id: int = Field(ge=0, description="the object acted on (row i)")
     num_objects: int = Field(ge=1)
     changed: list[int] = Field(description="sorted ids j with e_ij = 1: the responders that changed state")
-    reward: float | None = None
-    policy_version: str | None = None
-    model_version: str | None = None
     recorded_at: float = Field(default_factory=time.time)
-    run_id: str | None = Field(default=None, description="the explore-train run that made this interaction")
-    loop: int | None = Field(default=None, ge=0, description="the run's loop (0-based)")
-    belief_before: list[float] | None = Field(
-        default=None, description="r_i. [num_objects]: the belief row before the row was revealed (the reward's input)"
-    )
 
     @property
     def record_id(self) -> str:
@@ -54,8 +54,6 @@ class ReplayRecord(BaseModel):
             raise ValueError("object_id must be < num_objects")
         if any(j < 0 or j >= self.num_objects for j in self.changed):
             raise ValueError("changed ids must be in [0, num_objects)")
-        if self.belief_before is not None and len(self.belief_before) != self.num_objects:
-            raise ValueError("belief_before must have num_objects entries")
         self.changed = sorted(set(self.changed))
         return self
 
@@ -75,39 +73,6 @@ def stream_key(name: str) -> str:
 REPLAY_MAX_RECORDS = 500_000
 """Retention of a replay stream: its newest records, about this many (~150 MB at ~300 bytes each);
 older ones are trimmed as new ones arrive (Redis' approximate MAXLEN, cheap)."""
-
-
-async def append_replay(redis: Redis, name: str, record: ReplayRecord, max_records: int = REPLAY_MAX_RECORDS) -> str:
-    entry_id: Any = await redis.xadd(
-        stream_key(name), {STREAM_FIELD: record.model_dump_json()}, maxlen=max_records, approximate=True
-    )
-    return entry_id.decode() if isinstance(entry_id, bytes) else str(entry_id)
-
-
-# KEYS: stream, ids set. ARGV: record id, record JSON, retention. The set and the stream change together
-# or not at all; the stream keeps about its newest ARGV[3] records, like append_replay.
-_APPEND_ONCE = """
-if redis.call('SADD', KEYS[2], ARGV[1]) == 0 then return false end
-return redis.call('XADD', KEYS[1], 'MAXLEN', '~', ARGV[3], '*', 'record', ARGV[2])
-"""
-
-
-def ids_key(name: str) -> str:
-    """The set of record ids already in stream ``name`` (for ``append_replay_once``)."""
-    return stream_key(name) + ":ids"
-
-
-async def append_replay_once(
-    redis: Redis, name: str, record: ReplayRecord, max_records: int = REPLAY_MAX_RECORDS
-) -> str | None:
-    """Append unless a record with the same ``record_id`` is already in the stream (atomically).
-    Returns the new entry id, or None for a record that was already there."""
-    reply: Any = await redis.eval(
-        _APPEND_ONCE, 2, stream_key(name), ids_key(name), record.record_id, record.model_dump_json(), max_records
-    )
-    if reply is None:
-        return None
-    return reply.decode() if isinstance(reply, bytes) else str(reply)
 
 
 async def read_replay(

@@ -24,7 +24,7 @@ from redis.asyncio import Redis
 from redis.typing import EncodableT, FieldT
 
 from services.common.errors import ApiError
-from services.common.replay import REPLAY_MAX_RECORDS, ReplayRecord, stream_key
+from services.common.replay import REPLAY_MAX_RECORDS, ReplayRecord, ReplayTags, stream_key
 
 _PREFIX = "ifr:env:episode:"
 # ids are str(uuid4()); anything else is unknown, and must never reach a key name (``<id>:obs``!)
@@ -74,6 +74,7 @@ class EpisodeFacts:
     budget: int
     replay_stream: str | None
     created_at: float
+    replay_tags: ReplayTags | None = None
 
     @property
     def key(self) -> str:
@@ -125,15 +126,25 @@ class EpisodeStore:
         self._facts_cache_size = facts_cache_size
 
     async def create(
-        self, *, scene_id: str, owner: str, num_objects: int, budget: int, replay_stream: str | None
+        self,
+        *,
+        scene_id: str,
+        owner: str,
+        num_objects: int,
+        budget: int,
+        replay_stream: str | None,
+        replay_tags: ReplayTags | None = None,
     ) -> EpisodeFacts:
-        facts = EpisodeFacts(str(uuid.uuid4()), scene_id, owner, num_objects, budget, replay_stream, time.time())
+        facts = EpisodeFacts(
+            str(uuid.uuid4()), scene_id, owner, num_objects, budget, replay_stream, time.time(), replay_tags
+        )
         mapping: dict[FieldT, EncodableT] = {
             "scene_id": scene_id,
             "owner": owner,
             "num_objects": num_objects,
             "budget": budget,
             "replay_stream": replay_stream or "",
+            "replay_tags": replay_tags.model_dump_json() if replay_tags else "",
             "created_at": repr(facts.created_at),
             "status": "open",
             "spent": 0,
@@ -217,6 +228,7 @@ class EpisodeStore:
 def _facts_from(episode_id: str, raw: Any) -> EpisodeFacts:
     # raw: HGETALL reply, bytes -> bytes (the client never decodes responses)
     stream = raw[b"replay_stream"].decode()
+    tags = raw.get(b"replay_tags", b"").decode()
     return EpisodeFacts(
         episode_id=episode_id,
         scene_id=raw[b"scene_id"].decode(),
@@ -225,4 +237,5 @@ def _facts_from(episode_id: str, raw: Any) -> EpisodeFacts:
         budget=int(raw[b"budget"]),
         replay_stream=stream or None,
         created_at=float(raw[b"created_at"]),
+        replay_tags=ReplayTags.model_validate_json(tags) if tags else None,
     )

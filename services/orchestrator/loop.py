@@ -5,8 +5,8 @@
 The state is the RunStatus in Redis, saved after every step; every step is idempotent, so a process
 that dies anywhere (kill -9) is replaced by one that redoes at most the step in progress:
 - EXPLORE resumes scene by scene (a finished scene is committed with its trajectory in one
-  transaction; an unfinished one replays its env history, see rollout.py), replay records are
-  written exactly once;
+  transaction; an unfinished one replays its env history, see rollout.py); replay records are
+  written by env, once per granted interaction, atomically with the budget;
 - TRAIN submits the model-service job under a deterministic id (a resubmission returns the same job);
 - PROMOTE and EVALUATE are naturally repeatable; UPDATE_POLICY writes policy ``p{k+1}`` from ``p{k}``.
 The training job reads the run's whole replay stream: every loop trains on all replay so far.
@@ -22,15 +22,15 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from redis.asyncio import Redis
 
 from services.common.clients.env import AsyncEnvClient
 from services.common.clients.model import AsyncModelClient
+from services.common.replay import ReplayTags
 from services.common.schemas.models import JobRequest
 from services.common.schemas.runs import LoopSummary, RunStatus
 from services.orchestrator.policy.actor_critic import ActorCritic, PolicyConfig
-from services.orchestrator.policy.checkpoint import load_policy, save_policy
-from services.orchestrator.policy.ppo import PPOConfig, RolloutBuffer, ppo_update
+from services.orchestrator.policy.checkpoint import load_optimizer_state, load_policy, save_policy
+from services.orchestrator.policy.ppo import PPOConfig, RolloutBuffer, make_optimizer, ppo_update
 from services.orchestrator.rollout import RolloutContext, SceneTrajectory, play_scene
 from services.orchestrator.runs import RunStore, SceneProgress
 from services.orchestrator.validation import validation_scores
@@ -43,7 +43,6 @@ class RunDeps:
     """What a run calls: the store, the env and model clients (evaluator), the admin client (promotion)."""
 
     store: RunStore
-    redis: Redis
     env: AsyncEnvClient
     model: AsyncModelClient
     admin: AsyncModelClient
@@ -119,6 +118,11 @@ class ExploreTrainRun:
     def policy_path(self, version: str) -> Path:
         return self.deps.policy_dir / self.status.run_id / f"{version}.safetensors"
 
+    @property
+    def policy_version(self) -> str:
+        """The one name of the policy that explores this loop: ``p{loop}`` (PPO), or ``random``."""
+        return f"p{self.status.loop}" if self.status.request.policy == "ppo" else "random"
+
     def policy(self, version: str) -> ActorCritic:
         path = self.policy_path(version)
         if path.exists():
@@ -141,7 +145,7 @@ class ExploreTrainRun:
                 pinned = init.version
             answer = await self.deps.model.prior(scene_id=validation[0], model_version=pinned)
             self.status.model_version = answer.model_version
-        self.status.policy_version = self.status.policy_version or "p0"
+        self.status.policy_version = self.policy_version
         f1, mcc = await self._validate(self.status.model_version)
         self.status.baseline_f1 = f1
         await self.log(f"baseline: model {self.status.model_version} validation F1 {f1:.3f} MCC {mcc:.3f}")
@@ -152,7 +156,7 @@ class ExploreTrainRun:
         status, store = self.status, self.deps.store
         budget = status.request.interactions_per_loop
         train, _ = await self.scenes()
-        order = np.random.default_rng([status.request.seed, status.loop]).permutation(len(train))
+        order = self._play_order(len(train))
         progress = await store.scenes(status.run_id, status.loop)
         ctx = self._rollout_context()
         for index in order:
@@ -165,7 +169,17 @@ class ExploreTrainRun:
                 continue
             await self.check_stop()
             if known is None:
-                episode = await self.deps.env.create_episode(scene_id, budget=min(num_objects, budget - spent))
+                episode = await self.deps.env.create_episode(
+                    scene_id,
+                    budget=min(num_objects, budget - spent),
+                    replay_stream=status.replay_stream,
+                    replay_tags=ReplayTags(
+                        run_id=status.run_id,
+                        loop=status.loop,
+                        model_version=ctx.model_version,
+                        policy_version=self.policy_version,
+                    ),
+                )
                 known = SceneProgress(episode.episode_id)
                 await store.start_scene(status.run_id, status.loop, scene_id, known.episode_id)
             trajectory = await play_scene(ctx, scene_id, int(index), known.episode_id)
@@ -248,12 +262,15 @@ class ExploreTrainRun:
         if status.request.policy == "ppo":
             current = f"p{status.loop}"
             trajectories = await self._trajectories()
-            agent = self.policy(current)
+            agent, config = self.policy(current), ppo_config(status)
+            optimizer = make_optimizer(agent, config)
+            load_optimizer_state(self.policy_path(current), optimizer)  # the moments of earlier loops
             stats = await asyncio.to_thread(
-                _update, agent, trajectories, ppo_config(status), status.request.seed + status.loop
+                _update, agent, optimizer, trajectories, config, status.request.seed + status.loop
             )
             nxt = f"p{status.loop + 1}"
-            save_policy(agent, self.policy_path(nxt), {"run_id": status.run_id, "version": nxt, **stats})
+            info = {"run_id": status.run_id, "version": nxt, **stats}
+            save_policy(agent, self.policy_path(nxt), info, optimizer)
             status.policy_version = nxt
             self._summary().policy = stats
             shown = ", ".join(f"{k.split('/')[-1]} {v:.4f}" for k, v in stats.items())
@@ -281,18 +298,16 @@ class ExploreTrainRun:
     # --- helpers ----------------------------------------------------------------------------
     def _rollout_context(self) -> RolloutContext:
         status = self.status
-        assert status.model_version is not None and status.policy_version is not None
-        version = f"p{status.loop}" if status.request.policy == "ppo" else "random"
+        assert status.model_version is not None
+        # a random policy acts at random whatever the network (random_action_prob 1); it still needs
+        # one for the values it logs, the seed's initial one
+        policy = self.policy(self.policy_version if status.request.policy == "ppo" else "p0")
         return RolloutContext(
             env=self.deps.env,
             model=self.deps.model,
-            redis=self.deps.redis,
-            replay_stream=status.replay_stream,
-            run_id=status.run_id,
             loop=status.loop,
             seed=status.request.seed,
-            policy=self.policy(f"p{status.loop}" if status.request.policy == "ppo" else "p0"),
-            policy_version=version,
+            policy=policy,
             model_version=status.model_version,
             random_action_prob=ppo_config(status).random_action_prob,
         )
@@ -318,9 +333,16 @@ class ExploreTrainRun:
         request = self.status.request
         return {"preset": request.net_preset, **request.net_overrides}
 
+    def _play_order(self, scenes: int) -> np.ndarray:
+        """The order a loop plays its training scenes in (a function of the seed and the loop)."""
+        return np.random.default_rng([self.status.request.seed, self.status.loop]).permutation(scenes)
+
     async def _trajectories(self) -> list[SceneTrajectory]:
+        """The loop's trajectories in the order their scenes were played (GAE runs along it)."""
         raw = await self.deps.store.trajectories(self.status.run_id, self.status.loop)
-        return [SceneTrajectory.from_bytes(raw[k]) for k in sorted(raw)]
+        train, _ = await self.scenes()
+        position = {train[index][0]: p for p, index in enumerate(self._play_order(len(train)))}
+        return [SceneTrajectory.from_bytes(raw[k]) for k in sorted(raw, key=position.__getitem__)]
 
     async def _validate(self, version: str) -> tuple[float, float]:
         _, validation = await self.scenes()
@@ -344,7 +366,13 @@ class ExploreTrainRun:
         return max(0.0, per_loop * (status.request.loops - len(finished)))
 
 
-def _update(agent: ActorCritic, trajectories: list[SceneTrajectory], config: PPOConfig, seed: int) -> dict[str, float]:
+def _update(
+    agent: ActorCritic,
+    optimizer: torch.optim.Optimizer,
+    trajectories: list[SceneTrajectory],
+    config: PPOConfig,
+    seed: int,
+) -> dict[str, float]:
     """One PPO update on a loop's trajectories, in play order (a worker thread runs it)."""
     transitions = [t for traj in trajectories for t in traj.transitions]
     buffer = RolloutBuffer(
@@ -355,4 +383,4 @@ def _update(agent: ActorCritic, trajectories: list[SceneTrajectory], config: PPO
         dones=torch.tensor([float(t.done) for t in transitions]),
         values=torch.tensor([t.value for t in transitions]),
     )
-    return ppo_update(agent, buffer, config, seed=seed)
+    return ppo_update(agent, optimizer, buffer, config, seed=seed)

@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from services.common.clients.episode import Observed
 from services.common.schemas.models import InlineScene
 from services.common.schemas.policy import PolicyObservation
 
@@ -15,7 +16,7 @@ from services.common.schemas.policy import PolicyObservation
 class EpisodeMemory:
     num_objects: int
     scene: InlineScene | None
-    observed: dict[int, list[int]] = field(default_factory=dict)
+    observed: Observed = field(default_factory=dict)
     failed: set[int] = field(default_factory=set)  # objects the evaluator refused (never ask again)
 
 
@@ -40,7 +41,7 @@ class Episodes:
         return self._items.pop(episode_id, None)
 
 
-def observed_edges(observed: dict[int, list[int]]) -> list[list[int]]:
+def observed_edges(observed: Observed) -> list[list[int]]:
     return [[i, j] for i, changed in sorted(observed.items()) for j in changed]
 
 

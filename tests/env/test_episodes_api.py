@@ -204,8 +204,22 @@ def test_replay_stream_needs_an_evaluator_and_records_new_interactions(
     assert [(r.step, r.object_id) for r in records] == [(0, 1), (1, 0)]
     assert records[0].episode_id == episode.episode_id and records[0].num_objects == scene.num_objects
     assert records[0].changed == sorted(dynamics.observe(scene, 1))
+    assert records[0].run_id is None  # no tags named
 
 
+def test_replay_tags_name_who_made_every_record(api: TestClient, auth: dict, scene_id: str, redis_url: str) -> None:
+    tags = {"run_id": "run-a", "loop": 2, "model_version": "v7", "policy_version": "p2"}
+    untagged = {"scene_id": scene_id, "budget": 2, "replay_tags": tags}
+    refused = api.post("/v1/episodes", json=untagged, headers=auth["evaluator"])
+    assert refused.status_code == 422  # tags without a stream would go nowhere
+    episode = _create(api, auth["evaluator"], scene_id, budget=2, replay_stream="tagged", replay_tags=tags)
+    for object_id in (3, 0):
+        _act(api, auth["evaluator"], episode.episode_id, object_id)
+    records = replay_records(redis_url, "tagged")
+    assert [(r.object_id, r.run_id, r.loop, r.model_version, r.policy_version) for r in records] == [
+        (3, "run-a", 2, "v7", "p2"),
+        (0, "run-a", 2, "v7", "p2"),
+    ]
 
 
 def test_a_rule_over_two_fields_names_both(api: TestClient, auth: dict, scene_id: str) -> None:

@@ -126,8 +126,9 @@ def test_refusing_random_init_says_how_to_train(model_settings, tokens) -> None:
     with TestClient(create_app(settings)) as client:
         import time
 
-        time.sleep(0.2)
-        ready = client.get("/readyz")
+        deadline = time.monotonic() + 30  # until the lifespan's load has run and refused the random init
+        while "POST /v1/jobs" not in (ready := client.get("/readyz")).text and time.monotonic() < deadline:
+            time.sleep(0.02)
         assert ready.status_code == 503 and "POST /v1/jobs" in ready.json()["error"]["message"]
         answer = client.post(
             "/v1/priors", json={"scene": as_json(make_scene(2))}, headers=bearer(tokens["participant"])

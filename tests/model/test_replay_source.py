@@ -6,8 +6,9 @@ from __future__ import annotations
 import asyncio
 
 from services.common.redis_client import open_redis
-from services.common.replay import ReplayRecord, append_replay, stream_key
+from services.common.replay import ReplayRecord, stream_key
 from services.model.jobs.replay_source import GROUP, acknowledge, claim, group_state
+from tests.replay_seed import append_replay
 
 
 def record(step: int, episode: str = "e1") -> ReplayRecord:

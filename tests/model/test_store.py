@@ -11,9 +11,9 @@ import pytest
 from services.common.clients.model import ModelClient
 from services.common.errors import ApiError
 from services.model import store as store_module
-from services.model.nets.bundle import ModelBundle
-from services.model.nets.config import NetConfig
+from services.model.bundle import ModelBundle
 from services.model.store import ModelStore, UnknownVersion, VersionMeta
+from services.nets.config import NetConfig
 from tests.model._api_data import bearer, make_scene
 
 
@@ -99,14 +99,20 @@ def test_hot_swap_under_concurrent_requests_fails_none(start_service, service_en
             k += 1
 
     threads = [threading.Thread(target=hammer, args=(s,)) for s in range(4)]
+    def answered(version: str, at_least: int = 3, timeout: float = 60.0) -> None:
+        """Until ``version`` has answered ``at_least`` more requests (bounded)."""
+        start, deadline = seen.count(version), time.monotonic() + timeout
+        while seen.count(version) < start + at_least and not failures and time.monotonic() < deadline:
+            time.sleep(0.02)
+
     for t in threads:
         t.start()
-    time.sleep(0.5)
+    answered(old)
     admin = ModelClient(model.url, tokens["admin"])
     admin.promote("v-hot")
-    time.sleep(0.5)
+    answered("v-hot")
     admin.promote(old)
-    time.sleep(0.5)
+    answered(old)
     done.set()
     for t in threads:
         t.join(10)

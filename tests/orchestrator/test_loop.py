@@ -15,7 +15,7 @@ from services.common.clients.model import ModelClient
 from services.common.clients.orchestrator import OrchestratorClient
 from services.common.replay import ReplayRecord, stream_key
 from services.common.schemas.runs import RunRequest, RunStatus
-from services.model.nets.config import NetConfig
+from services.nets.config import NetConfig
 
 # The tiny test network cannot tell a switch from a towel on 2,048-point clouds (its validation F1
 # stays at the random init's, whose picks hit triggers by chance); the CPU preset learns in two loops.
@@ -66,8 +66,7 @@ def test_a_tiny_run_raises_validation_f1_over_the_random_init(orchestrator, redi
     assert len(records) == done.interactions_total == sum(s.interactions for s in done.loops)
     assert {r.loop for r in records} == {0, 1} and all(r.run_id == "tiny" for r in records)
     assert len({r.record_id for r in records}) == len(records)
-    assert {r.policy_version for r in records} == {"p0", "p1"}
-    assert all(r.belief_before is not None and r.reward is not None for r in records)
+    assert {r.policy_version for r in records} == {"p0", "p1"} and done.policy_version == "p2"
     assert done.loops[0].policy["losses/approx_kl"] is not None
     assert "validation F1" in orchestrator.run_logs("tiny").logs
 

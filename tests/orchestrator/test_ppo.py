@@ -13,6 +13,7 @@ from services.orchestrator.policy.ppo import (
     RolloutBuffer,
     clipped_policy_loss,
     compute_gae,
+    make_optimizer,
     ppo_update,
     value_loss,
 )
@@ -76,11 +77,36 @@ def test_updates_make_the_rewarded_object_more_likely_and_never_pick_a_touched_o
     state = _state(4, [0])
     rng = np.random.default_rng(0)
     before = np.exp(act(agent, state, rng, forced=2).logprob)
+    config = PPOConfig(learning_rate=1e-2)
+    optimizer = make_optimizer(agent, config)
     for _ in range(3):
         buffer = _collect(agent, state, rng)
         assert 0 not in buffer.actions  # object 0 is touched
-        stats = ppo_update(agent, buffer, PPOConfig(learning_rate=1e-2))
+        stats = ppo_update(agent, optimizer, buffer, config)
         assert stats["losses/clipfrac"] >= 0.0
     after = np.exp(act(agent, state, rng, forced=2).logprob)
     assert before < 0.3 and after > 0.6, (before, after)
     assert {"losses/approx_kl", "losses/clipfrac", "losses/entropy", "charts/mean_reward"} <= stats.keys()
+
+
+def test_the_optimizer_carries_across_loops_and_checkpoints(tmp_path) -> None:
+    """CleanRL keeps one Adam for the whole run; one made inside each update reset its moments every
+    loop. The run saves its state with each policy and the next loop picks it up."""
+    from services.orchestrator.policy.checkpoint import load_optimizer_state, load_policy, save_policy
+
+    torch.manual_seed(0)
+    agent, config = ActorCritic(PolicyConfig(feat_dim=5)), PPOConfig(update_epochs=2, num_minibatches=2)
+    optimizer = make_optimizer(agent, config)
+    rng = np.random.default_rng(0)
+    ppo_update(agent, optimizer, _collect(agent, _state(4, [0]), rng), config)
+    steps = lambda o: {int(s["step"]) for s in o.state_dict()["state"].values()}  # noqa: E731
+    assert steps(optimizer) == {4}  # 2 epochs x 2 minibatches
+    save_policy(agent, tmp_path / "p1.safetensors", {}, optimizer)
+    loaded = load_policy(tmp_path / "p1.safetensors")
+    resumed = make_optimizer(loaded, config)
+    load_optimizer_state(tmp_path / "p1.safetensors", resumed)
+    before, after = optimizer.state_dict()["state"], resumed.state_dict()["state"]
+    assert before.keys() == after.keys()
+    assert all(torch.equal(before[k]["exp_avg"], after[k]["exp_avg"]) for k in before)
+    ppo_update(loaded, resumed, _collect(loaded, _state(4, [0]), rng), config)
+    assert steps(resumed) == {8}  # the second loop goes on from the first's moments

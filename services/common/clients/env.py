@@ -10,6 +10,7 @@ from __future__ import annotations
 from collections.abc import AsyncIterator, Iterator
 
 from services.common.http_client import AsyncServiceClient, Call, ServiceClient, segment
+from services.common.replay import ReplayTags
 from services.common.schemas.episodes import (
     Episode,
     EpisodeCreate,
@@ -41,12 +42,12 @@ class _Calls:
     @staticmethod
     def create_episode(
         scene_id: str, budget: int | None, budget_fraction: float | None, replay_stream: str | None,
-        owner: str | None = None,
+        owner: str | None = None, replay_tags: ReplayTags | None = None,
     ) -> Call[Episode]:
         # not validated here: the server is the one judge of a budget, and answers ApiError 422
         body = EpisodeCreate.model_construct(
             scene_id=scene_id, budget=budget, budget_fraction=budget_fraction, replay_stream=replay_stream,
-            owner=owner,
+            owner=owner, replay_tags=replay_tags,
         )
         return Call("POST", "/v1/episodes", Episode, body)
 
@@ -90,9 +91,9 @@ class EnvClient(ServiceClient):
 
     def create_episode(
         self, scene_id: str, *, budget: int | None = None, budget_fraction: float | None = None,
-        replay_stream: str | None = None,
+        replay_stream: str | None = None, replay_tags: ReplayTags | None = None,
     ) -> Episode:
-        return self.call(_Calls.create_episode(scene_id, budget, budget_fraction, replay_stream))
+        return self.call(_Calls.create_episode(scene_id, budget, budget_fraction, replay_stream, None, replay_tags))
 
     def interact(self, episode_id: str, object_id: int) -> InteractionResult:
         return self.call(_Calls.interact(episode_id, object_id))
@@ -131,10 +132,12 @@ class AsyncEnvClient(AsyncServiceClient):
 
     async def create_episode(
         self, scene_id: str, *, budget: int | None = None, budget_fraction: float | None = None,
-        replay_stream: str | None = None, owner: str | None = None,
+        replay_stream: str | None = None, owner: str | None = None, replay_tags: ReplayTags | None = None,
     ) -> Episode:
         """``owner`` (evaluator tokens only): open it on behalf of that subject."""
-        return await self.call(_Calls.create_episode(scene_id, budget, budget_fraction, replay_stream, owner))
+        return await self.call(
+            _Calls.create_episode(scene_id, budget, budget_fraction, replay_stream, owner, replay_tags)
+        )
 
     async def interact(self, episode_id: str, object_id: int) -> InteractionResult:
         return await self.call(_Calls.interact(episode_id, object_id))

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 from services.common.clients.env import AsyncEnvClient, EnvClient
+from services.common.replay import ReplayTags
 from services.common.schemas.episodes import Episode, InteractionResult
 
 Observed = dict[int, list[int]]
@@ -120,10 +121,16 @@ class EpisodeSession(_Session):
         budget: int | None = None,
         budget_fraction: float | None = None,
         replay_stream: str | None = None,
+        replay_tags: ReplayTags | None = None,
         owner: str | None = None,
     ) -> EpisodeSession:
         episode = await env.create_episode(
-            scene_id, budget=budget, budget_fraction=budget_fraction, replay_stream=replay_stream, owner=owner
+            scene_id,
+            budget=budget,
+            budget_fraction=budget_fraction,
+            replay_stream=replay_stream,
+            replay_tags=replay_tags,
+            owner=owner,
         )
         return cls(env, episode)
 

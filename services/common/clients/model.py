@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from services.common.clients.episode import Observed
 from services.common.http_client import AsyncServiceClient, Call, ServiceClient
 from services.common.schemas.models import (
     InlineScene,
@@ -38,7 +39,7 @@ def _scene(scene: Scene | None) -> InlineScene | None:
     return InlineScene(**scene)
 
 
-def _observations(observed: list[Observation] | dict[int, list[int]] | None) -> list[Observation]:
+def _observations(observed: list[Observation] | Observed | None) -> list[Observation]:
     if observed is None:
         return []
     if isinstance(observed, dict):

@@ -12,6 +12,7 @@ from typing import Literal
 from pydantic import BaseModel, Field, model_validator
 
 from services.common.budget import interaction_budget
+from services.common.replay import ReplayTags
 from services.common.schemas.scenes import SceneId
 from services.common.schemas.strict import StrictModel, fields_error
 
@@ -43,11 +44,16 @@ class EpisodeCreate(StrictModel):
         description="evaluator scope: open the episode on behalf of this subject (the orchestrator opens a "
         "client-driven submission's episodes for its participant, with the phase's budget)",
     )
+    replay_tags: ReplayTags | None = Field(
+        default=None, description="with replay_stream: who makes the interactions, copied into each replay record"
+    )
 
     @model_validator(mode="after")
     def _one_budget(self) -> EpisodeCreate:
         if self.budget is not None and self.budget_fraction is not None:
             raise fields_error(("budget", "budget_fraction"), "give at most one of budget (a count) or budget_fraction")
+        if self.replay_tags is not None and self.replay_stream is None:
+            raise fields_error(("replay_tags", "replay_stream"), "replay_tags go with a replay_stream")
         return self
 
     def resolve_budget(self, num_objects: int) -> int:

@@ -79,6 +79,7 @@ async def create_episode(
         num_objects=loaded.num_objects,
         budget=budget,
         replay_stream=body.replay_stream,
+        replay_tags=body.replay_tags,
     )
     return _episode(facts, "open", 0, episodes.idle_ttl_s)
 
@@ -109,6 +110,7 @@ async def interact(
     record = None
     if facts.replay_stream is not None:
         record = ReplayRecord(
+            **(facts.replay_tags.model_dump() if facts.replay_tags else {}),
             scene_id=facts.scene_id,
             episode_id=episode_id,
             step=0,

@@ -12,6 +12,7 @@ from typing import Protocol
 import numpy as np
 
 from services.common.adaptation import DECISION_THRESHOLD, write_observations
+from services.common.clients.episode import Observed
 from services.common.clients.model import ModelClient
 from services.common.http_client import Call
 from services.common.schemas.models import (
@@ -22,8 +23,6 @@ from services.common.schemas.models import (
     PriorRequest,
     PriorResponse,
 )
-
-Observed = dict[int, list[int]]
 
 
 def observed_rows(observed: Observed, n: int) -> dict[int, np.ndarray]:

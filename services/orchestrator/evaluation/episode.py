@@ -13,8 +13,9 @@ import numpy as np
 from pydantic import BaseModel, Field
 
 from services.common.clients.env import EnvClient
+from services.common.clients.episode import Observed, SyncEpisodeSession, play_sync
 from services.common.scoring import score_graph
-from services.orchestrator.evaluation.beliefs import Beliefs, Observed
+from services.orchestrator.evaluation.beliefs import Beliefs
 from services.orchestrator.evaluation.methods import Method, pick
 from services.orchestrator.evaluation.metrics import apply_temperature, kind_masks, masked_counts, reliability_counts
 from services.orchestrator.evaluation.truth import SceneTruth
@@ -79,31 +80,23 @@ def play_scene(
     *,
     keep_edges: bool = False,
 ) -> SceneResult:
-    n = truth.num_objects
     fraction = 1.0 if mode == "stop" else float(mode)
-    episode = env.create_episode(truth.scene_id, budget_fraction=fraction)
-    try:
-        prior = _decision_view(method, beliefs.prior(truth.scene_id, n))
-        belief = prior
-        observed: Observed = {}
-        steps = [_step(method, belief, truth, 0)]
-        reason = "no_interaction" if method.picker == "none" else "budget_spent"
-        while len(observed) < episode.budget:
-            i = pick(method, belief, observed.keys(), rng, stop_when_confident=mode == "stop")
-            if i is None:
-                reason = "confident" if method.picker != "none" else reason
-                break
-            answer = env.interact(episode.episode_id, i)
-            observed[i] = sorted({c.object_id for c in answer.changed})
-            belief = _decision_view(method, beliefs.update(truth.scene_id, observed, n))
-            steps.append(_step(method, belief, truth, len(observed)))
-            if answer.truncated:
-                break
-        if len(observed) == n:
-            reason = "all_touched"
-    finally:
-        env.close_episode(episode.episode_id)
-    result = _result(method, truth, episode.budget, observed, prior, belief, steps, reason, keep_edges)
+    with SyncEpisodeSession.open(env, truth.scene_id, budget_fraction=fraction) as session:
+        prior = _decision_view(method, beliefs.prior(truth.scene_id, truth.num_objects))
+        belief = [prior]
+        steps = [_step(method, prior, truth, 0)]
+
+        def choose(session: SyncEpisodeSession) -> int | None:
+            return pick(method, belief[-1], session.observed.keys(), rng, stop_when_confident=mode == "stop")
+
+        def on_step(_: int, __: list[int]) -> None:
+            belief.append(_decision_view(method, beliefs.update(truth.scene_id, session.observed, truth.num_objects)))
+            steps.append(_step(method, belief[-1], truth, len(session.observed)))
+
+        ended = play_sync(session, choose, on_step)
+    reason = {"stopped": "no_interaction" if method.picker == "none" else "confident"}.get(ended, ended)
+    observed, episode = session.observed, session.episode
+    result = _result(method, truth, episode.budget, observed, prior, belief[-1], steps, reason, keep_edges)
     if keep_edges:
         centres = np.asarray(env.get_scene(truth.scene_id).centres, dtype=float)
         result = result.model_copy(update={"centres": centres.round(3).tolist(), "categories": truth.categories})

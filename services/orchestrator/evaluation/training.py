@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from services.common.clients.env import EnvClient
+from services.common.clients.episode import SyncEpisodeSession, SyncPicker, play_sync
 from services.common.clients.model import ModelClient
 from services.common.errors import ApiError
 from services.common.replay import read_replay
@@ -188,13 +189,17 @@ class Trainer:
         rng = np.random.default_rng(seed)
         self.progress(f"exploring {len(scenes)} {room} training scenes at random ({per_scene} each) -> {stream}")
         for summary in scenes:
-            budget = min(per_scene, summary.num_objects)
-            episode = self.env.create_episode(summary.scene_id, budget=budget, replay_stream=stream)
-            for obj in rng.choice(summary.num_objects, size=budget, replace=False):
-                self.env.interact(episode.episode_id, int(obj))
-            self.env.close_episode(episode.episode_id)
+            chosen = rng.choice(summary.num_objects, size=min(per_scene, summary.num_objects), replace=False)
+            with SyncEpisodeSession.open(self.env, summary.scene_id, budget=per_scene, replay_stream=stream) as episode:
+                play_sync(episode, _in_order(chosen.tolist()))
         self.state.put(key, done=True)
         return stream
+
+
+def _in_order(objects: list[int]) -> SyncPicker:
+    """A picker acting on ``objects`` one after another."""
+    left = iter(objects)
+    return lambda _: next(left)
 
 
 async def _read(redis_url: str, stream: str) -> list:

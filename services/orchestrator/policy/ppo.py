@@ -108,12 +108,19 @@ def value_loss(newvalue: Tensor, oldvalue: Tensor, returns: Tensor, clip_coef: f
     return 0.5 * torch.max(v_loss_unclipped, v_loss_clipped).mean()
 
 
-def ppo_update(agent: ActorCritic, buffer: RolloutBuffer, config: PPOConfig, *, seed: int = 0) -> dict[str, float]:
+def make_optimizer(agent: ActorCritic, config: PPOConfig) -> torch.optim.Adam:
+    """The run's one optimizer: made once with the policy and carried across loops (CleanRL keeps one
+    for the whole run; a new one per update would reset Adam's moments every loop)."""
+    return torch.optim.Adam(agent.parameters(), lr=config.learning_rate, eps=1e-5)
+
+
+def ppo_update(
+    agent: ActorCritic, optimizer: torch.optim.Optimizer, buffer: RolloutBuffer, config: PPOConfig, *, seed: int = 0
+) -> dict[str, float]:
     """GAE, then ``update_epochs`` passes of clipped minibatch updates. Returns the logged figures."""
     if len(buffer) == 0:
         return {}
     torch.manual_seed(seed)
-    optimizer = torch.optim.Adam(agent.parameters(), lr=config.learning_rate, eps=1e-5)
     advantages, returns = compute_gae(buffer.rewards, buffer.values, buffer.dones, 0.0, config.gamma, config.gae_lambda)
     # flatten the batch (already flat: one env)
     b_logprobs, b_advantages, b_returns, b_values = buffer.logprobs, advantages, returns, buffer.values
