@@ -90,7 +90,6 @@ def create_app(settings: OrchestratorSettings | None = None) -> FastAPI:
         app.state.runs = RunStore(app.state.redis)
         deps = RunDeps(
             store=app.state.runs,
-            redis=app.state.redis,
             env=app.state.clients["env"],
             model=app.state.clients["model"],
             admin=app.state.clients["admin"],
