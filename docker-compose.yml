@@ -1,7 +1,7 @@
 # The same system as `make up`: same variables, same ports. Secrets come from .env
 # (`make .env` writes one; never commit it). Redis is reachable only inside the compose network, and
 # the services' ports are published on 127.0.0.1 unless IFR_BIND_ADDRESS says otherwise.
-# The three images share one base image (service `base`): `make images` builds it first.
+# The service images share one base image (service `base`): `make images` builds it first.
 # Compose file format 2.4: the newest that both Debian's docker-compose 1.29 (used by CI to validate)
 # and Docker Compose v2 accept with `depends_on: condition: service_healthy`.
 version: "2.4"
@@ -12,13 +12,14 @@ x-service-env: &service-env
   IFR_ENV_URL: http://env:8001
   IFR_MODEL_URL: http://model:8002
   IFR_ORCH_URL: http://orchestrator:8003
+  IFR_EVALUATOR_URL: http://evaluator:8004
   IFR_DATA_DIR: /data/benchmark
   IFR_MODEL_STORE: /data/models
   IFR_LOG_LEVEL: ${IFR_LOG_LEVEL:-INFO}
   # the hidden test phase's seed (remote evaluation): `make .env` writes one; empty = no test phase
   IFR_EVAL_TEST_SEED: ${IFR_EVAL_TEST_SEED:-}
   # policy servers may be on loopback or on this compose network (fixed below), nowhere else
-  IFR_ORCH_POLICY_ALLOWED_NETWORKS: 127.0.0.0/8,::1/128,${IFR_COMPOSE_SUBNET:-172.30.12.0/24}
+  IFR_EVALUATOR_POLICY_ALLOWED_NETWORKS: 127.0.0.0/8,::1/128,${IFR_COMPOSE_SUBNET:-172.30.12.0/24}
   OMP_WAIT_POLICY: PASSIVE  # idle torch threads sleep instead of spinning on shared cores
 
 x-readyz: &readyz
@@ -28,11 +29,11 @@ x-readyz: &readyz
   start_period: 30s
 
 services:
-  # not a running service: the image the three below start FROM (built by `make images`)
+  # not a running service: the image the services below start FROM (built by `make images`)
   base:
     image: &base-image ifr-explore-base:0.1.0
     build: {context: ., dockerfile: services/stack/base.Dockerfile}
-    command: ["python", "-c", "print('the base image of env, model and orchestrator')"]
+    command: ["python", "-c", "print('the base image of env, model, orchestrator and evaluator')"]
     restart: "no"
 
   redis:
@@ -99,15 +100,41 @@ services:
       test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8003/readyz', timeout=2)"]
     restart: unless-stopped
 
-  # more evaluation workers: consumers of the submissions queue's group (scale with --scale evaluator=N)
+  # remote evaluation: phases, submissions, the leaderboard (HTML at /leaderboard), and
+  # IFR_EVALUATOR_WORKERS (default 4) evaluation workers in process
   evaluator:
-    build: {context: ., dockerfile: services/orchestrator/Dockerfile, args: {BASE_IMAGE: *base-image}}
-    command: ["python", "-m", "services.orchestrator.submissions"]
+    image: &evaluator-image ifr-explore-evaluator:0.1.0
+    build: &evaluator-build {context: ., dockerfile: services/evaluator/Dockerfile, args: {BASE_IMAGE: *base-image}}
+    environment:
+      <<: *service-env
+      IFR_EVALUATOR_HOST: 0.0.0.0
+      IFR_EVALUATOR_PORT: "8004"
+    ports: ["${IFR_BIND_ADDRESS:-127.0.0.1}:8004:8004"]
+    # model and orchestrator are not called, but must resolve when it starts: a policy_url may not name them
+    depends_on:
+      redis: {condition: service_healthy}
+      env: {condition: service_healthy}
+      model: {condition: service_started}
+      orchestrator: {condition: service_started}
+    healthcheck:
+      <<: *readyz
+      test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8004/readyz', timeout=2)"]
+    restart: unless-stopped
+
+  # more evaluation workers, no HTTP: consumers of the submissions queue's group, IFR_EVALUATOR_WORKERS
+  # each (scale with --scale evaluator-worker=N); the evaluator's image, with its settings
+  evaluator-worker:
+    image: *evaluator-image
+    build: *evaluator-build
+    command: ["python", "-m", "services.evaluator.standalone"]
     environment:
       <<: *service-env
     depends_on:
       redis: {condition: service_healthy}
       env: {condition: service_healthy}
+      model: {condition: service_started}
+      orchestrator: {condition: service_started}
+      evaluator: {condition: service_started}
     healthcheck:
       test: ["CMD", "python", "-c", "import os; os.kill(1, 0)"]
       interval: 30s

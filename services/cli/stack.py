@@ -11,7 +11,7 @@ from services.stack.local import SERVICES
 
 
 def up(timeout: float = typer.Option(60.0, help="seconds to wait for readiness")) -> None:
-    """Start Redis and the three services as local processes and wait until all are ready."""
+    """Start Redis and the four services as local processes and wait until all are ready."""
     stack = local_stack()
     try:
         urls = stack.up(timeout=timeout)

@@ -1,5 +1,6 @@
 """``ifr submit``, ``ifr submissions``, ``ifr leaderboard`` (remote evaluation, as a participant) and
-``ifr evaluate`` (the dev phase on one's own stack, with the evaluator's code).
+``ifr evaluate`` (the dev phase on one's own stack, with the evaluator's code). The first three call the
+evaluator service (``IFR_EVALUATOR_URL``, else the local stack's address of it).
 
 The participant's token comes from ``--token`` or ``IFR_TOKEN``; on a machine with a local stack
 (`make up`) a participant token for subject ``$USER`` is minted with the stack's secret instead."""
@@ -16,7 +17,7 @@ import typer
 from services.cli.context import environment, service_urls
 from services.common.auth import issue_token
 from services.common.clients.env import AsyncEnvClient
-from services.common.clients.orchestrator import OrchestratorClient
+from services.common.clients.evaluator import EvaluatorClient
 from services.common.errors import ApiError
 from services.common.schemas.submissions import (
     TERMINAL_SUBMISSION_STATES,
@@ -25,9 +26,9 @@ from services.common.schemas.submissions import (
     Submission,
     SubmissionCreate,
 )
-from services.orchestrator.submissions.addresses import AddressRefused, AllowedAddresses
-from services.orchestrator.submissions.leaderboard import column_label
-from services.orchestrator.submissions.phases import ROOM_TYPES, PhaseConfig
+from services.evaluator.addresses import AddressRefused, AllowedAddresses
+from services.evaluator.leaderboard import column_label
+from services.evaluator.phases import ROOM_TYPES, PhaseConfig
 
 TOKEN_HELP = "participant token (default: IFR_TOKEN, else one minted with the local stack's secret)"
 
@@ -44,9 +45,8 @@ def _token(token: str | None, scope: str = "participant") -> str:
     return issue_token(secret, getpass.getuser(), [scope], ttl_seconds=86400)
 
 
-def _orchestrator(token: str | None) -> OrchestratorClient:
-    url = environment().get("IFR_ORCH_URL") or service_urls()["orchestrator"]
-    return OrchestratorClient(url, token, timeout=60.0)
+def _evaluator(token: str | None) -> EvaluatorClient:
+    return EvaluatorClient(service_urls()["evaluator"], token, timeout=60.0)
 
 
 def _fail(exc: ApiError) -> typer.Exit:
@@ -92,13 +92,19 @@ def submit(
     """Submit a policy server for evaluation on a phase's scenes (client-driven mode: see the README)."""
     try:
         request = SubmissionCreate.model_validate(
-            dict(phase=phase, mode="policy_server", name=name, policy_url=policy_url, encoding=encoding,
-                 submission_id=submission_id)
+            dict(
+                phase=phase,
+                mode="policy_server",
+                name=name,
+                policy_url=policy_url,
+                encoding=encoding,
+                submission_id=submission_id,
+            )
         )
     except ValueError as exc:
         typer.echo(str(exc), err=True)
         raise typer.Exit(2) from None
-    with _orchestrator(_token(token)) as client:
+    with _evaluator(_token(token)) as client:
         try:
             submission = client.submit(request)
             typer.echo(f"submission {submission.submission_id}: {submission.status}", err=True)
@@ -118,7 +124,7 @@ def submissions(
     limit: int = typer.Option(20),
 ) -> None:
     """Your submissions (status, failure category, per-room results)."""
-    with _orchestrator(_token(token)) as client:
+    with _evaluator(_token(token)) as client:
         try:
             if submission_id:
                 _report(client.submission(submission_id), as_json)
@@ -149,8 +155,8 @@ def leaderboard(
     order: str | None = typer.Option(None, help="asc | desc (default: best first)"),
     as_json: bool = typer.Option(False, "--json"),
 ) -> None:
-    """A phase's leaderboard (public); the page is at <orchestrator>/leaderboard?phase=..."""
-    with _orchestrator(None) as client:
+    """A phase's leaderboard (public); the page is at <evaluator>/leaderboard?phase=..."""
+    with _evaluator(None) as client:
         try:
             board = client.leaderboard(phase, sort, order)
         except ApiError as exc:
@@ -176,7 +182,7 @@ def evaluate(
     """Play the dev phase against a policy server on your own stack, with the evaluator's code."""
     from tqdm import tqdm
 
-    from services.orchestrator.submissions.local import evaluate_locally
+    from services.evaluator.local import evaluate_locally
 
     token = _token(None, scope="evaluator")  # scoring reads the ground truth of the (public) dev scenes
     phase = PhaseConfig("dev", tuple(room_type), scenes, tuple(float(b) for b in budgets.split(",")), 0, None)
@@ -191,8 +197,13 @@ def evaluate(
         env = AsyncEnvClient(service_urls()["env"], token, timeout=120.0)
         try:
             return await evaluate_locally(
-                policy_url, env, phase, allowed=AllowedAddresses(allow.split(",")), call_timeout_s=call_timeout,
-                encoding=encoding, progress=progress,
+                policy_url,
+                env,
+                phase,
+                allowed=AllowedAddresses(allow.split(",")),
+                call_timeout_s=call_timeout,
+                encoding=encoding,
+                progress=progress,
             )
         finally:
             await env.aclose()

@@ -1,5 +1,5 @@
 """Ids of the hidden test phase's scenes, shared by the env service (which serves them) and the
-orchestrator (which evaluates submissions on them).
+evaluator (which evaluates submissions on them).
 
 The hidden scenes are the benchmark's test split (held-out geometry, as in the public test split)
 generated from a seed that exists only in the server's configuration (``IFR_EVAL_TEST_SEED``). Their

@@ -1,6 +1,6 @@
 """Settings base: every value comes from the environment with a per-service prefix
-(``IFR_ENV_``, ``IFR_MODEL_``, ``IFR_ORCH_``), falling back to the system-wide ``IFR_`` name, so
-``IFR_REDIS_URL`` serves all three while ``IFR_MODEL_REDIS_URL`` overrides it for one.
+(``IFR_ENV_``, ``IFR_MODEL_``, ``IFR_ORCH_``, ``IFR_EVALUATOR_``), falling back to the system-wide ``IFR_``
+name, so ``IFR_REDIS_URL`` serves all four while ``IFR_MODEL_REDIS_URL`` overrides it for one.
 Secrets (Redis password in the URL, the token secret) have no defaults."""
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ from pathlib import Path
 from pydantic import Field, SecretStr
 from pydantic_settings import BaseSettings, EnvSettingsSource, PydanticBaseSettingsSource, SettingsConfigDict
 
-DEFAULT_PORTS = {"env": 8001, "model": 8002, "orchestrator": 8003}
+DEFAULT_PORTS = {"env": 8001, "model": 8002, "orchestrator": 8003, "evaluator": 8004}
 
 
 class ServiceSettings(BaseSettings):

@@ -2,7 +2,7 @@
 geometry) generated from the server-only seed, under opaque ids (``services.common.hidden_scenes``).
 
 They are never listed; their ground truth is served, like every scene's, to evaluators and admins
-only; participants reach them only through the episodes the orchestrator opens for a submission."""
+only; participants reach them only through the episodes the evaluator service opens for a submission."""
 
 from __future__ import annotations
 

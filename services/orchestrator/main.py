@@ -23,13 +23,10 @@ from services.common.clients.model import AsyncModelClient
 from services.common.errors import RETRY_AFTER_S, error_response
 from services.common.http_client import AsyncServiceClient
 from services.common.tasks import cancel_and_wait
-from services.orchestrator.api.leaderboard import router as leaderboard_router
 from services.orchestrator.api.runs import router as runs_router
-from services.orchestrator.api.submissions import router as submissions_router
 from services.orchestrator.config import OrchestratorSettings
 from services.orchestrator.loop import RunDeps
 from services.orchestrator.runs import RunStore
-from services.orchestrator.submissions import runtime as evaluation
 from services.orchestrator.worker import RunWorker
 
 log = logging.getLogger("ifr.orchestrator")
@@ -76,7 +73,6 @@ async def system_status(request: Request, _: ParticipantDep) -> SystemStatus:
 
 def create_app(settings: OrchestratorSettings | None = None) -> FastAPI:
     settings = settings or OrchestratorSettings()  # type: ignore[call-arg]
-    evaluation.phases_from(settings)  # a bad phase setting (or hidden seed) stops the service before it serves
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
@@ -98,17 +94,11 @@ def create_app(settings: OrchestratorSettings | None = None) -> FastAPI:
         )
         app.state.run_worker = RunWorker(deps, lease_s=settings.run_lease_s, poll_s=settings.run_poll_s)
         worker = asyncio.create_task(app.state.run_worker.serve()) if settings.run_worker else None
-        app.state.submissions = evaluation.context(settings, app.state.redis, app.state.clients["env"])
-        evaluators = [
-            asyncio.create_task(evaluation.worker(settings, app.state.submissions, app.state.redis).serve())
-            for _ in range(settings.eval_workers)
-        ]
         try:
             yield
         finally:
-            for task in [*evaluators, *([worker] if worker is not None else [])]:
-                if (error := await cancel_and_wait(task)) is not None:
-                    log.error("a background task had ended with an error", exc_info=error)
+            if worker is not None and (error := await cancel_and_wait(worker)) is not None:
+                log.error("the run worker had ended with an error", exc_info=error)
             await asyncio.gather(*(c.aclose() for c in app.state.clients.values()))
 
     def ready_check(name: str):  # noqa: ANN202
@@ -121,16 +111,16 @@ def create_app(settings: OrchestratorSettings | None = None) -> FastAPI:
         service="orchestrator",
         version=VERSION,
         settings=settings,
-        description="PPO exploration, the explore-train loop and test-time adaptation over the env and model services; "
-        "remote evaluation of submitted policies (phases, submissions, leaderboard).",
-        routers=[status_router, runs_router, submissions_router, leaderboard_router],
+        description="PPO exploration, the explore-train loop and test-time adaptation over the env and model services "
+        "(the explore-train runs). Remote evaluation of submitted policies is the evaluator service's.",
+        routers=[status_router, runs_router],
         ready_checks={name: ready_check(name) for name in DEPENDENCIES},
         lifespan=lifespan,
     )
 
     @app.exception_handler(httpx.TransportError)
     async def _dependency_down(_: Request, exc: httpx.TransportError) -> JSONResponse:
-        # a route that calls env (submissions) while it is down: the dependency's outage, not a bug
+        # a route that calls a dependency (/v1/status) while it goes down: the dependency's outage, not a bug
         return error_response(
             503, "dependency_unavailable", f"a service this one calls does not answer ({exc.__class__.__name__})",
             headers={"Retry-After": str(RETRY_AFTER_S)},

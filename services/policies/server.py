@@ -1,7 +1,7 @@
 """A policy server: the protocol's two routes around any object with ``act`` and ``predict``.
 
 ``protocol_app(policy)`` is a complete server (request ids, the system's JSON error shape, JSON or
-binary bodies); its OpenAPI document is the protocol itself, which the orchestrator publishes at
+binary bodies); its OpenAPI document is the protocol itself, which the evaluator service publishes at
 ``/v1/protocol/openapi.json``. ``run(app, port)`` serves it with uvicorn.
 """
 

@@ -1,4 +1,4 @@
-"""``make up`` / ``make down`` / ``make logs``: Redis and the three services as local processes under
+"""``make up`` / ``make down`` / ``make logs``: Redis and the four services as local processes under
 ``var/``. Same environment variables and ports as docker-compose.yml, so both are one system.
 
 var/stack.env   generated secrets (token secret, Redis password), mode 600, reused on the next up
@@ -20,9 +20,14 @@ from services.common.settings import DEFAULT_PORTS, service_url
 from services.stack.processes import alive, command_line, spawn, stop, wait_ready
 from services.stack.redis_server import RedisServer
 
-SERVICES = ("env", "model", "orchestrator")
-PREFIXES = {"env": "IFR_ENV_", "model": "IFR_MODEL_", "orchestrator": "IFR_ORCH_"}
-URL_VARS = {"env": "IFR_ENV_URL", "model": "IFR_MODEL_URL", "orchestrator": "IFR_ORCH_URL"}
+SERVICES = ("env", "model", "orchestrator", "evaluator")
+PREFIXES = {"env": "IFR_ENV_", "model": "IFR_MODEL_", "orchestrator": "IFR_ORCH_", "evaluator": "IFR_EVALUATOR_"}
+URL_VARS = {
+    "env": "IFR_ENV_URL",
+    "model": "IFR_MODEL_URL",
+    "orchestrator": "IFR_ORCH_URL",
+    "evaluator": "IFR_EVALUATOR_URL",
+}
 DEFAULT_REDIS_PORT = 6390  # not 6379, so a system Redis is never mistaken for ours
 
 

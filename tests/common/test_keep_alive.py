@@ -17,8 +17,8 @@ from fastapi import FastAPI, Request
 
 from services.common.http_client import CLIENT_KEEP_ALIVE_S, SERVER_KEEP_ALIVE_S, AsyncServiceClient, ServiceClient
 from services.common.schemas.policy import PolicyObservation
-from services.orchestrator.submissions.addresses import Target
-from services.orchestrator.submissions.policy_client import PolicyClient
+from services.evaluator.addresses import Target
+from services.evaluator.policy_client import PolicyClient
 from services.stack.redis_server import free_port
 
 IDLE_S = CLIENT_KEEP_ALIVE_S + 0.3  # longer than a client keeps an idle connection

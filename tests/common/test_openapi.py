@@ -9,6 +9,8 @@ import pytest
 
 from services.env.config import EnvSettings
 from services.env.main import create_app as env_app
+from services.evaluator.config import EvaluatorSettings
+from services.evaluator.main import create_app as evaluator_app
 from services.model.config import ModelSettings
 from services.model.main import create_app as model_app
 from services.orchestrator.config import OrchestratorSettings
@@ -30,11 +32,12 @@ def _spec(name: str, tmp_path, auth_secret: str) -> dict[str, Any]:
         "env": lambda: env_app(EnvSettings(**common, data_dir=tmp_path)),
         "model": lambda: model_app(ModelSettings(**common, store=tmp_path / "m")),
         "orchestrator": lambda: orchestrator_app(OrchestratorSettings(**common)),
+        "evaluator": lambda: evaluator_app(EvaluatorSettings(**common)),
     }[name]()
     return app.openapi()
 
 
-@pytest.mark.parametrize("name", ["env", "model", "orchestrator"])
+@pytest.mark.parametrize("name", ["env", "model", "orchestrator", "evaluator"])
 def test_openapi_refs_resolve(name: str, tmp_path, auth_secret: str) -> None:
     spec = _spec(name, tmp_path, auth_secret)
     schemas = spec["components"]["schemas"]

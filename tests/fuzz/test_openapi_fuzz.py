@@ -15,6 +15,7 @@ from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis.errors import Unsatisfiable
 from schemathesis import GenerationMode
 
+from services.stack.local import SERVICES
 from services.stack.processes import wait_ready
 
 EXAMPLES = 20
@@ -37,9 +38,12 @@ def services(start_service) -> Iterator[dict[str, str]]:  # noqa: ANN001
     env = start_service("env")
     model = start_service("model", extra_env=TINY_MODEL)
     orchestrator = start_service("orchestrator")
-    for handle in (env, model, orchestrator):
+    evaluator = start_service("evaluator")
+    handles = (env, model, orchestrator, evaluator)
+    for handle in handles:
         wait_ready(handle.url, timeout=60, pid=handle.pid, log_path=handle.log_path)
-    yield {"env": env.url, "model": model.url, "orchestrator": orchestrator.url}
+    assert {h.name for h in handles} == set(SERVICES)  # every service of the system is fuzzed
+    yield {handle.name: handle.url for handle in handles}
 
 
 def _fuzz(base_url: str, token: str, statuses: list[int]) -> list[str]:  # noqa: C901 - one loop

@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-SERVICES = ("env", "model", "orchestrator")
+SERVICES = ("env", "model", "orchestrator", "evaluator")
 
 
 def test_the_build_context_leaves_out_the_venv_data_and_secrets() -> None:
@@ -20,7 +20,7 @@ def test_the_build_context_leaves_out_the_venv_data_and_secrets() -> None:
     assert {".venv/", "var/", ".env", ".git/"} <= ignored
 
 
-def test_the_three_images_start_from_one_base_image() -> None:
+def test_the_service_images_start_from_one_base_image() -> None:
     for name in SERVICES:
         text = (ROOT / "services" / name / "Dockerfile").read_text()
         assert re.search(r"^FROM \$\{BASE_IMAGE\}$", text, re.M), name
@@ -32,7 +32,7 @@ def test_the_three_images_start_from_one_base_image() -> None:
 def test_published_ports_are_on_loopback_unless_told_otherwise() -> None:
     compose = (ROOT / "docker-compose.yml").read_text()
     ports = re.findall(r"^\s+ports: \[(.*)\]$", compose, re.M)
-    assert len(ports) == 3
+    assert len(ports) == len(SERVICES)  # the four HTTP services; evaluator-worker serves none
     assert all(p.startswith('"${IFR_BIND_ADDRESS:-127.0.0.1}:') for p in ports), ports
 
 

@@ -1,4 +1,4 @@
-"""`make up` for real: Redis and the three services as processes, the same code the Makefile runs."""
+"""`make up` for real: Redis and the four services as processes, the same code the Makefile runs."""
 
 from __future__ import annotations
 
@@ -54,7 +54,7 @@ def _wait_state(env: dict[str, str], run_id: str, until: Callable[[str], bool], 
 
 def test_up_brings_everything_to_ready_and_down_leaves_nothing(stack: LocalStack, stack_env) -> None:
     urls = stack.up(timeout=90)
-    assert set(urls) == set(SERVICES)
+    assert set(urls) == set(SERVICES) == {"env", "model", "orchestrator", "evaluator"}
     for url in urls.values():
         assert httpx.get(f"{url}/readyz", timeout=5).status_code == 200
     pids = stack.running()
@@ -63,7 +63,12 @@ def test_up_brings_everything_to_ready_and_down_leaves_nothing(stack: LocalStack
 
     ok = _cli(stack_env, "status")
     assert ok.exit_code == 0, ok.output
-    assert ok.output.count("ready") >= 3 and "NOT" not in ok.output
+    assert ok.output.count("ready") >= len(SERVICES) and "NOT" not in ok.output
+    assert "evaluator" in ok.output
+    # the CLI finds the evaluator of the stack: remote evaluation's commands go to it
+    board = _cli(stack_env, "leaderboard", "--json")
+    assert board.exit_code == 0, board.output
+    assert json.loads(board.output)["phase"] == "dev"
 
     # the main job: a test scene played like a robot would, scored, and drawn; then a (short) live run
     picture_dir = stack.root / "demo"

@@ -41,7 +41,7 @@ class EpisodeCreate(StrictModel):
         default=None,
         min_length=1,
         max_length=128,
-        description="evaluator scope: open the episode on behalf of this subject (the orchestrator opens a "
+        description="evaluator scope: open the episode on behalf of this subject (the evaluator service opens a "
         "client-driven submission's episodes for its participant, with the phase's budget)",
     )
     replay_tags: ReplayTags | None = Field(

@@ -1,5 +1,5 @@
 """The policy-server protocol: what the evaluator sends a submitted policy and what it must answer.
-Shared by the evaluator (services/orchestrator/submissions/) and the shipped policy servers
+Shared by the evaluator service (services/evaluator/) and the shipped policy servers
 (services/policies/), so both sides validate the same models.
 
 A policy server has two routes (``services.policies.server.protocol_app`` builds one):

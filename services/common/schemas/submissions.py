@@ -1,4 +1,4 @@
-"""Wire models of remote evaluation (the orchestrator's ``/v1/submissions``, ``/v1/phases`` and
+"""Wire models of remote evaluation (the evaluator service's ``/v1/submissions``, ``/v1/phases`` and
 ``/v1/leaderboard``): phases with hidden test scenes, submissions in two modes, results per room type.
 
 Status vocabulary is EvalAI's (``submitted``, ``running``, ``finished``, ``failed``), with the failure's

@@ -67,7 +67,7 @@ async def create_episode(
             403,
             "hidden_scene",
             "episodes on hidden test scenes are opened by the evaluator for a submission: "
-            "POST /v1/submissions/{id}/tasks/{task}/episode on the orchestrator",
+            "POST /v1/submissions/{id}/tasks/{task}/episode on the evaluator service",
         )
     loaded = await load_scene(scenes, body.scene_id, principal)
     budget = body.resolve_budget(loaded.num_objects)

@@ -1,0 +1,1 @@
+"""The evaluator's routers: phases and submissions (submissions.py), the leaderboard (leaderboard.py)."""

@@ -1,0 +1,201 @@
+"""``/v1/phases``, ``/v1/submissions``: remote evaluation of submitted policies (EvalAI's vocabulary).
+
+- ``policy_server`` mode: the body names the policy server's URL (an allowed address, checked here and
+  again when the evaluation starts); the record and its queue entry are written before the 202; the
+  evaluation workers play it (services/evaluator/worker.py).
+- ``client`` mode: the answer (201) lists the tasks; per task the client opens the episode
+  (``.../tasks/{k}/episode``), interacts with the env service using its own token, and posts the graph
+  (``.../tasks/{k}/prediction``).
+
+A participant sees its own submissions only (another's is a 404, like an unknown id); evaluators and
+admins see all. Scores appear when a submission has finished, never per task.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Depends, Query, Request, Response
+
+from services.common.auth import ParticipantDep, Principal, may_access
+from services.common.errors import ApiError, ErrorDetail, ErrorResponse
+from services.common.limits import TooManyRequests
+from services.common.schemas.episodes import Episode
+from services.common.schemas.submissions import (
+    PhaseList,
+    PredictionAccepted,
+    PredictionCreate,
+    Submission,
+    SubmissionCreate,
+    SubmissionPage,
+)
+from services.evaluator import client_mode
+from services.evaluator.addresses import AddressRefused
+from services.evaluator.context import SubmissionsContext
+from services.evaluator.phases import phase_tasks
+from services.evaluator.records import QuotaExceeded, new_submission_id, utc_day
+
+router = APIRouter(prefix="/v1", tags=["submissions"])
+_ERRORS: dict[int | str, dict] = {code: {"model": ErrorResponse} for code in (401, 403, 404, 409, 422)}
+
+
+def get_context(request: Request) -> SubmissionsContext:
+    return request.app.state.submissions
+
+
+ContextDep = Annotated[SubmissionsContext, Depends(get_context)]
+
+
+class QuotaError(TooManyRequests):
+    def __init__(self, exceeded: QuotaExceeded, phase: str) -> None:
+        reset = exceeded.resets_at.strftime("%Y-%m-%dT%H:%M:%SZ")
+        super().__init__(
+            f"the {phase} phase allows {exceeded.limit} submissions per participant and UTC day; "
+            f"the quota resets at {reset}",
+            max(1.0, exceeded.resets_at.timestamp() - time.time()),
+        )
+        self.code = "quota_exceeded"
+        self.reset = reset
+        self.details = [ErrorDetail(field="phase", message=f"quota of {exceeded.limit} per day; resets at {reset}")]
+
+    @property
+    def headers(self) -> dict[str, str]:
+        return {**super().headers, "X-Quota-Reset": self.reset}
+
+
+def public(submission: Submission) -> Submission:
+    """What the owner sees: a policy server's tasks stay server-side (no hidden scene id leaves it)."""
+    if submission.mode == "policy_server":
+        return submission.model_copy(update={"tasks": []})
+    return submission
+
+
+async def _owned(ctx: SubmissionsContext, principal: Principal, submission_id: str) -> Submission:
+    submission = await ctx.store.hydrated(submission_id)
+    if submission is None or not may_access(principal, submission.owner):
+        raise ApiError(404, "submission_not_found", f"no submission {submission_id!r}")
+    return submission
+
+
+@router.get("/phases", response_model=PhaseList, summary="The phases, their scenes per room type, budgets, quotas")
+async def list_phases(_: ParticipantDep, ctx: ContextDep) -> PhaseList:
+    return PhaseList(items=[p.public() for p in ctx.phases.values()])
+
+
+@router.post(
+    "/submissions",
+    status_code=202,
+    response_model=Submission,
+    summary="Submit a policy server (202, evaluated by the workers) or start a client-driven submission (201)",
+    responses={
+        **_ERRORS,
+        200: {"model": Submission, "description": "a known client-chosen submission_id: that submission"},
+        201: {"model": Submission, "description": "client mode: the submission and its tasks"},
+        429: {"model": ErrorResponse, "description": "over the daily quota (Retry-After, X-Quota-Reset)"},
+    },
+)
+async def create_submission(
+    body: SubmissionCreate, principal: ParticipantDep, ctx: ContextDep, response: Response
+) -> Submission:
+    phase = ctx.phases[body.phase]
+    if not phase.available:
+        raise ApiError(409, "phase_unavailable", f"the {body.phase} phase is not configured on this server")
+    if body.policy_url is not None:
+        try:
+            await ctx.allowed.check(body.policy_url)
+        except AddressRefused as exc:
+            raise ApiError.for_field(422, "policy_url_not_allowed", "policy_url", str(exc)) from None
+    now = time.time()
+    tasks = await phase_tasks(phase, ctx.env)
+    submission = Submission(
+        submission_id=new_submission_id(principal.subject, body.submission_id),
+        owner=principal.subject,
+        name=body.name,
+        phase=body.phase,
+        mode=body.mode,
+        policy_url=body.policy_url,
+        encoding=body.encoding,
+        status="submitted",
+        created_at=now,
+        tasks_total=len(tasks),
+        tasks=tasks,
+        quota_day=utc_day(now),
+        deadline_at=now + ctx.client_deadline_s if body.mode == "client" else None,
+    )
+    quota = None if principal.has("evaluator") else phase.daily_quota
+    try:
+        stored, created = await ctx.store.create(submission, quota, enqueue=body.mode == "policy_server")
+    except QuotaExceeded as exc:
+        raise QuotaError(exc, body.phase) from None
+    if not created:
+        if stored.owner != principal.subject:  # cannot happen: ids live in their owner's namespace
+            raise ApiError(409, "submission_id_taken", "choose another submission_id")
+        response.status_code = 200
+    elif body.mode == "client":
+        response.status_code = 201
+    return public(stored)
+
+
+@router.get("/submissions", response_model=SubmissionPage, summary="Your submissions, newest first", responses=_ERRORS)
+async def list_submissions(
+    principal: ParticipantDep,
+    ctx: ContextDep,
+    limit: Annotated[int, Query(ge=1, le=200)] = 50,
+    page_token: Annotated[str | None, Query(max_length=32, description="next_page_token of the previous page")] = None,
+) -> SubmissionPage:
+    if page_token is not None:
+        try:
+            if not math.isfinite(float(page_token)):
+                raise ValueError
+        except ValueError:
+            raise ApiError.for_field(422, "validation_error", "page_token", "not a token this API gave") from None
+    owner = None if principal.has("evaluator") else principal.subject
+    try:
+        items, token = await ctx.store.page(owner, limit, page_token)
+    except ValueError as exc:
+        raise ApiError.for_field(422, "validation_error", "page_token", str(exc)) from None
+    return SubmissionPage(items=[public(s) for s in items], next_page_token=token)
+
+
+@router.get("/submissions/{submission_id}", response_model=Submission, summary="A submission", responses=_ERRORS)
+async def get_submission(submission_id: str, principal: ParticipantDep, ctx: ContextDep) -> Submission:
+    return public(await _owned(ctx, principal, submission_id))
+
+
+@router.post(
+    "/submissions/{submission_id}/tasks/{task}/episode",
+    response_model=Episode,
+    summary="Client mode: the env episode of a task (opened on first call, with the phase's budget)",
+    responses=_ERRORS,
+)
+async def open_task_episode(submission_id: str, task: int, principal: ParticipantDep, ctx: ContextDep) -> Episode:
+    submission = await _owned(ctx, principal, submission_id)
+    return await client_mode.open_episode(ctx.store, ctx.env, submission, task)
+
+
+@router.post(
+    "/submissions/{submission_id}/tasks/{task}/prediction",
+    response_model=PredictionAccepted,
+    summary="Client mode: the predicted graph of a task (scored on the server; scores when all are in)",
+    responses=_ERRORS,
+)
+async def post_prediction(
+    submission_id: str, task: int, body: PredictionCreate, principal: ParticipantDep, ctx: ContextDep
+) -> PredictionAccepted:
+    submission = await _owned(ctx, principal, submission_id)
+    if 0 <= task < len(submission.tasks):
+        truth = await ctx.truths.truth(submission.tasks[task].scene_id)
+    else:
+        truth = None
+    return await client_mode.predict(ctx.store, ctx.env, submission, task, body.edges, truth)  # type: ignore[arg-type]
+
+
+@router.get(
+    "/protocol/openapi.json",
+    summary="The policy-server protocol (what a policy server must answer), as OpenAPI",
+    response_model=dict[str, Any],
+)
+async def policy_protocol(ctx: ContextDep) -> dict[str, Any]:
+    return ctx.protocol_spec()

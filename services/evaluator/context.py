@@ -1,0 +1,27 @@
+"""What the submissions and leaderboard routes need, built once in the evaluator's lifespan."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from services.common.clients.env import AsyncEnvClient
+from services.evaluator.addresses import AllowedAddresses
+from services.evaluator.phases import PhaseConfig
+from services.evaluator.records import SubmissionStore
+from services.evaluator.worker import Truths
+
+
+@dataclass
+class SubmissionsContext:
+    store: SubmissionStore
+    phases: dict[str, PhaseConfig]
+    allowed: AllowedAddresses
+    env: AsyncEnvClient
+    truths: Truths
+    client_deadline_s: float
+
+    def protocol_spec(self) -> dict[str, Any]:
+        from services.policies.server import protocol_spec
+
+        return protocol_spec()
