@@ -1,6 +1,7 @@
-"""One task of a policy-server submission: the evaluator opens an env episode (the env enforces the
-budget), sends the policy what the paper's agent may see, acts on the objects it names, asks it for the
-graph at the end, and scores the graph against the ground truth with the shared scoring.
+"""One task of a policy-server submission: the evaluator opens an env episode with the system's episode
+client (``services.common.clients.episode``; the env enforces the budget), sends the policy what the
+paper's agent may see, acts on the objects it names, asks it for the graph at the end, and scores the
+graph against the ground truth with the shared scoring.
 
 A malformed answer, an object outside the scene or one already acted on is a failed step: it uses one
 action of the budget, reveals nothing, and its reason is recorded (and sent back as ``last_error``).
@@ -8,7 +9,6 @@ action of the budget, reveals nothing, and its reason is recorded (and sent back
 
 from __future__ import annotations
 
-import contextlib
 import time
 import uuid
 from collections.abc import Callable
@@ -17,8 +17,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from services.common.clients.env import AsyncEnvClient
+from services.common.clients.episode import Choice, EpisodeSession, Failed, play
 from services.common.schemas.models import InlineScene
-from services.common.schemas.policy import EndReason, EpisodeEnd, PolicyObservation, PolicyPrediction, RevealedRow
+from services.common.schemas.policy import EpisodeEnd, PolicyObservation, PolicyPrediction, RevealedRow
 from services.common.schemas.scenes import SceneView
 from services.common.schemas.submissions import Task
 from services.common.scoring import score_graph
@@ -82,58 +83,77 @@ async def play_task(
     worker: str,
     time_left: Callable[[], float],
 ) -> Played:
+    """The task's episode through the system's episode client (``services.common.clients.episode``): the
+    policy picks, a refused answer is the session's failed step, env judges the budget. Every exception
+    of ``policy`` (PolicyTimeout, PolicyUnreachable) passes through untouched: the worker makes it the
+    policy's failure."""
     started = time.monotonic()
     n = int(truth.shape[0])
-    episode = await env.create_episode(task.scene_id, budget_fraction=task.budget_fraction)
-    budget = episode.budget
-    opaque = str(uuid.uuid4())  # the policy never learns the env's episode id
-    observed: dict[int, list[int]] = {}
-    errors: list[tuple[int, str]] = []
-    steps = 0
-    reason: EndReason = "budget_spent"
-    observation = PolicyObservation(
-        episode_id=opaque, step=0, num_objects=n, budget=budget, budget_left=budget, scene=scene
-    )
-    try:
-        while steps < budget:
-            if len(observed) == n:
-                reason = "all_touched"
-                break
-            answer = await policy.act(observation, time_left())
-            error, revealed = None, None
-            if isinstance(answer, Malformed):
-                error = answer.reason
-            elif answer.action == "stop":
-                reason = "stopped"
-                break
-            else:
-                object_id = int(answer.object_id)  # type: ignore[arg-type]  # 'act' carries one
-                if not 0 <= object_id < n:  # never sent to env: its 422 would look like the system failing
-                    error = f"object_id {object_id} is not in this scene (ids 0..{n - 1})"
-                elif object_id in observed:
-                    error = f"object {object_id} was already acted on"
-                else:
-                    answer_row = await env.interact(episode.episode_id, object_id)
-                    observed[object_id] = sorted(c.object_id for c in answer_row.changed)
-                    revealed = RevealedRow(object_id=object_id, changed=observed[object_id])
-            if error is not None:
-                errors.append((steps, error))
-            steps += 1
-            observation = PolicyObservation(
-                episode_id=opaque,
-                step=steps,
-                num_objects=n,
-                budget=budget,
-                budget_left=budget - steps,
-                revealed=revealed,
-                last_error=error,
-            )
-        prediction = await policy.predict(EpisodeEnd(episode_id=opaque, reason=reason, interactions=len(observed)))
-    finally:
-        await _close(env, episode.episode_id)
+    async with await EpisodeSession.open(env, task.scene_id, budget_fraction=task.budget_fraction) as session:
+        picker = _PolicyPicker(policy, n, scene, time_left)
+        reason = await play(session, picker.pick, picker.revealed)
+        if reason == "all_touched" and session.budget_left == 0:
+            # both at once (a budget of N, every object touched): the policy is told 'budget_spent', as
+            # it always was here (the budget was the first end checked)
+            reason = "budget_spent"
+        interactions = len(session.observed)
+        end = EpisodeEnd(episode_id=picker.opaque, reason=reason, interactions=interactions)
+        prediction = await policy.predict(end)
+        errors = list(session.failed)
+        steps = session.steps
     graph = _graph(prediction, n, steps, errors)
-    result = score_task(task, graph, truth, len(observed), len(errors), worker, time.monotonic() - started)
+    result = score_task(task, graph, truth, interactions, len(errors), worker, time.monotonic() - started)
     return Played(result, errors)
+
+
+class _PolicyPicker:
+    """Asks the policy for each step: the observation of step k carries what step k-1 revealed or why it
+    failed. An answer is checked here, before env is ever called: malformed, an object outside the scene
+    (``0 <= id < n``) or one already acted on is a ``Failed`` step (one action of the budget, nothing
+    revealed; env would answer a repeat for free, and a bad id with a 422 that looks like the system failing)."""
+
+    def __init__(self, policy: PolicyClient, n: int, scene: InlineScene, time_left: Callable[[], float]) -> None:
+        self.policy = policy
+        self.n = n
+        self.scene: InlineScene | None = scene  # sent once, with step 0
+        self.time_left = time_left
+        self.opaque = str(uuid.uuid4())  # the policy never learns the env's episode id
+        self.last_row: RevealedRow | None = None
+        self.last_error: str | None = None
+
+    def observation(self, session: EpisodeSession) -> PolicyObservation:
+        observation = PolicyObservation(
+            episode_id=self.opaque,
+            step=session.steps,  # failed steps included
+            num_objects=self.n,
+            budget=session.budget,
+            budget_left=session.budget_left,
+            scene=self.scene,
+            revealed=self.last_row,
+            last_error=self.last_error,
+        )
+        self.scene, self.last_row, self.last_error = None, None, None
+        return observation
+
+    async def pick(self, session: EpisodeSession) -> Choice:
+        answer = await self.policy.act(self.observation(session), self.time_left())
+        if isinstance(answer, Malformed):
+            return self._failed(answer.reason)
+        if answer.action == "stop":
+            return None
+        object_id = int(answer.object_id)  # type: ignore[arg-type]  # 'act' carries one
+        if not 0 <= object_id < self.n:  # never sent to env: its 422 would look like the system failing
+            return self._failed(f"object_id {object_id} is not in this scene (ids 0..{self.n - 1})")
+        if object_id in session.observed:
+            return self._failed(f"object {object_id} was already acted on")
+        return object_id
+
+    def _failed(self, reason: str) -> Failed:
+        self.last_error = reason
+        return Failed(reason)
+
+    async def revealed(self, object_id: int, row: list[int]) -> None:
+        self.last_row = RevealedRow(object_id=object_id, changed=row)
 
 
 def _graph(prediction: PolicyPrediction | Malformed, n: int, steps: int, errors: list[tuple[int, str]]) -> np.ndarray:
@@ -146,8 +166,3 @@ def _graph(prediction: PolicyPrediction | Malformed, n: int, steps: int, errors:
         errors.append((steps, f"prediction: {graph}"))
         return np.zeros((n, n), dtype=bool)
     return graph
-
-
-async def _close(env: AsyncEnvClient, episode_id: str) -> None:
-    with contextlib.suppress(Exception):  # an episode left open expires on its own; the score stands
-        await env.close_episode(episode_id)
