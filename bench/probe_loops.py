@@ -26,8 +26,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from services.cli.context import environment, service_urls  # noqa: E402
 from services.common.auth import issue_token  # noqa: E402
 from services.common.clients.orchestrator import OrchestratorClient  # noqa: E402
-from services.orchestrator.evaluation.tables import markdown_table  # noqa: E402
-from services.orchestrator.evaluation.training import training_key  # noqa: E402
+from services.reproduce.tables import markdown_table  # noqa: E402
+from services.reproduce.training import training_key  # noqa: E402
 
 ROLE_METHODS = {"final": "Ours-Final", "random_explore": "Abla-RandomExplore", "no_binary_prior": "Abla-NoBinaryPrior"}
 

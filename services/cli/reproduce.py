@@ -14,19 +14,20 @@ import time
 from pathlib import Path
 from typing import Any
 
+import httpx
 import typer
 
-from services.cli.context import environment, service_urls, stack_root
+from services.cli.context import environment, service_urls
 from services.common.auth import issue_token
 from services.common.clients.env import EnvClient
 from services.common.clients.model import ModelClient
-from services.env.benchmark.store import BENCHMARK_VERSION
-from services.orchestrator.evaluation.cells import CellStore
-from services.orchestrator.evaluation.config import PRESETS, ROOM_TYPES, ReproduceConfig
-from services.orchestrator.evaluation.methods import METHODS
-from services.orchestrator.evaluation.report import write_all
-from services.orchestrator.evaluation.schedule import Schedule
-from services.orchestrator.evaluation.training import Trainer
+from services.common.errors import ApiError
+from services.reproduce.cells import CellStore
+from services.reproduce.config import PRESETS, ROOM_TYPES, ReproduceConfig
+from services.reproduce.methods import METHODS
+from services.reproduce.report import write_all
+from services.reproduce.schedule import Schedule
+from services.reproduce.training import Trainer
 
 ALL_METHODS = ",".join(m.name for m in METHODS)
 
@@ -45,16 +46,6 @@ def code_version() -> str:
     except (OSError, subprocess.CalledProcessError):
         return "unknown (not a git checkout)"
     return head + ("-dirty" if dirty else "")
-
-
-def _redis_url(env_vars: dict[str, str]) -> str | None:
-    if env_vars.get("IFR_REDIS_URL"):
-        return env_vars["IFR_REDIS_URL"]
-    if (stack_root() / "stack.env").exists():
-        from services.cli.context import local_stack
-
-        return local_stack().environment().get("IFR_REDIS_URL")
-    return None
 
 
 def _versions(pairs: list[str]) -> dict[str, str]:
@@ -139,6 +130,7 @@ def _provenance(config: ReproduceConfig, report_only: bool) -> dict[str, Any]:
     command = "ifr " + shlex.join(sys.argv[1:])
     previous = config.out / "reproduce.json"
     runs: list[dict[str, Any]] = []
+    old: dict[str, Any] = {}
     if previous.exists():
         try:
             old = json.loads(previous.read_text())
@@ -158,7 +150,9 @@ def _provenance(config: ReproduceConfig, report_only: bool) -> dict[str, Any]:
         "runs": runs,
         "cwd": os.getcwd(),
         "config": config.to_dict(),
-        "benchmark_version": BENCHMARK_VERSION,
+        # the env service names it when the schedule starts; a report-only rewrite keeps the one saved
+        "benchmark_version": old.get("benchmark_version") if report_only else None,
+        "benchmark_seed": old.get("benchmark_seed") if report_only else None,
         "code_version": version,
         "started_at": started,
     }
@@ -178,13 +172,26 @@ def _run_schedule(config: ReproduceConfig, meta: dict[str, Any]) -> list[str]:
     token = issue_token(secret, "reproduce", ["admin"], ttl_seconds=7 * 24 * 3600)
     urls = service_urls()
     with EnvClient(urls["env"], token, timeout=120) as env, ModelClient(urls["model"], token, timeout=300) as model:
+        try:  # what the cells are played on, from env itself (its ready answer): one call at the start
+            benchmark = env.benchmark()
+        except (ApiError, httpx.HTTPError) as exc:
+            typer.echo(f"env at {urls['env']} is not ready ({exc}): run `make up` first", err=True)
+            raise typer.Exit(2) from None
+        meta.update(benchmark_version=benchmark.benchmark_version, benchmark_seed=benchmark.benchmark_seed)
+        meta["runs"][-1].update(benchmark_version=benchmark.benchmark_version)
+        earlier = {r.get("benchmark_version") for r in meta["runs"][:-1] if not r.get("report_only")} - {None}
+        if earlier - {benchmark.benchmark_version}:
+            typer.echo(
+                f"warning: cells under {config.out} were played on benchmark {', '.join(sorted(earlier))}, "
+                f"env now serves {benchmark.benchmark_version}: the tables will mix them",
+                err=True,
+            )
         trainer = Trainer(
             config,
             env,
             model,
             orchestrator_url=urls["orchestrator"],
             token=token,
-            redis_url=_redis_url(env_vars),
             progress=typer.echo,
         )
         schedule = Schedule(config, env, model, trainer, progress=typer.echo)

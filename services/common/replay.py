@@ -3,7 +3,8 @@ docs/reference.md, "Replay and loops").
 
 Written to a Redis Stream ``ifr:replay:<name>`` (field ``record``, JSON) by the env service alone,
 atomically with the interaction that spends the budget, when an episode names a stream; read by the
-model service's training jobs, kept across loops (the release trained each loop on that loop's data
+model service's training jobs and, by clients, through env's ``GET /v1/replay/{name}`` (pages of
+``schemas.replay.ReplayPage``); kept across loops (the release trained each loop on that loop's data
 only). An episode opened by an explore-train run also names its ``ReplayTags`` (run, loop, model and
 policy versions), which env copies into every record. What PPO needs beyond the record (the belief
 the decision was made on, the reward) is the run's trajectory, kept in the run's own store.
@@ -21,7 +22,9 @@ from pydantic import BaseModel, Field, model_validator
 from redis.asyncio import Redis
 
 STREAM_FIELD = b"record"
-_NAME = re.compile(r"^[a-z0-9][a-z0-9._-]{0,63}$")
+STREAM_NAME_PATTERN = r"^[a-z0-9][a-z0-9._-]{0,63}$"
+"""What a replay stream's name may look like (the episode that names it, the route that reads it)."""
+_NAME = re.compile(STREAM_NAME_PATTERN)
 
 
 class ReplayTags(BaseModel):

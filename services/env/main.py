@@ -1,4 +1,5 @@
-"""Builds the environment service: scenes, budgeted episodes (state in Redis), hidden ground truth.
+"""Builds the environment service: scenes, budgeted episodes (state in Redis), hidden ground truth,
+replay read back a page at a time.
 
 Nothing is opened at import time: the lifespan opens the benchmark store (and the common factory
 opens Redis); /readyz stays 503 until both answer.
@@ -16,8 +17,9 @@ from starlette.concurrency import run_in_threadpool
 from services.common.app import create_service_app
 from services.common.hidden_scenes import hidden_seed
 from services.common.limits import RateLimit
-from services.env.api import episodes, scenes
-from services.env.benchmark.store import BenchmarkStore
+from services.common.schemas.benchmark import BenchmarkInfo
+from services.env.api import episodes, replay, scenes
+from services.env.benchmark.store import BENCHMARK_VERSION, BenchmarkStore
 from services.env.config import EnvSettings
 from services.env.episodes import EpisodeStore
 from services.env.hidden import HiddenScenes
@@ -26,7 +28,8 @@ from services.env.scenes import SceneCache
 VERSION = "0.1.0"
 DESCRIPTION = (
     "Serves the IFR-Explore benchmark: what an agent may see of a scene, budgeted interaction "
-    "episodes whose state lives in Redis, and (to evaluators only) the ground truth. An episode belongs "
+    "episodes whose state lives in Redis, and (to evaluators only) the ground truth and the replay streams "
+    "the episodes wrote. /readyz names the benchmark served (its version and seed). An episode belongs "
     "to the subject of the token that created it: another participant gets 404, as for an unknown id. "
     "Scenes come as JSON by default, as application/x-safetensors with '?format=binary' or that Accept."
 )
@@ -39,8 +42,13 @@ async def _benchmark_ready(app: FastAPI) -> str | None:
 
 
 def _ready_info(app: FastAPI) -> dict[str, Any]:
+    """Which benchmark this service serves (``schemas.benchmark.BenchmarkInfo``): how a client learns
+    the benchmark version without importing env's code."""
     settings: EnvSettings = app.state.settings
-    return {"data_dir": str(settings.data_dir), "benchmark_seed": settings.benchmark_seed}
+    info = BenchmarkInfo(
+        benchmark_version=BENCHMARK_VERSION, benchmark_seed=settings.benchmark_seed, data_dir=str(settings.data_dir)
+    )
+    return info.model_dump()
 
 
 def create_app(settings: EnvSettings | None = None) -> FastAPI:
@@ -66,7 +74,7 @@ def create_app(settings: EnvSettings | None = None) -> FastAPI:
         version=VERSION,
         settings=settings,
         description=DESCRIPTION,
-        routers=[scenes.router, episodes.router],
+        routers=[scenes.router, episodes.router, replay.router],
         ready_checks={"benchmark": _benchmark_ready},
         lifespan=lifespan,
         ready_info=_ready_info,

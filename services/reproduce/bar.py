@@ -17,8 +17,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from services.orchestrator.evaluation import metrics
-from services.orchestrator.evaluation.methods import BY_NAME, OURS
+from services.reproduce import metrics
+from services.reproduce.methods import BY_NAME, OURS
 
 BUDGETS = ("10%", "20%")
 PAPER_RANDOM_F1_20 = 0.35  # reference notes §4: Random at 20% in the paper's tables

@@ -21,15 +21,15 @@ from tqdm import tqdm
 from services.common.clients.env import EnvClient
 from services.common.clients.model import ModelClient
 from services.common.errors import ApiError
-from services.orchestrator.evaluation import metrics
-from services.orchestrator.evaluation.beliefs import Beliefs, ModelBeliefs, ObservedOnly
-from services.orchestrator.evaluation.cells import Cell, CellRecord, CellStore
-from services.orchestrator.evaluation.config import EDGE_VARIANTS, ROOM_TYPES, ReproduceConfig
-from services.orchestrator.evaluation.episode import SceneResult, play_scene
-from services.orchestrator.evaluation.interaction_exploration import IEBeliefs
-from services.orchestrator.evaluation.methods import BY_NAME, OURS, Method
-from services.orchestrator.evaluation.training import Trainer
-from services.orchestrator.evaluation.truth import SceneTruth, scene_truth
+from services.reproduce import metrics
+from services.reproduce.beliefs import Beliefs, ModelBeliefs, ObservedOnly
+from services.reproduce.cells import Cell, CellRecord, CellStore
+from services.reproduce.config import EDGE_VARIANTS, ROOM_TYPES, ReproduceConfig
+from services.reproduce.episode import SceneResult, play_scene
+from services.reproduce.interaction_exploration import IEBeliefs
+from services.reproduce.methods import BY_NAME, OURS, Method
+from services.reproduce.training import Trainer
+from services.reproduce.truth import SceneTruth, scene_truth
 
 TRANSFER_BUDGET = EDGE_BUDGET = "0.2"
 

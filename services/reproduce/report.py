@@ -8,10 +8,10 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from services.orchestrator.evaluation import bar, plots, tables
-from services.orchestrator.evaluation.cells import CellRecord
-from services.orchestrator.evaluation.methods import METHODS, OURS
-from services.orchestrator.evaluation.tables import markdown_table, write_json
+from services.reproduce import bar, plots, tables
+from services.reproduce.cells import CellRecord
+from services.reproduce.methods import METHODS, OURS
+from services.reproduce.tables import markdown_table, write_json
 
 OUTPUT_FILES = (
     "main.md",

@@ -8,7 +8,7 @@ import pytest
 from sklearn.metrics import f1_score, matthews_corrcoef, precision_score, recall_score
 
 from services.common.scoring import score_graph
-from services.orchestrator.evaluation import metrics
+from services.reproduce import metrics
 
 
 def test_scores_of_a_hand_computed_graph() -> None:

@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from services.common.schemas.runs import RunRequest, RunStatus
-from services.orchestrator.evaluation.runs import RunFailed, RunSpec, run_outcome
+from services.reproduce.runs import RunFailed, RunSpec, run_outcome
 
 
 def test_the_body_is_a_valid_run_request_that_trains_from_scratch_without_promoting() -> None:

@@ -14,8 +14,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from services.orchestrator.evaluation.cells import CellRecord  # noqa: E402
-from services.orchestrator.evaluation.methods import METHODS, OURS  # noqa: E402
+from services.reproduce.cells import CellRecord  # noqa: E402
+from services.reproduce.methods import METHODS, OURS  # noqa: E402
 
 TOP_CATEGORIES = 12
 # one line per distinct belief (the test-time-only methods share Ours-Final's prior)

@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from services.orchestrator.evaluation.cells import CellStore
-from services.orchestrator.evaluation.report import OUTPUT_FILES
+from services.reproduce.cells import CellStore
+from services.reproduce.report import OUTPUT_FILES
 
 ENV_POINTS = 2048
 TINY_SERVED = {"IFR_MODEL_INIT_PRESET": "tiny", "IFR_MODEL_INIT_OVERRIDES": f'{{"n_points": {ENV_POINTS}}}'}

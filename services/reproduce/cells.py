@@ -17,7 +17,7 @@ from pathlib import Path
 
 from pydantic import BaseModel, ValidationError
 
-from services.orchestrator.evaluation.episode import SceneResult
+from services.reproduce.episode import SceneResult
 
 TABLES = ("main", "transfer", "edges", "calibrated")
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from services.orchestrator.evaluation import bar
+from services.reproduce import bar
 
 
 def _scenes(f1: list[float]) -> dict[str, dict[str, float]]:

@@ -1,36 +1,25 @@
-"""The Interaction-Exploration baseline learns change sets from replay written by real env episodes,
-and saves and loads what it learnt."""
+"""The Interaction-Exploration baseline learns change sets from replay written by real env episodes
+(read back through env's replay API), and saves and loads what it learnt."""
 
 from __future__ import annotations
 
-import asyncio
 from pathlib import Path
 
 import numpy as np
 import torch
-from redis.asyncio import Redis
 from sklearn.metrics import roc_auc_score
 
 from services.common.clients.env import EnvClient
-from services.common.replay import read_replay
-from services.orchestrator.evaluation import interaction_exploration as ie
+from services.reproduce import interaction_exploration as ie
 from tests.model._env_data import play_episodes, small_scenes
 
 
-async def _records(redis_url: str, stream: str) -> list:
-    redis = Redis.from_url(redis_url)
-    try:
-        return await read_replay(redis, stream)
-    finally:
-        await redis.aclose()
-
-
-def test_trains_on_replay_and_ranks_true_responders_first(start_service, tokens, redis_url, tmp_path: Path) -> None:  # noqa: ANN001
+def test_trains_on_replay_and_ranks_true_responders_first(start_service, tokens, tmp_path: Path) -> None:  # noqa: ANN001
     env_service = start_service("env")
     with EnvClient(env_service.url, tokens["evaluator"]) as env:
         scene_ids = sorted(small_scenes(env, 3))  # training_scenes orders scenes by id
         play_episodes(env, "ie-test", scene_ids, negatives=6)  # every trigger row and some background rows
-        records = asyncio.run(_records(redis_url, "ie-test"))
+        records = list(env.iter_replay("ie-test", limit=7))  # as the tables read it: env's API, several pages
         scenes = ie.training_scenes(records, env)
         assert [len(s.rows) for s in scenes] == [
             len({r.object_id for r in records if r.scene_id == i}) for i in scene_ids

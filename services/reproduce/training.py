@@ -8,7 +8,6 @@ trains twice. Test-time-only methods never train: they reuse Ours-Final's versio
 
 from __future__ import annotations
 
-import asyncio
 import json
 import math
 from collections.abc import Callable
@@ -21,10 +20,9 @@ from services.common.clients.env import EnvClient
 from services.common.clients.episode import SyncEpisodeSession, SyncPicker, play_sync
 from services.common.clients.model import ModelClient
 from services.common.errors import ApiError
-from services.common.replay import read_replay
-from services.orchestrator.evaluation import interaction_exploration as ie
-from services.orchestrator.evaluation.config import ReproduceConfig
-from services.orchestrator.evaluation.runs import RunFailed, RunSpec, train_through_orchestrator
+from services.reproduce import interaction_exploration as ie
+from services.reproduce.config import ReproduceConfig
+from services.reproduce.runs import RunFailed, RunSpec, train_through_orchestrator
 
 ROLE_RUNS: dict[str, dict[str, Any]] = {
     "final": {"policy": "ppo"},
@@ -65,7 +63,6 @@ class Trainer:
         *,
         orchestrator_url: str,
         token: str,
-        redis_url: str | None,
         progress: Callable[[str], None] = print,
     ) -> None:
         self.config = config
@@ -73,7 +70,6 @@ class Trainer:
         self.model = model
         self.orchestrator_url = orchestrator_url
         self.token = token
-        self.redis_url = redis_url
         self.progress = progress
         self.state = TrainingState(config.out / "state" / "trainings.json")
         self.failed: dict[str, str] = {}  # training key -> why (not retried within one run)
@@ -158,9 +154,7 @@ class Trainer:
         if path.exists():
             return ie.load(path)
         stream = self.state.get(self.key("final", room, seed)).get("replay_stream") or self.explore_randomly(room, seed)
-        if self.redis_url is None:
-            raise RuntimeError("reading replay needs IFR_REDIS_URL (the stack's var/stack.env has it)")
-        records = asyncio.run(_read(self.redis_url, stream))
+        records = list(self.env.iter_replay(stream))  # through env's replay API: never Redis itself
         self.progress(f"interaction-exploration on {room}: {len(records)} replay records of stream {stream}")
         scenes = ie.training_scenes(records, self.env)
         net, losses = ie.train(
@@ -200,13 +194,3 @@ def _in_order(objects: list[int]) -> SyncPicker:
     """A picker acting on ``objects`` one after another."""
     left = iter(objects)
     return lambda _: next(left)
-
-
-async def _read(redis_url: str, stream: str) -> list:
-    from redis.asyncio import Redis
-
-    redis = Redis.from_url(redis_url)
-    try:
-        return await read_replay(redis, stream)
-    finally:
-        await redis.aclose()

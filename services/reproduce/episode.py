@@ -15,10 +15,10 @@ from pydantic import BaseModel, Field
 from services.common.clients.env import EnvClient
 from services.common.clients.episode import Observed, SyncEpisodeSession, play_sync
 from services.common.scoring import score_graph
-from services.orchestrator.evaluation.beliefs import Beliefs
-from services.orchestrator.evaluation.methods import Method, pick
-from services.orchestrator.evaluation.metrics import apply_temperature, kind_masks, masked_counts, reliability_counts
-from services.orchestrator.evaluation.truth import SceneTruth
+from services.reproduce.beliefs import Beliefs
+from services.reproduce.methods import Method, pick
+from services.reproduce.metrics import apply_temperature, kind_masks, masked_counts, reliability_counts
+from services.reproduce.truth import SceneTruth
 
 BudgetMode = Literal["0.1", "0.2", "stop"]
 BUDGET_MODES: tuple[BudgetMode, ...] = ("0.1", "0.2", "stop")

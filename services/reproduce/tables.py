@@ -16,10 +16,10 @@ from typing import Any
 
 import numpy as np
 
-from services.orchestrator.evaluation import metrics
-from services.orchestrator.evaluation.cells import CellRecord
-from services.orchestrator.evaluation.config import EDGE_VARIANTS
-from services.orchestrator.evaluation.methods import METHODS, OURS
+from services.reproduce import metrics
+from services.reproduce.cells import CellRecord
+from services.reproduce.config import EDGE_VARIANTS
+from services.reproduce.methods import METHODS, OURS
 
 BUDGET_LABELS = {"0.1": "10%", "0.2": "20%", "stop": "stop"}
 SCORE_FIELDS = ("precision", "recall", "f1", "mcc")

@@ -24,9 +24,9 @@ from torch import Tensor, nn
 from services.common.adaptation import write_observations
 from services.common.clients.env import EnvClient
 from services.common.replay import ReplayRecord, group_trajectories
-from services.model.nets.config import NetConfig
-from services.model.nets.pointnet2 import Neighbourhoods, PointNet2Encoder, build_neighbourhoods
-from services.orchestrator.evaluation.beliefs import Observed, observed_rows
+from services.nets.config import NetConfig
+from services.nets.pointnet2 import Neighbourhoods, PointNet2Encoder, build_neighbourhoods
+from services.reproduce.beliefs import Observed, observed_rows
 
 IE_POINTS = 256
 PAIR_INPUTS = 7  # relative centre (3), distance, two log scales, same-object bit

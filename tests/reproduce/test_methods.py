@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from services.common.clients.env import EnvClient
-from services.orchestrator.evaluation.beliefs import ObservedOnly, observed_rows
-from services.orchestrator.evaluation.episode import play_scene
-from services.orchestrator.evaluation.methods import BY_NAME, METHODS, information_gain, pick
-from services.orchestrator.evaluation.truth import SceneTruth, scene_truth
+from services.reproduce.beliefs import ObservedOnly, observed_rows
+from services.reproduce.episode import play_scene
+from services.reproduce.methods import BY_NAME, METHODS, information_gain, pick
+from services.reproduce.truth import SceneTruth, scene_truth
 
 RNG = np.random.default_rng(0)
 

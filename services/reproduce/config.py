@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any, get_args
 
 from services.common.schemas.scenes import RoomType
-from services.orchestrator.evaluation.methods import METHODS
+from services.reproduce.methods import METHODS
 
 ROOM_TYPES: tuple[str, ...] = get_args(RoomType)
 BUDGETS = ("0.1", "0.2", "stop")  # 10% and 20% of the objects, the uncertainty-stop mode

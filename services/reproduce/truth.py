@@ -10,7 +10,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from services.common.schemas.scenes import GroundTruth
-from services.env.benchmark.grammar import by_name
 
 GEOMETRY_GROUPS = ("seen", "unseen", "unknown")
 
@@ -37,16 +36,9 @@ class SceneTruth:
         return {"seen": both_seen, "unseen": any_unseen, "unknown": ~(both_seen | any_unseen)}
 
 
-def relation_kind(type_name: str) -> str:
-    """The grammar's kind of a relation type; types the grammar does not know (another benchmark
-    version) count as "unknown" rather than failing the evaluation."""
-    row = by_name().get(type_name)
-    return row.kind if row is not None else "unknown"
-
-
 def scene_truth(truth: GroundTruth) -> SceneTruth:
     adjacency = np.asarray(truth.adjacency, dtype=bool)
-    kinds = {(r.trigger, r.responder): relation_kind(r.type) for r in truth.relations}
+    kinds: dict[tuple[int, int], str] = {(r.trigger, r.responder): r.kind for r in truth.relations}
     seen: list[bool | None] = []
     for obj in truth.objects:
         value = getattr(obj, "variant_seen", None)

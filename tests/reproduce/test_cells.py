@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from services.orchestrator.evaluation.cells import Cell, CellStore
-from services.orchestrator.evaluation.episode import SceneResult, StepScore
+from services.reproduce.cells import Cell, CellStore
+from services.reproduce.episode import SceneResult, StepScore
 
 
 def result(scene_id: str) -> SceneResult:
