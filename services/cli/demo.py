@@ -1,4 +1,5 @@
-"""`ifr demo`: one test scene end to end through the running stack, the way a robot would use it.
+"""`ifr demo`: the first test scene of each room type end to end through the running stack, the way a
+robot would use it (the scenes are fixed, not chosen for their score), then a short live run.
 
 The model service proposes the object to touch (the uncertainty rule), the env service performs the
 interaction and reveals the row, the model service updates its posterior; at the end the graph is
@@ -30,8 +31,13 @@ def _line(name: str, s: Scores) -> str:
     return f"{name:<34}{s.precision:>10.3f}{s.recall:>8.3f}{s.f1:>8.3f}{s.mcc:>8.3f}{s.predicted:>7}/{s.actual}"
 
 
+ROOM_TYPES = ("bathroom", "bedroom", "kitchen", "living_room")
+
+
 def demo(
-    scene_id: str | None = typer.Option(None, help="default: the first bedroom test scene"),
+    scene_id: str | None = typer.Option(
+        None, help="play this scene only (default: the first test scene of each room type)"
+    ),
     budget_fraction: float = typer.Option(
         DEFAULT_BUDGET_FRACTION, help="interactions allowed, as a fraction of the objects"
     ),
@@ -40,8 +46,9 @@ def demo(
     live_interactions: int = typer.Option(300, min=10, help="interactions of the live run"),
     test_scenes: int = typer.Option(10, min=1, help="bathroom test scenes scored before and after the live run"),
 ) -> None:
-    """(1) a test scene played like a robot with the served model, next to its random init; (2) a short
-    live explore-train run, with bathroom test F1 before and after it."""
+    """(1) the first test scene of each room type played like a robot with the served models (each room
+    type's specialist where there is one), next to the random init; (2) a short live explore-train run,
+    with bathroom test F1 before and after it."""
     env_vars = environment()
     secret = env_vars.get("IFR_AUTH_SECRET")
     if not secret:
@@ -51,12 +58,18 @@ def demo(
     urls = service_urls()
     try:
         with EnvClient(urls["env"], token) as env, ModelClient(urls["model"], token, timeout=120) as model:
-            scene_id = scene_id or env.list_scenes(split="test", room_type="bedroom", limit=1).items[0].scene_id
-            served, init = _versions(model)
-            typer.echo(f"(1) a test scene through a robot session: the served model {served}, then its random init")
-            _play(env, model, scene_id, budget_fraction, served, verbose=True)
+            scenes = (
+                [scene_id]
+                if scene_id
+                else [env.list_scenes(split="test", room_type=room, limit=1).items[0].scene_id for room in ROOM_TYPES]
+            )
+            _, init = _versions(model)
+            typer.echo(f"(1) {len(scenes)} test scene(s) through robot sessions with the served models")
+            served = [_play(env, model, s, budget_fraction, None, verbose=True) for s in scenes]
             if init is not None:
-                _play(env, model, scene_id, budget_fraction, init, verbose=False)
+                baseline = [_play(env, model, s, budget_fraction, init, verbose=False, report=False) for s in scenes]
+                typer.echo(_line(f"random init {init}: mean", _mean(baseline)))
+            typer.echo(_line(f"served models: mean of {len(scenes)}", _mean(served)))
             if live:
                 with OrchestratorClient(urls["orchestrator"], token, timeout=60) as orchestrator:
                     _live_run(env, model, orchestrator, live_interactions, test_scenes, budget_fraction)
@@ -66,7 +79,20 @@ def demo(
     except httpx.TransportError as exc:
         typer.echo(f"the stack does not answer ({exc.__class__.__name__}): start it with `make up`", err=True)
         raise typer.Exit(1) from None
-    _picture(scene_id, out, env_vars)
+    _picture(scenes[0], out, env_vars)
+
+
+def _mean(scores: list[Scores]) -> Scores:
+    """The mean of each figure (counts summed)."""
+    return Scores(
+        precision=float(np.mean([s.precision for s in scores])),
+        recall=float(np.mean([s.recall for s in scores])),
+        f1=float(np.mean([s.f1 for s in scores])),
+        mcc=float(np.mean([s.mcc for s in scores])),
+        true_positives=sum(s.true_positives for s in scores),
+        predicted=sum(s.predicted for s in scores),
+        actual=sum(s.actual for s in scores),
+    )
 
 
 def _versions(model: ModelClient) -> tuple[str, str | None]:
@@ -82,12 +108,13 @@ def _play(
     model: ModelClient,
     scene_id: str,
     budget_fraction: float,
-    version: str,
+    version: str | None,
     verbose: bool,
     report: bool = True,
 ) -> Scores:
-    """One scene through a robot session pinned to ``version``; the score after adaptation. ``verbose``
-    prints every touch, ``report`` the prior's and the posterior's scores."""
+    """One scene through a robot session pinned to ``version`` (None: the served model for the scene's
+    room type); the score after adaptation. ``verbose`` prints every touch, ``report`` the prior's and
+    the posterior's scores."""
     truth = env.ground_truth(scene_id)
     session = model.create_session(scene_id=scene_id, budget_fraction=budget_fraction, model_version=version)
     prior = np.asarray(session.belief) > 0.5
@@ -109,8 +136,10 @@ def _play(
         if verbose:
             typer.echo(
                 f"scene {scene_id}: {truth.num_objects} objects, {len(truth.relations)} relations; "
-                f"budget {episode.budget}; model {session.model_version} (trained: {session.trained})"
+                f"budget {episode.budget}; model {session.model_version} ({session.route}, trained: {session.trained})"
             )
+            if not session.trained:
+                typer.echo("  warning: this model is a random init (trained: false): train one (`ifr run start`)")
         play_sync(episode, pick, on_step)
     session = robot[-1]
     adjacency = np.asarray(truth.adjacency)

@@ -6,6 +6,7 @@ import typer
 
 from services.cli import demo, reproduce, stack, status, submissions, tokens
 from services.cli.data import app as data_app
+from services.cli.model import app as model_app
 from services.cli.run import app as run_app
 
 app = typer.Typer(help="IFR-Explore: environment, model and orchestrator services.", no_args_is_help=True)
@@ -23,6 +24,7 @@ app.add_typer(tokens.app, name="token")
 
 app.add_typer(data_app, name="data")
 app.add_typer(run_app, name="run")
+app.add_typer(model_app, name="model")
 
 if __name__ == "__main__":
     app()

@@ -18,14 +18,13 @@ from services.common.schemas.runs import TERMINAL_RUN_STATES, RunRequest, RunSta
 app = typer.Typer(help="Explore-train runs (PPO exploration, then BR/SR training, per loop).", no_args_is_help=True)
 
 
-def _client() -> OrchestratorClient:
+def _client(admin: bool = False) -> OrchestratorClient:
     secret = environment().get("IFR_AUTH_SECRET")
     if not secret:
         typer.echo("no IFR_AUTH_SECRET (environment or var/stack.env): run `make up` first", err=True)
         raise typer.Exit(2)
-    return OrchestratorClient(
-        service_urls()["orchestrator"], issue_token(secret, "cli", ["evaluator"], ttl_seconds=86400)
-    )
+    scopes = ["evaluator", "admin"] if admin else ["evaluator"]
+    return OrchestratorClient(service_urls()["orchestrator"], issue_token(secret, "cli", scopes, ttl_seconds=86400))
 
 
 def _line(status: RunStatus) -> str:
@@ -91,6 +90,11 @@ def start(
         1, help="BR training in shares per step (one batch's steps, on single-threaded workers)"
     ),
     run_id: str | None = typer.Option(None, help="client-chosen id (idempotent)"),
+    promote: str = typer.Option(
+        "gate",
+        help="gate: serve a loop's version only if it validates at least as well as the served one; "
+        "force (admin): serve it whatever it scores; no: never serve it",
+    ),
     wait: bool = typer.Option(True, help="show a progress bar until the run ends"),
 ) -> None:
     """Start an explore-train run."""
@@ -109,12 +113,13 @@ def start(
                 epochs=epochs,
                 precision=precision,
                 shares=shares,
+                promote={"gate": True, "force": "force", "no": False}.get(promote, promote),
             )
         )
     except ValueError as exc:
         typer.echo(str(exc), err=True)
         raise typer.Exit(2) from None
-    with _client() as client:
+    with _client(admin=promote == "force") as client:
         status = client.start_run(request)
         typer.echo(f"run {status.run_id}: {status.status}")
         if wait:

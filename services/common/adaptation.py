@@ -16,6 +16,8 @@ STOP_THRESHOLD = 0.05
 DECISION_THRESHOLD = 0.9
 
 StopReason = Literal["confident", "budget_spent", "all_touched"]
+Rule = Literal["uncertainty", "information_gain"]
+RULES: tuple[Rule, ...] = ("uncertainty", "information_gain")
 
 
 @dataclass(frozen=True)
@@ -33,15 +35,30 @@ def uncertainty(belief: np.ndarray) -> np.ndarray:
     return np.minimum(belief, 1.0 - belief).max(axis=1)
 
 
+def binary_entropy(p: np.ndarray) -> np.ndarray:
+    q = np.clip(np.asarray(p, dtype=np.float64), 1e-12, 1 - 1e-12)
+    return -(q * np.log2(q) + (1 - q) * np.log2(1 - q))
+
+
+def information_gain(belief: np.ndarray) -> np.ndarray:
+    """Expected information gain of touching each object, in bits: touching i reveals row i exactly,
+    so under a belief that treats entries as independent Bernoullis the gain is the row's entropy
+    sum_j H(r_ij). Unlike the paper's max_j min(r, 1 - r), it counts every uncertain entry of the row,
+    so a trigger with many doubtful responders beats one with a single doubtful entry. [N, N] -> [N]."""
+    return binary_entropy(belief).sum(axis=1)
+
+
 def decide(
     belief: np.ndarray,
     touched: Collection[int],
     *,
     budget_left: int | None = None,
     stop_threshold: float = STOP_THRESHOLD,
+    rule: Rule = "uncertainty",
 ) -> Decision:
-    """argmax over untouched objects of their uncertainty; stop when every uncertainty is below
-    ``stop_threshold`` (touched rows are observed, hence certain), when the budget is spent, or when
+    """argmax over untouched objects of the ``rule``'s score (the paper's uncertainty, or the expected
+    information gain); stop when every uncertainty is below ``stop_threshold`` (the paper's stop rule,
+    whichever rule picks; touched rows are observed, hence certain), when the budget is spent, or when
     nothing is left to touch. Ties go to the lowest index, so the rule is deterministic."""
     if belief.ndim != 2 or belief.shape[0] != belief.shape[1]:
         raise ValueError(f"belief must be square [N, N], got {belief.shape}")
@@ -57,6 +74,9 @@ def decide(
         return Decision(None, True, "confident", best_u)
     if budget_left is not None and budget_left <= 0:
         return Decision(None, True, "budget_spent", best_u)
+    if rule == "information_gain":
+        gain = np.where(candidates, information_gain(belief), -np.inf)
+        best = int(np.argmax(gain))
     return Decision(best, False, None, best_u)
 
 

@@ -48,14 +48,13 @@ def initial_version(store: ModelStore, settings: ModelSettings) -> str | None:
     if shipped.present(settings.shipped_dir):
         assert settings.shipped_dir is not None
         init = _random_init(store, settings)
-        version = shipped.install(store, settings.shipped_dir)
-        store.promote(version)
-        log.info("fresh model store: serving the shipped trained model %s (random init %s kept)", version, init)
-        return version
+        served = shipped.install_all(store, settings.shipped_dir)
+        log.info("fresh model store: serving the shipped trained models %s (random init %s kept)", served, init)
+        return served["default"]
     if not settings.serve_random_init:
         return None
     init = _random_init(store, settings)
-    store.promote(init)
+    store.promote(init, by="install", why="no trained model: IFR_MODEL_SERVE_RANDOM_INIT")
     log.warning("empty model store: serving random-init version %s (trained: false)", init)
     return init
 
@@ -71,8 +70,9 @@ async def _load_promoted(app: FastAPI, serving: ModelServing, settings: ModelSet
         if version is None:
             app.state.model_problem = NO_MODEL
             return
-        serving.current = await anyio.to_thread.run_sync(serving.load_blocking, version)
-        log.info("serving model version %s", version)
+        await anyio.to_thread.run_sync(serving.load_served)
+        routes = {room: m.version for room, m in serving.routes.items()}
+        log.info("serving model version %s by default, specialists %s", version, routes or "none")
     except Exception as exc:
         log.exception("could not load a model version")
         app.state.model_problem = f"loading the model failed: {exc.__class__.__name__}: {exc}"

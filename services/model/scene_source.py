@@ -8,6 +8,8 @@ encoding, never the clouds. A scene read is idempotent, so a flaky env is retrie
 
 from __future__ import annotations
 
+from collections import OrderedDict
+
 import httpx
 import numpy as np
 from tenacity import AsyncRetrying, retry_if_exception, stop_after_attempt, wait_exponential_jitter
@@ -45,10 +47,23 @@ class EnvScenes:
     def __init__(self, base_url: str, auth_secret: str, timeout: float = 30.0) -> None:
         self.client = AsyncEnvClient(base_url, timeout=timeout)
         self._secret = auth_secret
+        self._room_types: dict[str, str] = {}  # a scene's room type never changes
+        self._fetched: OrderedDict[str, SceneArrays] = OrderedDict()  # read for routing, not yet encoded
+
+    async def room_type(self, scene_id: str, field: str = "scene_id") -> str:
+        """The scene's room type (routes it to its specialist): fetched once per scene, and the clouds
+        fetched with it are kept for the encode that follows."""
+        if scene_id not in self._room_types:
+            self._fetched[scene_id] = await self.fetch(scene_id, field)
+            while len(self._fetched) > 8:
+                self._fetched.popitem(last=False)
+        return self._room_types[scene_id]
 
     async def fetch(self, scene_id: str, field: str = "scene_id") -> SceneArrays:
         """The scene's clouds, centres and scales; 404 naming ``field`` for an unknown scene, 503
         (with Retry-After) when the env service cannot answer after ``ENV_ATTEMPTS`` tries."""
+        if scene_id in self._fetched:
+            return self._fetched.pop(scene_id)
         self.client.token = service_token(self._secret)
         try:
             view = await self._get_scene(scene_id)
@@ -61,6 +76,7 @@ class EnvScenes:
             raise EnvUnavailable(f"env service answered {exc.status}: {exc.message}") from None
         except httpx.HTTPError as exc:  # transport errors: the env service is down or unreachable
             raise EnvUnavailable(f"env service unreachable: {exc.__class__.__name__}") from None
+        self._room_types[scene_id] = view.room_type
         return SceneArrays(
             np.asarray(view.points, dtype=np.float32),
             np.asarray(view.centres, dtype=np.float32),

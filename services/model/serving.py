@@ -20,11 +20,12 @@ from dataclasses import dataclass
 import anyio
 import numpy as np
 
+from services.common.calibration import Calibration
 from services.common.errors import ApiError
 from services.common.schemas.models import EdgeInit
-from services.model.nets.config import NetConfig
-from services.model.nets.predictor import Predictor
+from services.model.predictor import Predictor
 from services.model.store import ModelStore, UnknownVersion
+from services.nets.config import NetConfig
 
 
 @dataclass(frozen=True)
@@ -33,6 +34,9 @@ class LoadedModel:
     trained: bool
     config: NetConfig
     predictor: Predictor
+    prior_map: Calibration = Calibration()  # the version's calibration of R^s (identity: none fitted)
+    posterior_map: Calibration = Calibration()
+    rule: str = "uncertainty"  # the picking rule its card chose on validation scenes (the paper's if none)
 
 
 @dataclass(frozen=True)
@@ -151,7 +155,8 @@ class ModelServing:
         self.threads = threads
         self.max_loaded = max_loaded
         self.cache = FeatureCache(cache_entries)
-        self.current: LoadedModel | None = None
+        self.current: LoadedModel | None = None  # the default: answers scenes without a specialist
+        self.routes: dict[str, LoadedModel] = {}  # room type -> its specialist
         self._loaded: OrderedDict[str, LoadedModel] = OrderedDict()
         self._load_lock = threading.Lock()
         # Fixed native threads for torch: the encoder's heavy passes on their own (so a posterior never
@@ -168,12 +173,25 @@ class ModelServing:
                 predictor = Predictor(bundle, threads=self.threads)
                 for pool in (self._encoders, self._graphs):
                     pool.submit(warm_up, predictor).result()
-                model = LoadedModel(version, bool(bundle.trained), bundle.config, predictor)
+                card = self.store.meta(version).card or {}
+                calibration = card.get("calibration") or {}
+                model = LoadedModel(
+                    version,
+                    bool(bundle.trained),
+                    bundle.config,
+                    predictor,
+                    Calibration.from_dict(calibration.get("prior")),
+                    Calibration.from_dict(calibration.get("posterior")),
+                    str((card.get("validation") or {}).get("rule") or "uncertainty"),
+                )
                 self._loaded[version] = model
             self._loaded.move_to_end(version)
             while len(self._loaded) > self.max_loaded:
-                # never evict the served version; pinned sessions reload theirs on demand
-                oldest = next(v for v in self._loaded if self.current is None or v != self.current.version)
+                # never evict a served version; pinned sessions reload theirs on demand
+                served = {m.version for m in [self.current, *self.routes.values()] if m is not None}
+                oldest = next((v for v in self._loaded if v not in served), None)
+                if oldest is None:
+                    break
                 del self._loaded[oldest]
             return model
 
@@ -190,16 +208,48 @@ class ModelServing:
             return await anyio.to_thread.run_sync(self.load_blocking, version)
         except UnknownVersion:
             raise ApiError.for_field(
-                404, "unknown_model_version", "model_version", f"no model version {version!r} in the store",
+                404,
+                "unknown_model_version",
+                "model_version",
+                f"no model version {version!r} in the store",
                 detail="not in the store",
             ) from None
 
-    async def promote(self, version: str) -> LoadedModel:
+    async def routed(self, version: str | None, room_type: str | None) -> tuple[LoadedModel, str]:
+        """The model that answers a request, and the route that chose it: ``pinned`` (the request named
+        a version), the room type (its specialist), or ``default``."""
+        if version is not None:
+            return await self.model(version), "pinned"
+        if room_type is not None and room_type in self.routes:
+            return self.routes[room_type], room_type
+        return await self.model(None), "default"
+
+    def load_served(self) -> None:
+        """This replica serves what the store says: the default and every room type's specialist."""
+        default = self.store.promoted()
+        self.current = self.load_blocking(default) if default is not None else None
+        self.routes = {room: self.load_blocking(v) for room, v in self.store.routes().items()}
+
+    async def promote(
+        self, version: str, *, room_type: str | None = None, by: str = "system", why: str = ""
+    ) -> LoadedModel:
         """Load first, then point the store and this replica at it: requests never see a gap."""
         model = await self.model(version)
-        await anyio.to_thread.run_sync(self.store.promote, version)
-        self.current = model
+        await anyio.to_thread.run_sync(lambda: self.store.promote(version, room_type=room_type, by=by, why=why))
+        self._serve(model, room_type)
         return model
+
+    async def rollback(self, *, room_type: str | None = None, by: str = "system", why: str = "") -> LoadedModel:
+        promotion = await anyio.to_thread.run_sync(lambda: self.store.rollback(room_type=room_type, by=by, why=why))
+        model = await self.model(promotion.version)
+        self._serve(model, room_type)
+        return model
+
+    def _serve(self, model: LoadedModel, room_type: str | None) -> None:
+        if room_type is None:
+            self.current = model
+        else:
+            self.routes = {**self.routes, room_type: model}
 
     async def encode(
         self, model: LoadedModel, scene_key: str, fetch: Callable[[], Awaitable[SceneArrays]]
@@ -221,13 +271,20 @@ class ModelServing:
         return encoded, False
 
     async def scene_prior(
-        self, model: LoadedModel, scene: EncodedScene, edge_init: EdgeInit | None = None
+        self, model: LoadedModel, scene: EncodedScene, edge_init: EdgeInit | None = None, *, raw: bool = False
     ) -> np.ndarray:
+        """R^s, calibrated by the version's prior map unless ``raw``."""
         config = edge_config(model.config, edge_init)
-        return await asyncio.get_running_loop().run_in_executor(
+        prior = await asyncio.get_running_loop().run_in_executor(
             self._graphs,
-            model.predictor.scene_prior, scene.feats, scene.centres, scene.scales, scene.binary_prior, config,
+            model.predictor.scene_prior,
+            scene.feats,
+            scene.centres,
+            scene.scales,
+            scene.binary_prior,
+            config,
         )
+        return prior if raw else model.prior_map.apply(prior)
 
     async def posterior(
         self,
@@ -235,16 +292,33 @@ class ModelServing:
         scene: EncodedScene,
         observed: dict[int, np.ndarray],
         edge_init: EdgeInit | None = None,
+        *,
+        raw: bool = False,
     ) -> np.ndarray:
+        """The posterior given ``observed`` (the prior, with none), calibrated unless ``raw``: with no
+        row observed yet it is the prior, and takes the prior's map."""
         config = edge_config(model.config, edge_init)
 
         def run() -> np.ndarray:
             args = (scene.feats, scene.centres, scene.scales, scene.binary_prior)
             if not observed:
-                return model.predictor.scene_prior(*args, config)
-            return model.predictor.posterior(*args, observed, config)
+                prior = model.predictor.scene_prior(*args, config)
+                return prior if raw else model.prior_map.apply(prior)
+            posterior = model.predictor.posterior(*args, observed, config)
+            return posterior if raw else model.posterior_map.apply(posterior)
 
         return await asyncio.get_running_loop().run_in_executor(self._graphs, run)
+
+    def forget(self, version: str) -> None:
+        """Drop ``version`` from memory (its card changed): the next use loads it again, and a served
+        one is reloaded at once."""
+        with self._load_lock:
+            self._loaded.pop(version, None)  # encodings stay cached: calibration maps only R^s and posteriors
+        if self.current is not None and self.current.version == version:
+            self.current = self.load_blocking(version)
+        for room, model in list(self.routes.items()):
+            if model.version == version:
+                self.routes = {**self.routes, room: self.load_blocking(version)}
 
     def close(self) -> None:
         self._encoders.shutdown(wait=False, cancel_futures=True)

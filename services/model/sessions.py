@@ -15,7 +15,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 from redis.asyncio import Redis
 
-from services.common.adaptation import decide, final_graph, write_observations
+from services.common.adaptation import Rule, decide, final_graph, write_observations
 from services.common.auth import Principal, may_access
 from services.common.budget import interaction_budget
 from services.common.codec import pack, unpack
@@ -40,6 +40,8 @@ class SessionRecord:
     stop_threshold: float
     tau: float
     created_at: float
+    route: str = "default"  # which model answered at creation; the session keeps it
+    rule: str = "uncertainty"  # which rule picks the next object (resolved at creation)
     touched: list[int] = field(default_factory=list)
     changed: list[list[int]] = field(default_factory=list)  # changed[k]: responders of touched[k]
 
@@ -111,6 +113,8 @@ class SessionStore:
         scene: EncodedScene,
         prior: np.ndarray,
         *,
+        route: str = "default",
+        rule: str = "uncertainty",
         budget_spec: tuple[int | None, float | None],
         stop_threshold: float,
         tau: float,
@@ -129,6 +133,8 @@ class SessionStore:
             stop_threshold=stop_threshold,
             tau=tau,
             created_at=time.time(),
+            route=route,
+            rule=rule,
         )
         session = Session(record, scene, np.asarray(prior, dtype=np.float32))
         await self._save(session)
@@ -167,11 +173,15 @@ class SessionStore:
     def state(self, session: Session) -> SessionState:
         record = session.record
         budget_left = None if record.budget is None else record.budget - len(record.touched)
-        decision = decide(session.belief, record.touched, budget_left=budget_left, stop_threshold=record.stop_threshold)
+        rule: Rule = "information_gain" if record.rule == "information_gain" else "uncertainty"
+        decision = decide(
+            session.belief, record.touched, budget_left=budget_left, stop_threshold=record.stop_threshold, rule=rule
+        )
         return SessionState(
             session_id=record.session_id,
             owner=record.owner,
             model_version=record.model_version,
+            route=record.route,
             trained=record.trained,
             num_objects=session.scene.num_objects,
             steps=len(record.touched),
@@ -179,6 +189,7 @@ class SessionStore:
             belief=session.belief,
             graph=final_graph(session.belief, record.tau),
             next_object=decision.next_object,
+            rule=record.rule,
             stop=decision.stop,
             reason=decision.reason,
             uncertainty=decision.uncertainty,

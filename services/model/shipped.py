@@ -1,8 +1,11 @@
-"""The trained model that ships with the repository, so a fresh install serves it instead of a random init.
+"""The trained models that ship with the repository, so a fresh install serves them instead of a random init.
 
-    services/model/shipped/weights.safetensors   BR-Prior-Net and SR-Net, float16 ("br.*", "sr.*")
-    services/model/shipped/config.json           the NetConfig
-    services/model/shipped/card.json             version, created_at and the model card (ModelCard)
+    services/model/shipped/<name>/weights.safetensors   BR-Prior-Net and SR-Net, float16 ("br.*", "sr.*")
+    services/model/shipped/<name>/config.json           the NetConfig
+    services/model/shipped/<name>/card.json             version, created_at and the model card (ModelCard)
+
+``<name>`` is ``default`` (the generalist: any scene) or a room type (its specialist: that room type's
+scenes). A directory holding the three files itself is one default model.
 
 ``export`` writes it from a store version, deterministically (same version, same bytes: sorted keys,
 no clock read); ``install`` adds it to an empty store as a version marked trained, with its card.
@@ -24,9 +27,9 @@ import numpy as np
 import torch
 from safetensors.torch import load_file, save_file
 
-from services.model.nets.bundle import ModelBundle, networks_from
-from services.model.nets.config import NetConfig
+from services.model.bundle import ModelBundle, networks_from
 from services.model.store import ModelStore, VersionMeta
+from services.nets.config import NetConfig
 
 SHIPPED_DIR = Path(__file__).resolve().parent / "shipped"
 WEIGHTS, CONFIG, CARD = "weights.safetensors", "config.json", "card.json"
@@ -71,8 +74,21 @@ def load(directory: Path) -> tuple[ModelBundle, dict[str, Any]]:
     return ModelBundle(config, br, sr, str(record["version"]), True, {"shipped": True}), record
 
 
+def _complete(directory: Path) -> bool:
+    return all((directory / name).exists() for name in (WEIGHTS, CONFIG, CARD))
+
+
+def shipped_models(directory: Path | None) -> dict[str, Path]:
+    """Route (``default`` or a room type) -> the directory of its shipped model."""
+    if directory is None or not directory.is_dir():
+        return {}
+    if _complete(directory):
+        return {"default": directory}
+    return {d.name: d for d in sorted(directory.iterdir()) if d.is_dir() and _complete(d)}
+
+
 def present(directory: Path | None) -> bool:
-    return directory is not None and all((directory / name).exists() for name in (WEIGHTS, CONFIG, CARD))
+    return "default" in shipped_models(directory)
 
 
 def install(store: ModelStore, directory: Path) -> str:
@@ -90,6 +106,16 @@ def install(store: ModelStore, directory: Path) -> str:
         )
         store.add(bundle, meta)
     return version
+
+
+def install_all(store: ModelStore, directory: Path) -> dict[str, str]:
+    """Every shipped model added to ``store``, promoted for its route -> {route: version}."""
+    served = {}
+    for route, path in shipped_models(directory).items():
+        version = install(store, path)
+        store.promote(version, room_type=None if route == "default" else route, by="install", why="shipped model")
+        served[route] = version
+    return served
 
 
 def halved(bundle: ModelBundle) -> ModelBundle:

@@ -2,7 +2,10 @@
 
     <root>/versions/<version>/bundle/     save_bundle's files (safetensors + json, never pickle)
     <root>/versions/<version>/meta.json   who made it, from what, with which held-out figures
-    <root>/promoted.json                  {"version": ..., "promoted_at": ...}
+    <root>/promoted.json                  {"version": default, "promoted_at": ..., "routes": {room type: version}}
+    <root>/promotions.jsonl               every promotion, appended: when, what, the one it replaced, who, why
+
+A scene of a routed room type is answered by its specialist, every other scene by the default version.
 
 Every write lands in a temporary sibling first and is renamed into place, so a reader (another
 replica, a crash, a worker process) never sees half a version or half a pointer.
@@ -21,9 +24,11 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from services.model.nets.bundle import ModelBundle, load_bundle, save_bundle
-from services.model.nets.config import DEFAULT_PRESET, SIZE_FIELDS, NetConfig
+from services.model.bundle import ModelBundle, load_bundle, save_bundle
+from services.nets.config import DEFAULT_PRESET, SIZE_FIELDS, NetConfig
 
+Versions = list[str]  # aliases: the class below has a method named list
+Promotions = list["Promotion"]
 _VERSION = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,127}$")
 
 
@@ -92,6 +97,23 @@ class VersionMeta:
     """the model card (ModelCard's fields): how the version was made, on what, with which scores."""
 
 
+@dataclass(frozen=True)
+class Promotion:
+    """One change of what is served: ``version`` now answers ``room_type`` (None: the default)."""
+
+    at: float
+    version: str
+    room_type: str | None
+    previous: str | None
+    by: str
+    why: str
+    rollback: bool = False
+
+
+class NothingToRollBack(ValueError):
+    """The target has no earlier version in the promotion log."""
+
+
 def new_version_name(prefix: str) -> str:
     """Sortable by time, unique without coordination: ``<prefix>-20261212T094700-1a2b3c``."""
     return f"{prefix}-{time.strftime('%Y%m%dT%H%M%S', time.gmtime())}-{uuid.uuid4().hex[:6]}"
@@ -142,6 +164,13 @@ class ModelStore:
         except FileNotFoundError:
             raise UnknownVersion(version) from None
 
+    def set_card(self, version: str, **fields: Any) -> VersionMeta:
+        """``fields`` merged into the version's card (its meta.json rewritten atomically)."""
+        meta = self.meta(version)
+        meta.card = {**(meta.card or {}), **fields}
+        _write_json_atomic(self._dir(version) / "meta.json", asdict(meta))
+        return meta
+
     def exists(self, version: str) -> bool:
         try:
             return (self._dir(version) / "meta.json").exists()
@@ -165,14 +194,70 @@ class ModelStore:
             metas.append(self.meta(path.name))
         return sorted(metas, key=lambda m: (m.created_at, m.version))
 
-    def promoted(self) -> str | None:
+    def _pointer(self) -> dict[str, Any]:
         try:
-            version = json.loads((self.root / "promoted.json").read_text())["version"]
-        except (FileNotFoundError, ValueError, KeyError):
-            return None
-        return version if self.exists(version) else None
+            pointer = json.loads((self.root / "promoted.json").read_text())
+        except (FileNotFoundError, ValueError):
+            return {}
+        return pointer if isinstance(pointer, dict) else {}
 
-    def promote(self, version: str) -> None:
+    def promoted(self) -> str | None:
+        """The default version: what answers a scene whose room type has no specialist."""
+        version = self._pointer().get("version")
+        return version if isinstance(version, str) and self.exists(version) else None
+
+    def routes(self) -> dict[str, str]:
+        """Room type -> the specialist that answers its scenes (versions missing from the store dropped)."""
+        routes = self._pointer().get("routes") or {}
+        return {room: v for room, v in sorted(routes.items()) if isinstance(v, str) and self.exists(v)}
+
+    def serving_for(self, room_type: str | None) -> str | None:
+        return self.routes().get(room_type or "") or self.promoted()
+
+    def promote(
+        self, version: str, *, room_type: str | None = None, by: str = "system", why: str = "", rollback: bool = False
+    ) -> Promotion:
+        """Serve ``version`` by default, or for ``room_type``; logged with who and why."""
         if not self.exists(version):
             raise UnknownVersion(version)
-        _write_json_atomic(self.root / "promoted.json", {"version": version, "promoted_at": time.time()})
+        pointer = self._pointer()
+        routes = dict(pointer.get("routes") or {})
+        previous = routes.get(room_type) if room_type else pointer.get("version")
+        if room_type:
+            routes[room_type] = version
+        else:
+            pointer["version"] = version
+        promotion = Promotion(time.time(), version, room_type, previous, by, why, rollback)
+        _write_json_atomic(self.root / "promoted.json", {**pointer, "routes": routes, "promoted_at": promotion.at})
+        with open(self.root / "promotions.jsonl", "a") as log:  # one line, one write: appends never interleave
+            log.write(json.dumps(asdict(promotion)) + "\n")
+        return promotion
+
+    def promotions(self) -> Promotions:
+        """The promotion log, oldest first."""
+        try:
+            lines = (self.root / "promotions.jsonl").read_text().splitlines()
+        except FileNotFoundError:
+            return []
+        return [Promotion(**json.loads(line)) for line in lines if line.strip()]
+
+    def history(self, room_type: str | None = None) -> Versions:
+        """The versions served for the target, oldest first, each rollback undoing the promotion before it."""
+        served: Versions = []
+        for promotion in self.promotions():
+            if promotion.room_type != room_type:
+                continue
+            if promotion.rollback:
+                served = served[:-1]
+            else:
+                served.append(promotion.version)
+        return served
+
+    def rollback(self, *, room_type: str | None = None, by: str = "system", why: str = "") -> Promotion:
+        """Serve again the version the current one replaced (for ``room_type``, or the default); a second
+        rollback goes one further back."""
+        served = [v for v in self.history(room_type) if self.exists(v)]
+        if len(served) < 2:
+            target = f"room type {room_type}" if room_type else "the default"
+            raise NothingToRollBack(f"{target} has no earlier version to return to")
+        return self.promote(served[-2], room_type=room_type, by=by, why=why or "rollback", rollback=True)

@@ -247,14 +247,33 @@ class ExploreTrainRun:
             raise RunStopped
 
     async def promote(self) -> None:
-        assert self.status.candidate_version is not None
-        if self.status.request.promote:
-            await self.deps.admin.promote(self.status.candidate_version)
-        self.status.model_version = self.status.candidate_version
-        self._summary().model_version = self.status.model_version
-        verb = "promoted" if self.status.request.promote else "explores with (not promoted)"
-        await self.log(f"loop {self.status.loop}: {verb} {self.status.model_version}")
-        self.status.phase = "UPDATE_POLICY"
+        """The gate: the candidate is served only when it validates at least as well as what is served
+        for the same room type(s), on the run's validation scenes and budget ('force': whatever it scores)."""
+        status, summary = self.status, self._summary()
+        candidate, mode = status.candidate_version, status.request.promote
+        assert candidate is not None
+        summary.validation_f1, summary.validation_mcc = await self._validate(candidate)
+        if mode:
+            room_types = status.request.room_types
+            room_type = room_types[0] if len(room_types) == 1 else None  # one room type: its specialist
+            page = await self.deps.model.models(limit=1)
+            served = page.routes.get(room_type or "") or page.promoted
+            if mode != "force" and served is not None and served != candidate:
+                summary.served_f1 = (await self._validate(served))[0]
+            summary.promoted = summary.served_f1 is None or summary.validation_f1 >= summary.served_f1
+            compared = "not compared" if summary.served_f1 is None else f"{summary.served_f1:.3f}"
+            figures = f"validation F1 {summary.validation_f1:.3f}, served {served}: {compared}"
+            if summary.promoted:
+                why = f"run {status.run_id} loop {status.loop}: {figures}"
+                await self.deps.admin.promote(candidate, room_type=room_type, why=why)
+                await self.log(f"loop {status.loop}: promoted {candidate} for {room_type or 'the default'} ({figures})")
+            else:
+                await self.log(f"loop {status.loop}: kept {served} for {room_type or 'the default'} ({figures})")
+        else:
+            await self.log(f"loop {status.loop}: explores with {candidate} (not promoted)")
+        status.model_version = candidate
+        summary.model_version = candidate
+        status.phase = "UPDATE_POLICY"
 
     async def update_policy(self) -> None:
         status = self.status
@@ -281,9 +300,10 @@ class ExploreTrainRun:
     async def evaluate(self) -> None:
         status = self.status
         assert status.model_version is not None
-        f1, mcc = await self._validate(status.model_version)
         summary = self._summary()
-        summary.validation_f1, summary.validation_mcc = f1, mcc
+        if summary.validation_f1 is None or summary.validation_mcc is None:  # not trained this loop
+            summary.validation_f1, summary.validation_mcc = await self._validate(status.model_version)
+        f1, mcc = summary.validation_f1, summary.validation_mcc
         status.validation_f1 = f1
         await self.log(f"loop {status.loop}: validation F1 {f1:.3f} MCC {mcc:.3f} (baseline {status.baseline_f1:.3f})")
         await self.deps.store.drop_trajectories(status.run_id, status.loop)

@@ -7,12 +7,14 @@ from __future__ import annotations
 import os
 import signal
 import time
+from pathlib import Path
 
 import pytest
 import redis as redis_sync
 
 from services.common.clients.model import ModelClient
 from services.common.clients.orchestrator import OrchestratorClient
+from services.common.errors import ApiError
 from services.common.replay import ReplayRecord, stream_key
 from services.common.schemas.runs import RunRequest, RunStatus
 from services.nets.config import NetConfig
@@ -129,3 +131,30 @@ def test_kill_9_of_env_or_model_mid_run_is_survived_without_losing_a_record(
     with ModelClient(stack[1].url, tokens["evaluator"]) as model:
         init = model.random_init({"preset": "tiny", **scratch["net_overrides"]}, seed=0)
     assert explored == {init.version} and init.version != served
+
+
+SHIPPED = Path(__file__).resolve().parents[2] / "services" / "model" / "shipped"
+
+
+@pytest.mark.parametrize("served_model", [{"IFR_MODEL_SHIPPED_DIR": str(SHIPPED)}])
+def test_a_worse_model_never_replaces_the_served_one_and_force_needs_an_admin(
+    stack, orchestrator, tokens, served_model
+) -> None:
+    """The shipped trained model is served; a tiny network trained on 80 interactions validates worse,
+    so the gate keeps the served model and logs both figures. (Once, any run replaced it: after an admin's
+    schema fuzz the demo served a random init without a word.)"""
+    with ModelClient(stack[1].url, tokens["evaluator"]) as model:
+        before = model.models()
+    scratch = {"net_preset": "tiny", "net_overrides": {"n_points": 2048}}
+    with pytest.raises(ApiError) as refused:
+        orchestrator.start_run(RunRequest(run_id="forced", promote="force", **{**TINY_RUN, "loops": 1, **scratch}))
+    assert refused.value.status == 403  # an evaluator may not force a promotion
+    orchestrator.start_run(RunRequest(run_id="weak", **{**TINY_RUN, "loops": 1, **scratch}))
+    done = wait_run(orchestrator, "weak", lambda s: s.status == "SUCCEEDED")
+    (loop,) = done.loops
+    assert loop.promoted is False and loop.served_f1 is not None and loop.validation_f1 is not None
+    assert loop.validation_f1 < loop.served_f1
+    with ModelClient(stack[1].url, tokens["evaluator"]) as model:
+        after = model.models()
+    assert (after.promoted, after.routes) == (before.promoted, before.routes)
+    assert f"kept {before.promoted} for bathroom" in orchestrator.run_logs("weak").logs

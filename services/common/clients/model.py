@@ -8,11 +8,10 @@ from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
-
 from services.common.clients.episode import Observed
-from services.common.http_client import AsyncServiceClient, Call, ServiceClient
+from services.common.http_client import AsyncServiceClient, Call, ServiceClient, segment
 from services.common.schemas.models import (
+    CardUpdate,
     InlineScene,
     JobLogs,
     JobPage,
@@ -25,18 +24,21 @@ from services.common.schemas.models import (
     PosteriorResponse,
     PriorRequest,
     PriorResponse,
+    PromotionLog,
+    PromotionRequest,
     RandomInitRequest,
+    RollbackRequest,
     SessionCreate,
     SessionState,
 )
 
-Scene = InlineScene | dict[str, np.ndarray]
+Scene = InlineScene | dict[str, Any]  # points, centres, scales arrays (and room_type, optionally)
 
 
 def _scene(scene: Scene | None) -> InlineScene | None:
     if scene is None or isinstance(scene, InlineScene):
         return scene
-    return InlineScene(**scene)
+    return InlineScene.model_validate(scene)
 
 
 def _observations(observed: list[Observation] | Observed | None) -> list[Observation]:
@@ -51,15 +53,34 @@ class Calls:
     """What each endpoint takes and returns; the clients only add the transport."""
 
     @staticmethod
+    def promote(version: str, room_type: str | None, why: str) -> Call[ModelVersion]:
+        body = PromotionRequest.model_construct(room_type=room_type, why=why)  # the server validates
+        return Call("POST", f"/v1/models/{segment(version)}/promote", ModelVersion, body)
+
+    @staticmethod
+    def rollback(room_type: str | None, why: str) -> Call[ModelVersion]:
+        return Call(
+            "POST", "/v1/models/rollback", ModelVersion, RollbackRequest.model_construct(room_type=room_type, why=why)
+        )
+
+    @staticmethod
     def random_init(net_config: dict[str, Any], seed: int) -> Call[ModelVersion]:
         return Call("POST", "/v1/models/random-init", ModelVersion, RandomInitRequest(net_config=net_config, seed=seed))
 
     @staticmethod
     def prior(
-        scene_id: str | None, scene: Scene | None, model_version: str | None, return_features: bool = False
+        scene_id: str | None,
+        scene: Scene | None,
+        model_version: str | None,
+        return_features: bool = False,
+        raw: bool = False,
     ) -> Call[PriorResponse]:
         body = PriorRequest(
-            scene_id=scene_id, scene=_scene(scene), model_version=model_version, return_features=return_features
+            scene_id=scene_id,
+            scene=_scene(scene),
+            model_version=model_version,
+            return_features=return_features,
+            raw=raw,
         )
         return Call("POST", "/v1/priors", PriorResponse, body, arrays=True)
 
@@ -71,8 +92,10 @@ class Calls:
         tau: float,
         model_version: str | None,
         return_features: bool = False,
+        raw: bool = False,
     ) -> Call[PosteriorResponse]:
         body = PosteriorRequest(
+            raw=raw,
             scene_id=scene_id,
             scene=_scene(scene),
             observed=_observations(observed),
@@ -102,8 +125,9 @@ class ModelClient(ServiceClient):
         scene: Scene | None = None,
         model_version: str | None = None,
         return_features: bool = False,
+        raw: bool = False,
     ) -> PriorResponse:
-        return self.call(Calls.prior(scene_id, scene, model_version, return_features))
+        return self.call(Calls.prior(scene_id, scene, model_version, return_features, raw))
 
     def posterior(
         self,
@@ -114,8 +138,9 @@ class ModelClient(ServiceClient):
         tau: float = 0.9,
         model_version: str | None = None,
         return_features: bool = False,
+        raw: bool = False,
     ) -> PosteriorResponse:
-        return self.call(Calls.posterior(scene_id, scene, observed, tau, model_version, return_features))
+        return self.call(Calls.posterior(scene_id, scene, observed, tau, model_version, return_features, raw))
 
     def create_session(
         self, *, scene_id: str | None = None, scene: Scene | None = None, **options: Any
@@ -155,8 +180,17 @@ class ModelClient(ServiceClient):
     def model(self, version: str) -> ModelVersion:
         return self.call(Call("GET", f"/v1/models/{version}", ModelVersion))
 
-    def promote(self, version: str) -> ModelVersion:
-        return self.call(Call("POST", f"/v1/models/{version}/promote", ModelVersion))
+    def promote(self, version: str, *, room_type: str | None = None, why: str = "") -> ModelVersion:
+        return self.call(Calls.promote(version, room_type, why))
+
+    def rollback(self, *, room_type: str | None = None, why: str = "") -> ModelVersion:
+        return self.call(Calls.rollback(room_type, why))
+
+    def update_card(self, version: str, update: CardUpdate) -> ModelVersion:
+        return self.call(Call("PATCH", f"/v1/models/{segment(version)}/card", ModelVersion, update))
+
+    def promotions(self, limit: int = 50) -> PromotionLog:
+        return self.call(Call("GET", "/v1/models/promotions", PromotionLog, params={"limit": limit}))
 
     def random_init(self, net_config: dict[str, Any], seed: int = 0) -> ModelVersion:
         return self.call(Calls.random_init(net_config, seed))
@@ -172,8 +206,9 @@ class AsyncModelClient(AsyncServiceClient):
         scene: Scene | None = None,
         model_version: str | None = None,
         return_features: bool = False,
+        raw: bool = False,
     ) -> PriorResponse:
-        return await self.call(Calls.prior(scene_id, scene, model_version, return_features))
+        return await self.call(Calls.prior(scene_id, scene, model_version, return_features, raw))
 
     async def posterior(
         self,
@@ -184,8 +219,9 @@ class AsyncModelClient(AsyncServiceClient):
         tau: float = 0.9,
         model_version: str | None = None,
         return_features: bool = False,
+        raw: bool = False,
     ) -> PosteriorResponse:
-        return await self.call(Calls.posterior(scene_id, scene, observed, tau, model_version, return_features))
+        return await self.call(Calls.posterior(scene_id, scene, observed, tau, model_version, return_features, raw))
 
     async def create_session(
         self, *, scene_id: str | None = None, scene: Scene | None = None, **options: Any
@@ -207,8 +243,11 @@ class AsyncModelClient(AsyncServiceClient):
     async def stop_job(self, job_id: str) -> JobStatus:
         return await self.call(Call("POST", f"/v1/jobs/{job_id}/stop", JobStatus))
 
-    async def promote(self, version: str) -> ModelVersion:
-        return await self.call(Call("POST", f"/v1/models/{version}/promote", ModelVersion))
+    async def promote(self, version: str, *, room_type: str | None = None, why: str = "") -> ModelVersion:
+        return await self.call(Calls.promote(version, room_type, why))
+
+    async def models(self, limit: int = 50) -> ModelPage:
+        return await self.call(Call("GET", "/v1/models", ModelPage, params={"limit": limit}))
 
     async def random_init(self, net_config: dict[str, Any], seed: int = 0) -> ModelVersion:
         return await self.call(Calls.random_init(net_config, seed))

@@ -14,7 +14,7 @@ from services.common.adaptation import DECISION_THRESHOLD, STOP_THRESHOLD
 from services.common.budget import DEFAULT_BUDGET_FRACTION
 from services.common.codec import Array
 from services.common.schemas.frame import ObjectScales, RoomCentres, UnitClouds
-from services.common.schemas.scenes import SceneId
+from services.common.schemas.scenes import RoomType, SceneId
 from services.common.schemas.strict import StrictModel, fields_error
 
 JobState = Literal["PENDING", "RUNNING", "SUCCEEDED", "FAILED", "STOPPED"]
@@ -33,6 +33,9 @@ class InlineScene(StrictModel):
     points: UnitClouds = Field(description="FP32 [N, P, 3]: zero-centred, unit-sized clouds (P = 2048 by default)")
     centres: RoomCentres = Field(description="FP32 [N, 3]: object centres, metres")
     scales: ObjectScales = Field(description="FP32 [N]: isotropic scales, metres")
+    room_type: RoomType | None = Field(
+        default=None, description="the room the scene is in, if known: its specialist answers (else the default)"
+    )
 
 
 class SceneInput(StrictModel):
@@ -60,10 +63,19 @@ class EdgeInit(StrictModel):
 class PriorRequest(SceneInput):
     edge_init: EdgeInit | None = None
     return_features: bool = Field(default=False, description="also return the encoder's per-object features")
+    raw: bool = Field(
+        default=False,
+        description="the networks' own probabilities, before the version's calibration (for fitting one)",
+    )
 
 
 class PriorResponse(BaseModel):
     model_version: str
+    route: str = Field(
+        default="default",
+        description="which model answered: 'pinned' (the request named model_version), a room type (that "
+        "room type's specialist) or 'default' (the generalist)",
+    )
     trained: bool = Field(description="false for a randomly initialised version")
     num_objects: int
     binary_prior: Array = Field(description="FP32 [N, N]: R^b, BR-Prior-Net's r^b_ij")
@@ -84,10 +96,19 @@ class PosteriorRequest(SceneInput):
     tau: float = Field(DECISION_THRESHOLD, gt=0.0, lt=1.0, description="final graph is R > tau")
     edge_init: EdgeInit | None = None
     return_features: bool = Field(default=False, description="also return the encoder's per-object features")
+    raw: bool = Field(
+        default=False,
+        description="the networks' own probabilities, before the version's calibration (for fitting one)",
+    )
 
 
 class PosteriorResponse(BaseModel):
     model_version: str
+    route: str = Field(
+        default="default",
+        description="which model answered: 'pinned' (the request named model_version), a room type (that "
+        "room type's specialist) or 'default' (the generalist)",
+    )
     trained: bool
     num_objects: int
     posterior: Array = Field(description="FP32 [N, N]: R^(t), observed rows written in")
@@ -101,6 +122,12 @@ class SessionCreate(SceneInput):
     budget_fraction: float | None = Field(None, gt=0.0, le=1.0, description="or a fraction of N (1.0: no limit)")
     stop_threshold: float = Field(STOP_THRESHOLD, gt=0.0, lt=0.5)
     tau: float = Field(DECISION_THRESHOLD, gt=0.0, lt=1.0)
+    rule: Literal["auto", "uncertainty", "information_gain"] = Field(
+        default="auto",
+        description="which object to touch next: the paper's uncertainty max_j min(r, 1 - r), the expected "
+        "information gain (a row's entropy), or auto: the rule the model's card chose on validation scenes "
+        "(the paper's when it says none); the stop rule is the paper's either way",
+    )
 
     @model_validator(mode="after")
     def _one_budget(self) -> SessionCreate:
@@ -121,6 +148,11 @@ class SessionState(BaseModel):
     session_id: str
     owner: str
     model_version: str = Field(description="the version the session started with; it keeps answering")
+    route: str = Field(
+        default="default",
+        description="which model answered: 'pinned' (the request named model_version), a room type (that "
+        "room type's specialist) or 'default' (the generalist)",
+    )
     trained: bool
     num_objects: int
     steps: int = Field(description="interactions observed so far")
@@ -128,6 +160,7 @@ class SessionState(BaseModel):
     belief: Array = Field(description="FP32 [N, N]: the prior, then the posterior after each observation")
     graph: Array = Field(description="BOOL [N, N]: belief > tau")
     next_object: int | None = Field(description="the object to act on next (None when stopping)")
+    rule: str = Field(default="uncertainty", description="the rule that picked next_object")
     stop: bool
     reason: StopReason | None
     uncertainty: float = Field(description="max_j min(r_ij, 1 - r_ij) of the next (or best left) object")
@@ -241,6 +274,37 @@ class JobLogs(BaseModel):
     logs: str
 
 
+class CalibrationMap(StrictModel):
+    method: Literal["identity", "temperature", "platt"]
+    params: list[float] = Field(default_factory=list, max_length=2, description="temperature: [T]; platt: [a, b]")
+
+
+class CalibrationSet(StrictModel):
+    """A version's calibration (services/common/calibration.py), fitted on training-split scenes only."""
+
+    prior: CalibrationMap
+    posterior: CalibrationMap
+    fitted_on: list[str] = Field(description="the scene ids the maps were fitted on (all of the training split)")
+    report: dict[str, Any] = Field(default_factory=dict, description="held-out figures of each candidate map")
+
+
+class ValidationFigures(StrictModel):
+    """How a version plays the training split's held-out scenes: mean F1 by picking rule, and the rule
+    robot sessions use for it by default (the better one)."""
+
+    scenes: list[str] = Field(description="training-split scene ids")
+    budget_fraction: float = Field(gt=0.0, le=1.0)
+    f1: dict[Literal["uncertainty", "information_gain"], float]
+    rule: Literal["uncertainty", "information_gain"]
+
+
+class CardUpdate(StrictModel):
+    """Fields set on a version's card (admin): its calibration, its validation figures."""
+
+    calibration: CalibrationSet | None = None
+    validation: ValidationFigures | None = None
+
+
 class ModelCard(BaseModel):
     """What a user needs to trust a version: how it was trained, on which data, with what result."""
 
@@ -252,6 +316,13 @@ class ModelCard(BaseModel):
     weights_dtype: str | None = Field(None, description="dtype of the stored weights (float16 for shipped ones)")
     br_precision: str | None = Field(
         None, description="float32 or bfloat16: what BR trained in (a job's precision `auto`, resolved where it ran)"
+    )
+    calibration: CalibrationSet | None = Field(
+        None,
+        description="the maps applied to its R^s and posteriors, and the training-split scenes they were fitted on",
+    )
+    validation: ValidationFigures | None = Field(
+        None, description="training-split validation figures: F1 by picking rule, the rule sessions default to"
     )
     notes: str | None = None
 
@@ -272,4 +343,31 @@ class ModelPage(BaseModel):
     items: list[ModelVersion]
     next_page_token: str | None = None
     promoted: str | None
-    serving: str | None = Field(description="the version this replica is answering with")
+    serving: str | None = Field(description="the version this replica is answering with by default")
+    routes: dict[str, str] = Field(default_factory=dict, description="room type -> the specialist answering it")
+
+
+class PromotionRequest(StrictModel):
+    room_type: RoomType | None = Field(default=None, description="serve it for this room type only (a specialist)")
+    why: str = Field(default="", max_length=500, description="kept in the promotion log")
+
+
+class RollbackRequest(StrictModel):
+    room_type: RoomType | None = Field(default=None, description="the room type's specialist (default: the default)")
+    why: str = Field(default="", max_length=500)
+
+
+class PromotionRecord(BaseModel):
+    """One change of what is served, from the promotion log."""
+
+    at: float
+    version: str
+    room_type: str | None
+    previous: str | None
+    by: str = Field(description="the token subject that promoted")
+    why: str
+    rollback: bool
+
+
+class PromotionLog(BaseModel):
+    items: list[PromotionRecord] = Field(description="newest first")

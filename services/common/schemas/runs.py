@@ -64,10 +64,13 @@ class RunRequest(StrictModel):
         description="BR training in this many single-threaded shares per step (the job request's `shares`): "
         "the same steps as one batch, up to float rounding; on 2 cores about as fast end to end (README, Speed)",
     )
-    promote: bool = Field(
+    promote: bool | Literal["force"] = Field(
         default=True,
-        description="false: the run's versions stay in the store unserved (explored with by pinning), so a "
-        "short run such as the demo's leaves the served model alone",
+        description="true: each loop's version is served only if its validation F1 (the run's validation "
+        "scenes and budget) is at least the served model's, measured on the same scenes (a run of one room "
+        "type competes with that room type's specialist, else with the default); 'force' (admin token): "
+        "served whatever it scores; false: the run's versions stay in the store unserved (explored with by "
+        "pinning)",
     )
     train: bool = Field(
         default=True, description="false: explore and update the policy only, against the fixed first version"
@@ -94,6 +97,8 @@ class LoopSummary(BaseModel):
     model_loss: float | None = Field(default=None, description="the training job's last epoch loss")
     validation_f1: float | None = None
     validation_mcc: float | None = None
+    served_f1: float | None = Field(default=None, description="the served model's validation F1 it was compared with")
+    promoted: bool | None = Field(default=None, description="whether this loop's version became the served one")
     policy: dict[str, float] = Field(default_factory=dict, description="PPO's losses/* and charts/* figures")
     explore_s: float = 0.0
     train_s: float = 0.0

@@ -44,6 +44,19 @@ SessionsDep = Annotated[SessionStore, Depends(get_sessions)]
 JobsDep = Annotated[JobRecords, Depends(get_jobs)]
 
 
+async def served_model(body: SceneInput, serving: ModelServing, env: EnvScenes) -> tuple[LoadedModel, str]:
+    """The model that answers this request and its route (``pinned``, a room type, ``default``): a scene's
+    room type comes from the inline scene or from env (looked up only when some room type has a
+    specialist)."""
+    room_type: str | None = None
+    if body.model_version is None and serving.routes:
+        if body.scene is not None:
+            room_type = body.scene.room_type
+        elif body.scene_id is not None:
+            room_type = await env.room_type(body.scene_id)
+    return await serving.routed(body.model_version, room_type)
+
+
 async def encoded_scene(
     body: SceneInput, model: LoadedModel, serving: ServingDep, env: EnvScenes, max_objects: int
 ) -> tuple[EncodedScene, bool]:

@@ -10,9 +10,24 @@ from fastapi import APIRouter, Query
 
 from services.common.auth import AdminDep, EvaluatorDep, ParticipantDep
 from services.common.errors import ApiError, ErrorResponse
-from services.common.schemas.models import ModelPage, ModelVersion, RandomInitRequest
+from services.common.schemas.models import (
+    CardUpdate,
+    ModelPage,
+    ModelVersion,
+    PromotionLog,
+    PromotionRecord,
+    PromotionRequest,
+    RandomInitRequest,
+    RollbackRequest,
+)
 from services.model.api.deps import ServingDep
-from services.model.store import UnknownVersion, VersionMeta, random_init_version, requested_net_config
+from services.model.store import (
+    NothingToRollBack,
+    UnknownVersion,
+    VersionMeta,
+    random_init_version,
+    requested_net_config,
+)
 
 router = APIRouter(prefix="/v1/models", tags=["models"])
 _ERRORS: dict[int | str, dict] = {code: {"model": ErrorResponse} for code in (401, 403, 404, 503)}
@@ -44,6 +59,7 @@ async def list_versions(
         next_page_token=page[-1].version if more and page else None,
         promoted=promoted,
         serving=serving.current.version if serving.current else None,
+        routes={room: m.version for room, m in serving.routes.items()},
     )
 
 
@@ -71,19 +87,64 @@ async def random_init(body: RandomInitRequest, _: EvaluatorDep, serving: Serving
     return _wire(meta, await anyio.to_thread.run_sync(serving.store.promoted))
 
 
+@router.get("/promotions", response_model=PromotionLog, responses=_ERRORS, summary="The promotion log, newest first")
+async def promotions(_: EvaluatorDep, serving: ServingDep, limit: int = Query(50, ge=1, le=500)) -> PromotionLog:
+    log = await anyio.to_thread.run_sync(serving.store.promotions)
+    return PromotionLog(items=[PromotionRecord(**asdict(p)) for p in reversed(log[-limit:])])
+
+
 @router.get("/{version}", response_model=ModelVersion, responses=_ERRORS, summary="One model version")
 async def get_version(version: str, _: ParticipantDep, serving: ServingDep) -> ModelVersion:
     meta = await _meta(serving, version)
     return _wire(meta, await anyio.to_thread.run_sync(serving.store.promoted))
 
 
+@router.patch(
+    "/{version}/card",
+    response_model=ModelVersion,
+    responses={**_ERRORS, 422: {"model": ErrorResponse}},
+    summary="Set a version's calibration (applied to every answer of it at once) or validation figures (admin)",
+)
+async def update_card(version: str, body: CardUpdate, _: AdminDep, serving: ServingDep) -> ModelVersion:
+    await _meta(serving, version)
+    if body.calibration is not None:
+        for name, mapping in (("prior", body.calibration.prior), ("posterior", body.calibration.posterior)):
+            where = f"calibration.{name}.params"
+            if len(mapping.params) != {"identity": 0, "temperature": 1, "platt": 2}[mapping.method]:
+                raise ApiError.for_field(422, "validation_error", where, f"{mapping.method} takes other params")
+            if mapping.method == "temperature" and not mapping.params[0] > 0:
+                raise ApiError.for_field(422, "validation_error", where, "a temperature is > 0")
+    fields = body.model_dump(mode="json", exclude_none=True)
+    meta = await anyio.to_thread.run_sync(lambda: serving.store.set_card(version, **fields))
+    await anyio.to_thread.run_sync(serving.forget, version)
+    return _wire(meta, await anyio.to_thread.run_sync(serving.store.promoted))
+
+
+@router.post(
+    "/rollback",
+    response_model=ModelVersion,
+    responses={**_ERRORS, 409: {"model": ErrorResponse}},
+    summary="Serve again the version the current one replaced (admin; for a room type's specialist or the default)",
+)
+async def rollback(body: RollbackRequest, principal: AdminDep, serving: ServingDep) -> ModelVersion:
+    try:
+        model = await serving.rollback(room_type=body.room_type, by=principal.subject, why=body.why)
+    except NothingToRollBack as exc:
+        raise ApiError(409, "nothing_to_roll_back", str(exc)) from None
+    return _wire(await _meta(serving, model.version), await anyio.to_thread.run_sync(serving.store.promoted))
+
+
 @router.post(
     "/{version}/promote",
     response_model=ModelVersion,
     responses=_ERRORS,
-    summary="Serve this version from now on (admin); no restart, no failed request",
+    summary="Serve this version from now on (admin), by default or for one room type; no restart, no failed "
+    "request; logged with who and why",
 )
-async def promote(version: str, _: AdminDep, serving: ServingDep) -> ModelVersion:
+async def promote(
+    version: str, principal: AdminDep, serving: ServingDep, body: PromotionRequest | None = None
+) -> ModelVersion:
+    body = body or PromotionRequest()
     meta = await _meta(serving, version)
-    await serving.promote(version)
-    return _wire(meta, version)
+    await serving.promote(version, room_type=body.room_type, by=principal.subject, why=body.why)
+    return _wire(meta, await anyio.to_thread.run_sync(serving.store.promoted))

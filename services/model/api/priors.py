@@ -15,7 +15,7 @@ from services.common.schemas.models import (
     PriorRequest,
     PriorResponse,
 )
-from services.model.api.deps import EnvScenesDep, ServingDep, SettingsDep, encoded_scene
+from services.model.api.deps import EnvScenesDep, ServingDep, SettingsDep, encoded_scene, served_model
 from services.model.api.limits import InferenceDep
 from services.model.sessions import observation_problem
 
@@ -34,14 +34,15 @@ async def scene_prior(
     request: Request, _: InferenceDep, serving: ServingDep, env: EnvScenesDep, settings: SettingsDep
 ) -> Response:
     body = await parse_body(request, PriorRequest)
-    model = await serving.model(body.model_version)
+    model, route = await served_model(body, serving, env)
     scene, reused = await encoded_scene(body, model, serving, env, settings.max_objects)
-    prior = await serving.scene_prior(model, scene, body.edge_init)
+    prior = await serving.scene_prior(model, scene, body.edge_init, raw=body.raw)
     finite_output(scene.binary_prior, prior)
     return respond(
         request,
         PriorResponse(
             model_version=model.version,
+            route=route,
             trained=model.trained,
             num_objects=scene.num_objects,
             binary_prior=scene.binary_prior,
@@ -71,7 +72,10 @@ def observed_rows(observed: list[Observation], n: int) -> dict[int, np.ndarray]:
             raise problem
         if obs.object_id in rows:
             raise ApiError.for_field(
-                422, "validation_error", f"observed.{k}.object_id", f"object {obs.object_id} is observed twice",
+                422,
+                "validation_error",
+                f"observed.{k}.object_id",
+                f"object {obs.object_id} is observed twice",
                 detail="observed twice",
             )
         row = np.zeros(n, dtype=np.float32)
@@ -91,15 +95,16 @@ async def posterior(
     request: Request, _: InferenceDep, serving: ServingDep, env: EnvScenesDep, settings: SettingsDep
 ) -> Response:
     body = await parse_body(request, PosteriorRequest)
-    model = await serving.model(body.model_version)
+    model, route = await served_model(body, serving, env)
     scene, _reused = await encoded_scene(body, model, serving, env, settings.max_objects)
     rows = observed_rows(body.observed, scene.num_objects)
-    belief = await serving.posterior(model, scene, rows, body.edge_init)
+    belief = await serving.posterior(model, scene, rows, body.edge_init, raw=body.raw)
     finite_output(belief)
     return respond(
         request,
         PosteriorResponse(
             model_version=model.version,
+            route=route,
             trained=model.trained,
             num_objects=scene.num_objects,
             posterior=belief,

@@ -8,7 +8,7 @@ from services.common.auth import ParticipantDep
 from services.common.errors import ErrorResponse
 from services.common.negotiation import BINARY_RESPONSE_DOC, body_doc, parse_body, respond
 from services.common.schemas.models import Observation, SessionCreate, SessionState
-from services.model.api.deps import EnvScenesDep, ServingDep, SessionsDep, SettingsDep, encoded_scene
+from services.model.api.deps import EnvScenesDep, ServingDep, SessionsDep, SettingsDep, encoded_scene, served_model
 from services.model.api.limits import InferenceDep
 
 router = APIRouter(prefix="/v1/sessions", tags=["sessions"])
@@ -33,7 +33,7 @@ async def create_session(
     settings: SettingsDep,
 ) -> Response:
     body = await parse_body(request, SessionCreate)
-    model = await serving.model(body.model_version)
+    model, route = await served_model(body, serving, env)
     scene, _ = await encoded_scene(body, model, serving, env, settings.max_objects)
     prior = await serving.scene_prior(model, scene)
     state = await sessions.create(
@@ -41,6 +41,8 @@ async def create_session(
         model,
         scene,
         prior,
+        route=route,
+        rule=model.rule if body.rule == "auto" else body.rule,
         budget_spec=body.budget_spec(),
         stop_threshold=body.stop_threshold,
         tau=body.tau,

@@ -35,6 +35,10 @@ async def _owned(store: RunStore, principal: Principal, run_id: str) -> RunStatu
 async def start_run(
     body: RunRequest, principal: EvaluatorDep, store: StoreDep, request: Request, response: Response
 ) -> RunStatus:
+    if body.promote == "force" and not principal.has("admin"):
+        raise ApiError.for_field(
+            403, "insufficient_scope", "promote", "promote 'force' (served whatever it scores) needs an admin token"
+        )
     status, created = await store.create(body, principal.subject)
     if created:
         await store.log(status.run_id, f"submitted by {principal.subject}: {body.model_dump_json()}")
