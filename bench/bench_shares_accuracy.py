@@ -52,7 +52,7 @@ def main() -> None:
     store = BenchmarkStore(args.data_dir)
     (replay,) = replay_loops(store, args.room, 1, args.interactions, args.data_seed)
     tests = [store.load(s.scene_id) for s in store.list_scenes(room_type=args.room, split="test")[: args.test_scenes]]
-    start, _ = shipped.load(shipped.SHIPPED_DIR)
+    start, _ = shipped.load(shipped.SHIPPED_DIR / "default")
     data = TrainingData.build(replay, start.config)
     print(
         f"{args.room}: {args.interactions} interactions over {len(data.scenes)} scenes ({data.pool.size} clouds), "
@@ -65,7 +65,7 @@ def main() -> None:
     results: dict[tuple[int, str], list[dict[str, float]]] = {s: [] for s in settings}
     for seed in (int(s) for s in args.seeds.split(",")):
         for shares, precision in settings:
-            bundle, _ = shipped.load(shipped.SHIPPED_DIR)
+            bundle, _ = shipped.load(shipped.SHIPPED_DIR / "default")
             started = time.perf_counter()
             train_br(bundle, data, epochs=args.epochs, seed=seed, shares=shares, precision=precision)
             train_sr(bundle, data, epochs=args.epochs, seed=seed, shares=shares)

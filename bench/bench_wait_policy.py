@@ -46,13 +46,13 @@ def child(args: argparse.Namespace) -> None:
     from services.env.benchmark.store import BenchmarkStore
     from services.model import shipped
     from services.model.datasets import TrainingData
-    from services.model.nets.fast import tune_allocator
     from services.model.training import train_br, train_sr
+    from services.nets.fast import tune_allocator
 
     tune_allocator()  # as the worker does
     torch.set_num_threads(args.threads)
     (replay,) = replay_loops(BenchmarkStore(args.data_dir), args.room, 1, args.interactions, 0)
-    bundle, _ = shipped.load(shipped.SHIPPED_DIR)
+    bundle, _ = shipped.load(shipped.SHIPPED_DIR / "default")
     data = TrainingData.build(replay, bundle.config)
     times: dict[str, list[float]] = {"br": [], "sr": []}
     last = [time.perf_counter()]

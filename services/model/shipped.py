@@ -139,7 +139,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description="Export a model-store version as the shipped model.")
     parser.add_argument("version")
     parser.add_argument("--store", type=Path, default=Path("var/models"))
-    parser.add_argument("--out", type=Path, default=SHIPPED_DIR)
+    parser.add_argument("--out", type=Path, default=SHIPPED_DIR / "default", help="default: the generalist's place")
     parser.add_argument("--data-version", default=None, help="e.g. v1-seed0 (benchmark version and seed)")
     parser.add_argument("--training-command", default=None, help="how the version was trained")
     parser.add_argument("--notes", default=None)

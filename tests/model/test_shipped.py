@@ -13,14 +13,15 @@ from safetensors.torch import load_file
 
 from services.common.codec import array_to_wire
 from services.model import shipped
+from services.model.bundle import ModelBundle
 from services.model.config import ModelSettings
 from services.model.main import create_app
-from services.model.nets.bundle import ModelBundle
-from services.model.nets.config import NetConfig
 from services.model.store import ModelStore, VersionMeta
 from services.model.training import train_br
+from services.nets.config import NetConfig
 from tests.model._api_data import bearer, make_scene, wait_ready
-from tests.model._model_data import randomise_bn, trajectory
+from tests.model._model_data import trajectory
+from tests.nets._nets_data import randomise_bn
 
 TINY = NetConfig.tiny()
 
@@ -95,3 +96,20 @@ def test_without_a_shipped_model_a_fresh_store_is_a_random_init(
         assert ready["trained"] is False and ready["model_version"].startswith("init-")
         got = client.get(f"/v1/models/{ready['model_version']}", headers=bearer(tokens["participant"])).json()
         assert got["card"] is None
+
+
+def test_shipped_specialists_are_installed_and_routed_beside_the_default(
+    model_settings: ModelSettings, tmp_path: Path, tokens
+) -> None:
+    store, version = trained_store(tmp_path / "origin")
+    directory = tmp_path / "shipped"
+    shipped.export(store, version, directory / "default", {"training_command": "generalist"})
+    shipped.export(store, version, directory / "bathroom", {"training_command": "bathroom specialist"})
+    assert sorted(shipped.shipped_models(directory)) == ["bathroom", "default"]
+    settings = model_settings.model_copy(update={"shipped_dir": directory, "store": tmp_path / "fresh"})
+    with TestClient(create_app(settings)) as client:
+        wait_ready(client)
+        page = client.get("/v1/models", headers=bearer(tokens["participant"])).json()
+        assert page["promoted"] == version and page["routes"] == {"bathroom": version}
+        log = client.get("/v1/models/promotions", headers=bearer(tokens["evaluator"])).json()["items"]
+        assert {(p["room_type"], p["by"]) for p in log} == {(None, "install"), ("bathroom", "install")}
