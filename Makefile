@@ -8,7 +8,7 @@ STAMP := $(VENV)/.installed
 .PHONY: setup up down logs status demo test test-fast lint compose-check images bench clean docs
 
 # setup.py and the C file: the sampling kernel is compiled by the install
-$(STAMP): pyproject.toml setup.py services/model/nets/_sampling.c
+$(STAMP): pyproject.toml setup.py services/nets/_sampling.c
 	@command -v $(PY) >/dev/null || { echo "need $(PY) (Python 3.11) on PATH"; exit 1; }
 	@command -v cc >/dev/null && $(PY) -c "import os, sysconfig; assert os.path.exists(sysconfig.get_paths()['include'] + '/Python.h')" 2>/dev/null || { \
 	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \

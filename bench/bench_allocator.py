@@ -26,10 +26,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 def child(setting: str, preset: str, objects: int, steps: int, threads: int) -> dict[str, float]:
     import torch
 
-    from services.model.nets.br_prior import BRPriorNet
-    from services.model.nets.config import NetConfig
-    from services.model.nets.fast import tune_allocator
-    from services.model.nets.pointnet2 import build_neighbourhoods
+    from services.nets.br_prior import BRPriorNet
+    from services.nets.config import NetConfig
+    from services.nets.fast import tune_allocator
+    from services.nets.pointnet2 import build_neighbourhoods
 
     if setting == "tuned":
         tune_allocator()

@@ -6,7 +6,7 @@ objects, 2 cores) can and cannot reach here.
         [--precisions float32,bfloat16] [--repeats 3] [--version-dir DIR]
 
 One thread (one of the two shards a 70-object request is split into). For each preset: farthest
-point sampling and ball query of every level, then the fast encoder (nets/fast.py) on the same
+point sampling and ball query of every level, then the fast encoder (services/nets/fast.py) on the same
 objects in each precision (default float32, and bfloat16 where this CPU has it natively, which is
 what the service then runs); the multiply-adds the encoder's layers need per object (counted from
 the config: every group member through the level's MLP, the head); the rate that implies; and what
@@ -30,10 +30,10 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from services.env.benchmark.store import BenchmarkStore  # noqa: E402
-from services.model.nets.bundle import ModelBundle, load_bundle  # noqa: E402
-from services.model.nets.config import NetConfig  # noqa: E402
-from services.model.nets.fast import FastEncoder, bf16_supported  # noqa: E402
-from services.model.nets.pointnet2 import ball_query, build_neighbourhoods, farthest_point_sample, index_points  # noqa: E402
+from services.model.bundle import ModelBundle, load_bundle  # noqa: E402
+from services.nets.config import NetConfig  # noqa: E402
+from services.nets.fast import FastEncoder, bf16_supported  # noqa: E402
+from services.nets.pointnet2 import ball_query, build_neighbourhoods, farthest_point_sample, index_points  # noqa: E402
 
 
 def multiply_adds(config: NetConfig) -> int:

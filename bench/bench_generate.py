@@ -3,7 +3,7 @@ the test-split table (oracles) and the shortcuts of leaks.py (identical clouds i
 
     .venv/bin/python bench/bench_generate.py [--data-dir DIR] [--workers 2] [--keep]
 
-Targets (issues 3 and 8): 1,260 scenes in <= 10 min on 2 cores, each scene loads from the cache in
+Targets (the benchmark's): 1,260 scenes in <= 10 min on 2 cores, each scene loads from the cache in
 < 20 ms, peak memory < 4 GiB, no two objects with the same cloud. Uses a fresh directory unless
 --data-dir points at an existing cache. The per-object sampler is timed next to the baseline it
 replaces (one FPS-refined cloud, the v1 per-variant cost), as a ratio.

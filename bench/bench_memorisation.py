@@ -29,9 +29,9 @@ from services.common.scoring import score_graph  # noqa: E402
 from services.env.benchmark.oracles import oracle_f1  # noqa: E402
 from services.env.benchmark.scene import Scene  # noqa: E402
 from services.env.benchmark.store import BenchmarkStore  # noqa: E402
-from services.model.nets.br_prior import BRPriorNet, PairHead  # noqa: E402
-from services.model.nets.config import NetConfig  # noqa: E402
 from services.model.training import weighted_bce  # noqa: E402
+from services.nets.br_prior import BRPriorNet, PairHead  # noqa: E402
+from services.nets.config import NetConfig  # noqa: E402
 
 ROOMS = ("kitchen", "bathroom", "bedroom", "living_room")
 

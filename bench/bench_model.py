@@ -25,14 +25,14 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from services.model.nets.bundle import ModelBundle, load_bundle  # noqa: E402
-from services.model.nets.config import NetConfig  # noqa: E402
-from services.model.nets.edges import edges_from_config  # noqa: E402
-from services.model.nets.fast import FastEncoder  # noqa: E402
-from services.model.nets.pointnet2 import build_neighbourhoods, farthest_point_sample, index_points  # noqa: E402
-from services.model.nets.predictor import NeighbourhoodCache, Predictor  # noqa: E402
-from services.model.nets.reference import ReferenceEncoder  # noqa: E402
+from services.model.bundle import ModelBundle, load_bundle  # noqa: E402
+from services.model.predictor import NeighbourhoodCache, Predictor  # noqa: E402
 from services.model.training import weighted_bce  # noqa: E402
+from services.nets.config import NetConfig  # noqa: E402
+from services.nets.edges import edges_from_config  # noqa: E402
+from services.nets.fast import FastEncoder  # noqa: E402
+from services.nets.pointnet2 import build_neighbourhoods, farthest_point_sample, index_points  # noqa: E402
+from services.nets.reference import ReferenceEncoder  # noqa: E402
 
 
 def scene(n: int, n_points: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -43,7 +43,7 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 from services.common.auth import issue_token  # noqa: E402
 from services.common.clients.model import ModelClient  # noqa: E402
 from services.env.benchmark.store import BenchmarkStore  # noqa: E402
-from services.model.nets.predictor import Predictor  # noqa: E402
+from services.model.predictor import Predictor  # noqa: E402
 from services.model.store import ModelStore  # noqa: E402
 from services.stack.processes import spawn, stop, wait_ready  # noqa: E402
 from services.stack.redis_server import RedisServer, free_port  # noqa: E402

@@ -21,11 +21,11 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bench.worker_openmp import as_training_worker  # noqa: E402
-from services.model.nets.br_prior import BRPriorNet  # noqa: E402
-from services.model.nets.config import NetConfig  # noqa: E402
-from services.model.nets.fast import bf16_supported  # noqa: E402
-from services.model.nets.pointnet2 import build_neighbourhoods  # noqa: E402
 from services.model.training import resolve_precision  # noqa: E402
+from services.nets.br_prior import BRPriorNet  # noqa: E402
+from services.nets.config import NetConfig  # noqa: E402
+from services.nets.fast import bf16_supported  # noqa: E402
+from services.nets.pointnet2 import build_neighbourhoods  # noqa: E402
 
 
 def objects_per_second(net: BRPriorNet, xyz: torch.Tensor, nbhd, precision: str, repeats: int) -> float:  # noqa: ANN001

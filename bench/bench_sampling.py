@@ -1,6 +1,6 @@
 """Sampling and grouping of new clouds (what a cold scene prior pays before any network runs), on
 real benchmark scenes: farthest point sampling and ball query of every level, the C kernel
-(nets/_sampling.c) against the torch formulation it replaced (nets/reference_sampling.py, its ball
+(services/nets/_sampling.c) against the torch formulation it replaced (services/nets/reference_sampling.py, its ball
 query searching a prefix first), side by side in one run.
 
     .venv/bin/python bench/bench_sampling.py [--data-dir var/data] [--split test] [--scenes 12]
@@ -25,9 +25,9 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from services.env.benchmark.store import BenchmarkStore  # noqa: E402
-from services.model.nets import reference_sampling as torch_ops  # noqa: E402
-from services.model.nets.config import NetConfig  # noqa: E402
-from services.model.nets.pointnet2 import ball_query, farthest_point_sample, index_points  # noqa: E402
+from services.nets import reference_sampling as torch_ops  # noqa: E402
+from services.nets.config import NetConfig  # noqa: E402
+from services.nets.pointnet2 import ball_query, farthest_point_sample, index_points  # noqa: E402
 
 
 def main() -> None:

@@ -26,11 +26,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bench.worker_openmp import as_training_worker  # noqa: E402
 from services.env.benchmark.store import BenchmarkStore  # noqa: E402
+from services.model.bundle import ModelBundle  # noqa: E402
 from services.model.datasets import TrainingData, Trajectory  # noqa: E402
-from services.model.nets.bundle import ModelBundle  # noqa: E402
-from services.model.nets.config import NetConfig  # noqa: E402
-from services.model.nets.fast import tune_allocator  # noqa: E402
 from services.model.training import train_br  # noqa: E402
+from services.nets.config import NetConfig  # noqa: E402
+from services.nets.fast import tune_allocator  # noqa: E402
 
 
 def trajectories(store: BenchmarkStore, room: str, scenes: int) -> list[Trajectory]:
@@ -70,7 +70,8 @@ def main() -> None:
         "--allocator",
         choices=["tuned", "default"],
         default="tuned",
-        help="tuned: glibc malloc as the training worker sets it (nets/fast.py tune_allocator); default: glibc's own",
+        help="tuned: glibc malloc as the training worker sets it (services/nets/fast.py tune_allocator); "
+        "default: glibc's own",
     )
     args = ap.parse_args()
     as_training_worker()

@@ -36,12 +36,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from bench.worker_openmp import as_training_worker  # noqa: E402
 from services.env.benchmark.scene import Scene  # noqa: E402
 from services.env.benchmark.store import BENCHMARK_VERSION, BenchmarkStore  # noqa: E402
+from services.model.bundle import ModelBundle  # noqa: E402
 from services.model.datasets import NeighbourhoodFiles, TrainingData, Trajectory  # noqa: E402
-from services.model.nets.bundle import ModelBundle  # noqa: E402
-from services.model.nets.config import NetConfig  # noqa: E402
-from services.model.nets.edges import edges_from_config  # noqa: E402
 from services.model.shipped import halved  # noqa: E402
 from services.model.training import pool_features, train_br, train_sr  # noqa: E402
+from services.nets.config import NetConfig  # noqa: E402
+from services.nets.edges import edges_from_config  # noqa: E402
 
 
 def episode(scene: Scene, rng: np.random.Generator, key: str, low: int = 10, high: int = 15) -> Trajectory:

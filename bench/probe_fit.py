@@ -22,10 +22,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bench.bench_train import episode  # noqa: E402
 from services.env.benchmark.store import BenchmarkStore  # noqa: E402
+from services.model.bundle import ModelBundle  # noqa: E402
 from services.model.datasets import TrainingData  # noqa: E402
-from services.model.nets.bundle import ModelBundle  # noqa: E402
-from services.model.nets.config import NetConfig  # noqa: E402
 from services.model.training import pool_features, train_br  # noqa: E402
+from services.nets.config import NetConfig  # noqa: E402
 
 
 def main() -> None:

@@ -26,7 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bench.bench_train import scene_probabilities  # noqa: E402
 from services.env.benchmark.store import BenchmarkStore  # noqa: E402
-from services.model.nets.bundle import ModelBundle, load_bundle  # noqa: E402
+from services.model.bundle import ModelBundle, load_bundle  # noqa: E402
 from services.model.shipped import load as load_shipped  # noqa: E402
 
 ROOMS = ("bathroom", "kitchen", "bedroom", "living_room")

@@ -16,6 +16,7 @@ from typing import Any
 from services.common.limits import RateLimit, TooManyRequests
 from services.common.schemas.scenes import GroundTruth, ObjectTruth, RelationTruth, SceneView
 from services.env.benchmark import dynamics
+from services.env.benchmark.grammar import by_name
 from services.env.benchmark.scene import Scene
 from services.env.benchmark.store import BenchmarkStore, SceneSummary
 from services.env.hidden import HiddenScenes
@@ -42,6 +43,7 @@ def scene_view(scene: Scene) -> SceneView:
 
 
 def ground_truth(scene: Scene) -> GroundTruth:
+    grammar = by_name()
     return GroundTruth(
         scene_id=scene.scene_id,
         num_objects=scene.num_objects,
@@ -55,7 +57,12 @@ def ground_truth(scene: Scene) -> GroundTruth:
             )
             for o in scene.objects
         ],
-        relations=[RelationTruth(trigger=r.trigger, responder=r.responder, type=r.type) for r in scene.relations],
+        # each relation's kind from the grammar row it instantiates: the evaluation's breakdown by kind
+        # reads it from here, not from env's source
+        relations=[
+            RelationTruth(trigger=r.trigger, responder=r.responder, type=r.type, kind=grammar[r.type].kind)
+            for r in scene.relations
+        ],
         adjacency=scene.adjacency(),
     )
 

@@ -21,8 +21,8 @@ import torch
 from safetensors.torch import load_file, save_file
 from torch import Tensor
 
-from services.model.nets.config import NetConfig
-from services.model.nets.pointnet2 import Neighbourhoods, build_neighbourhoods
+from services.nets.config import NetConfig
+from services.nets.pointnet2 import Neighbourhoods, build_neighbourhoods
 
 
 @dataclass

@@ -1,4 +1,5 @@
-"""Robot sessions: the test-time loop of the paper (notes §4) for a robot's own stack, kept in Redis.
+"""Robot sessions: the test-time loop of the paper (docs/reference.md, Test-time adaptation) for a
+robot's own stack, kept in Redis.
 
 A session stores what inference needs without the clouds (features, R^b, centres, scales) plus the
 current belief and the observed rows, under an idle TTL; so it survives a restart of the service

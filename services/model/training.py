@@ -15,7 +15,7 @@ with no BR loss watching it).
 With `shares` > 1 a BR step's distinct clouds are split into that many shares, each run through
 the set-abstraction levels and back-propagated by its own single-threaded worker, while the
 encoder's head and the pair head see the whole step. The levels' BatchNorm statistics are gathered
-across the workers at every layer (nets/synced_norm.py), so a step in shares is the step in one
+across the workers at every layer (services/nets/synced_norm.py), so a step in shares is the step in one
 batch up to float rounding. Why workers at all: intra-op threads meet at the end of every small op,
 which costs dearly when the idle one has gone to sleep (the training worker's threads now spin a
 bounded while instead: jobs/runner.py). Measured on 2 cores with sleeping threads (README, Speed):
@@ -40,6 +40,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
+from services.model.bundle import ModelBundle
 from services.model.datasets import (
     CloudPool,
     Episode,
@@ -49,11 +50,10 @@ from services.model.datasets import (
     scene_steps,
     sr_batch,
 )
-from services.model.nets.bundle import ModelBundle
-from services.model.nets.edges import edges_from_config, write_observed_rows
-from services.model.nets.fast import FastEncoder, ObjectShards, bf16_supported
-from services.model.nets.pointnet2 import PointNet2Encoder, SetAbstraction
-from services.model.nets.synced_norm import NormGroup, SyncedNorm, ordered_sum
+from services.nets.edges import edges_from_config, write_observed_rows
+from services.nets.fast import FastEncoder, ObjectShards, bf16_supported
+from services.nets.pointnet2 import PointNet2Encoder, SetAbstraction
+from services.nets.synced_norm import NormGroup, SyncedNorm, ordered_sum
 
 __all__ = [
     "PRECISIONS",

@@ -10,7 +10,7 @@ RUN useradd --create-home --uid 10001 app
 WORKDIR /app
 COPY pyproject.toml setup.py README.md ./
 COPY services ./services
-# gcc only while installing: it compiles the sampling kernel (services/model/nets/_sampling.c).
+# gcc only while installing: it compiles the sampling kernel (services/nets/_sampling.c).
 # Editable, as `make setup` installs: the services run from /app, whose `services` comes first on
 # sys.path, so the compiled kernel must sit in that tree (a plain install puts it in site-packages only)
 RUN apt-get update && apt-get install -y --no-install-recommends gcc libc6-dev \

@@ -12,6 +12,7 @@ from fastapi.testclient import TestClient
 from services.common.auth import issue_token
 from services.common.codec import BINARY_MEDIA_TYPE, unpack
 from services.common.schemas.scenes import GroundTruth, SceneView
+from services.env.benchmark.grammar import by_name
 from services.env.benchmark.store import BenchmarkStore
 
 VIEW_KEYS = {"scene_id", "room_type", "split", "num_objects", "object_ids", "points", "centres", "scales"}
@@ -132,6 +133,27 @@ def test_ground_truth_matches_the_scene(api: TestClient, auth: dict, store: Benc
     assert [o.category for o in truth.objects] == [o.category for o in scene.objects]
     assert {(r.trigger, r.responder) for r in truth.relations} == {(r.trigger, r.responder) for r in scene.relations}
     np.testing.assert_array_equal(truth.adjacency, scene.adjacency())
+
+
+def test_ground_truth_carries_each_relations_kind(api: TestClient, auth: dict, scene_id: str) -> None:
+    """The evaluation's breakdown by kind reads it from the wire, so every relation names its kind, the
+    grammar's: a switch and its lamp or a self relation are one-to-one, a brush and the toilet many-to-many."""
+    body = api.get(f"/v1/scenes/{scene_id}/ground-truth", headers=auth["evaluator"]).json()
+    kinds = {r["type"]: r["kind"] for r in body["relations"]}
+    assert set(kinds.values()) == {"one_to_one", "many_to_many"}  # this scene has both
+    grammar = by_name()
+    assert all(kind == grammar[type_name].kind for type_name, kind in kinds.items())
+    known = {
+        "LightSwitch->CeilingLamp": "one_to_one",
+        "Faucet->Faucet": "one_to_one",
+        "ScrubBrush->Toilet": "many_to_many",
+        "ToiletPaperHanger->ToiletPaper": "many_to_many",
+    }
+    assert {t: kinds[t] for t in known if t in kinds} == known  # the fixture's scene holds all four
+    relation = api.get("/openapi.json").json()["components"]["schemas"]["RelationTruth"]
+    assert "kind" in relation["required"]
+    assert relation["properties"]["kind"]["enum"] == ["one_to_one", "many_to_many"]
+    assert "many_to_many" in relation["properties"]["kind"]["description"]
 
 
 def test_openapi_documents_the_binary_encoding(api: TestClient) -> None:

@@ -7,7 +7,7 @@ import time
 import numpy as np
 from fastapi.testclient import TestClient
 
-from tests.model._model_data import cloud
+from tests.nets._nets_data import cloud
 
 
 def make_scene(n: int, n_points: int = 128, seed: int = 0) -> dict[str, np.ndarray]:

@@ -130,7 +130,7 @@ def test_session_observations_naming_unknown_objects(client, tokens, monkeypatch
     assert state["steps"] == 0
 
 
-# -- issue 11: input that used to reach the network or answer 5xx ------------------------------------
+# -- found by fuzzing: input that used to reach the network or answer 5xx -------------------------
 
 
 @pytest.mark.parametrize(

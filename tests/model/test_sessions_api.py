@@ -12,9 +12,9 @@ from fastapi.testclient import TestClient
 from services.common.adaptation import decide
 from services.common.clients.model import AsyncModelClient, ModelClient
 from services.common.codec import BINARY_MEDIA_TYPE, pack, unpack
-from services.model.nets.bundle import ModelBundle
-from services.model.nets.config import NetConfig
+from services.model.bundle import ModelBundle
 from services.model.store import ModelStore, VersionMeta
+from services.nets.config import NetConfig
 from tests.model._api_data import bearer, learnable_scene, make_scene
 
 BINARY = {"content-type": BINARY_MEDIA_TYPE, "accept": BINARY_MEDIA_TYPE}

@@ -2,10 +2,10 @@ import numpy as np
 import pytest
 import torch
 
+from services.model.bundle import ModelBundle
 from services.model.datasets import TrainingData, heldout_scenes, sr_batch
-from services.model.nets.bundle import ModelBundle
-from services.model.nets.config import NetConfig
 from services.model.training import EpochReport, _br_loss, _Shares, train_br, train_sr
+from services.nets.config import NetConfig
 from tests.model._model_data import trajectory
 
 TINY = NetConfig.tiny()
@@ -111,8 +111,8 @@ def test_training_without_observations_is_an_error(trajectories):
 
 
 def test_auto_precision_is_bfloat16_only_where_the_cpu_has_it_natively() -> None:
-    from services.model.nets.fast import bf16_supported
     from services.model.training import resolve_precision
+    from services.nets.fast import bf16_supported
 
     assert resolve_precision("auto") == ("bfloat16" if bf16_supported() else "float32")
     assert resolve_precision("float32") == "float32" and resolve_precision("bfloat16") == "bfloat16"

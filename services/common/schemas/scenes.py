@@ -58,10 +58,20 @@ class ObjectTruth(BaseModel):
     variant_seen: bool = Field(True, description="whether this geometry variant occurs in training scenes")
 
 
+RelationKind = Literal["one_to_one", "many_to_many"]
+"""How a relation type binds its instances, as the benchmark grammar says (RelationTruth.kind)."""
+
+
 class RelationTruth(BaseModel):
     trigger: int
     responder: int
     type: str = Field(examples=["LightSwitch->CeilingLamp"])
+    kind: RelationKind = Field(
+        examples=["one_to_one"],
+        description="the kind of relation type `type` in the benchmark's grammar: one_to_one (the layout binds "
+        "each trigger instance to one responder; self relations too) or many_to_many (every trigger "
+        "instance of the scene acts on every responder instance, some only where the trigger holds it)",
+    )
 
 
 class GroundTruth(BaseModel):

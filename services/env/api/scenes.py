@@ -66,7 +66,7 @@ async def get_scene(
 @router.get(
     "/{scene_id}/ground-truth",
     response_model=GroundTruth,
-    summary="Categories, initial states and relations (evaluator or admin only)",
+    summary="Categories, initial states and relations with their kinds (evaluator or admin only)",
     responses={**BINARY_RESPONSE_DOC, **_ERRORS, 403: {"model": ErrorResponse}},
 )
 async def get_ground_truth(

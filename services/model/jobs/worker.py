@@ -26,15 +26,15 @@ import torch
 from services.common.redis_client import open_redis
 from services.common.replay import ReplayRecord, group_trajectories
 from services.common.schemas.models import JobRequest
+from services.model.bundle import ModelBundle
 from services.model.datasets import NeighbourhoodFiles, TrainingData, Trajectory
 from services.model.jobs import replay_source
 from services.model.jobs.replay_source import ReplaySnapshot
-from services.model.nets.bundle import ModelBundle
-from services.model.nets.fast import tune_allocator
 from services.model.scene_source import EnvScenes
 from services.model.serving import SceneArrays
 from services.model.store import ModelStore, VersionMeta, new_version_name, requested_net_config
 from services.model.training import EpochReport, resolve_precision, train_br, train_sr
+from services.nets.fast import tune_allocator
 
 NEIGHBOURHOODS_DIR = "cache/neighbourhoods"
 """Under the store: neighbourhoods of every cloud a job has trained on, reused by the next loop's job."""

@@ -20,7 +20,7 @@ import torch
 from torch import Tensor, nn
 from torch.distributions import Categorical
 
-from services.model.nets.gcn import GCNLayer, gcn_norm
+from services.nets.gcn import GCNLayer, gcn_norm
 
 STOP = -1  # the stop action in transitions; the networks put it at index M (after the padded objects)
 BELIEF_STATS = 8  # row max/mean/uncertainty, column max/mean/uncertainty, diagonal, touched

@@ -22,7 +22,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from services.model.nets.pointnet2 import Neighbourhoods, PointNet2Encoder, SetAbstraction, index_points
+from services.nets.pointnet2 import Neighbourhoods, PointNet2Encoder, SetAbstraction, index_points
 
 
 def fold_bn(lin: nn.Module, bn: nn.Module) -> tuple[Tensor, Tensor]:

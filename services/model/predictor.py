@@ -17,11 +17,11 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from services.model.nets.bundle import ModelBundle
-from services.model.nets.config import NetConfig
-from services.model.nets.edges import edges_from_config, write_observed_rows
-from services.model.nets.fast import FastEncoder, ObjectShards, bf16_supported, precision_dtypes, tune_allocator
-from services.model.nets.pointnet2 import Neighbourhoods, build_neighbourhoods
+from services.model.bundle import ModelBundle
+from services.nets.config import NetConfig
+from services.nets.edges import edges_from_config, write_observed_rows
+from services.nets.fast import FastEncoder, ObjectShards, bf16_supported, precision_dtypes, tune_allocator
+from services.nets.pointnet2 import Neighbourhoods, build_neighbourhoods
 
 
 def _array(name: str, value: np.ndarray, shape: tuple[int | None, ...]) -> Tensor:
@@ -87,8 +87,8 @@ class Predictor:
     accuracy against the float32 reference.
     neighbourhoods: the cache of per-cloud sampling and grouping (None: recompute every call).
     threads: CPU threads for encoding (default torch's); objects are sharded over that many
-    single-threaded workers (nets/fast.py ObjectShards) rather than one call with intra-op threads.
-    tune_malloc: let glibc keep freed memory for reuse (nets/fast.py tune_allocator; process-wide).
+    single-threaded workers (services/nets/fast.py ObjectShards) rather than one call with intra-op threads.
+    tune_malloc: let glibc keep freed memory for reuse (services/nets/fast.py tune_allocator; process-wide).
     The encoder's weights are folded into a snapshot here: after changing the bundle's weights,
     build a new Predictor.
     """

@@ -1,9 +1,9 @@
 import numpy as np
 import torch
 
-from services.model.nets import reference_sampling
-from services.model.nets.config import NetConfig
-from services.model.nets.pointnet2 import (
+from services.nets import reference_sampling
+from services.nets.config import NetConfig
+from services.nets.pointnet2 import (
     PointNet2Encoder,
     ball_query,
     build_neighbourhoods,
@@ -11,9 +11,9 @@ from services.model.nets.pointnet2 import (
     index_points,
     priority_order,
 )
-from services.model.nets.reference import ReferenceEncoder
-from services.model.nets.reference_sampling import first_in_ball
-from tests.model._model_data import cloud, randomise_bn
+from services.nets.reference import ReferenceEncoder
+from services.nets.reference_sampling import first_in_ball
+from tests.nets._nets_data import cloud, randomise_bn
 
 TINY = NetConfig.tiny()
 

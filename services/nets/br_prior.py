@@ -8,8 +8,8 @@ from __future__ import annotations
 import torch
 from torch import Tensor, nn
 
-from services.model.nets.config import NetConfig
-from services.model.nets.pointnet2 import Neighbourhoods, PointNet2Encoder, bn_last
+from services.nets.config import NetConfig
+from services.nets.pointnet2 import Neighbourhoods, PointNet2Encoder, bn_last
 
 LEAKY_SLOPE = 0.1
 

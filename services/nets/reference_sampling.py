@@ -17,7 +17,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from services.model.nets.pointnet2 import index_points, priority_order
+from services.nets.pointnet2 import index_points, priority_order
 
 
 def _fps_steps(planes: Tensor, far: Tensor, npoint: int) -> Tensor:

@@ -1,5 +1,5 @@
-"""The C sampling kernel (nets/_sampling.c) against the torch formulation it replaced
-(nets/reference_sampling.py): trained models and the neighbourhood files on disk were built with
+"""The C sampling kernel (services/nets/_sampling.c) against the torch formulation it replaced
+(services/nets/reference_sampling.py): trained models and the neighbourhood files on disk were built with
 the latter, so any difference, even one sample on one object, is a defect."""
 
 from pathlib import Path
@@ -9,11 +9,11 @@ import pytest
 import torch
 
 from services.env.benchmark.store import BenchmarkStore
-from services.model.nets import _sampling  # type: ignore[attr-defined]
-from services.model.nets import reference_sampling as reference
-from services.model.nets.config import NetConfig
-from services.model.nets.pointnet2 import ball_query, farthest_point_sample, index_points
-from tests.model._model_data import cloud
+from services.nets import _sampling  # type: ignore[attr-defined]
+from services.nets import reference_sampling as reference
+from services.nets.config import NetConfig
+from services.nets.pointnet2 import ball_query, farthest_point_sample, index_points
+from tests.nets._nets_data import cloud
 
 
 @pytest.fixture(scope="module")

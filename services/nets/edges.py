@@ -9,7 +9,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-from services.model.nets.config import EDGE_INITS, NetConfig
+from services.nets.config import EDGE_INITS, NetConfig
 
 
 def initial_edges(

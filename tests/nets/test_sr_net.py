@@ -1,9 +1,9 @@
 import pytest
 import torch
 
-from services.model.nets.config import NetConfig
-from services.model.nets.edges import initial_edges, write_observed_rows
-from services.model.nets.sr_net import SRNet
+from services.nets.config import NetConfig
+from services.nets.edges import initial_edges, write_observed_rows
+from services.nets.sr_net import SRNet
 
 TINY = NetConfig.tiny()
 

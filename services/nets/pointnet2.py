@@ -14,12 +14,12 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-from services.model.nets.config import NetConfig
+from services.nets.config import NetConfig
 
 try:
-    from services.model.nets import _sampling  # type: ignore[attr-defined]
+    from services.nets import _sampling  # type: ignore[attr-defined]
 except ImportError as exc:  # a source tree used without `pip install`, which compiles it
-    raise ImportError("the sampling kernel services/model/nets/_sampling.c is not built: run `make setup`") from exc
+    raise ImportError("the sampling kernel services/nets/_sampling.c is not built: run `make setup`") from exc
 
 
 def farthest_point_sample(xyz: Tensor, npoint: int, simd: bool = True) -> Tensor:

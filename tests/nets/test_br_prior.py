@@ -1,8 +1,8 @@
 import torch
 
-from services.model.nets.br_prior import BRPriorNet, PairHead
-from services.model.nets.config import NetConfig
-from tests.model._model_data import randomise_bn
+from services.nets.br_prior import BRPriorNet, PairHead
+from services.nets.config import NetConfig
+from tests.nets._nets_data import randomise_bn
 
 TINY = NetConfig.tiny()
 

@@ -9,9 +9,9 @@ from __future__ import annotations
 import torch
 from torch import Tensor, nn
 
-from services.model.nets.br_prior import head_activation
-from services.model.nets.config import NetConfig
-from services.model.nets.gcn import GCNLayer, gcn_norm
+from services.nets.br_prior import head_activation
+from services.nets.config import NetConfig
+from services.nets.gcn import GCNLayer, gcn_norm
 
 
 def mlp(widths: tuple[int, ...], last_relu: bool, activation: str = "relu") -> nn.Sequential:

@@ -18,9 +18,9 @@ from typing import Any
 import torch
 from safetensors.torch import load_file, save_file
 
-from services.model.nets.br_prior import BRPriorNet
-from services.model.nets.config import NetConfig
-from services.model.nets.sr_net import SRNet
+from services.nets.br_prior import BRPriorNet
+from services.nets.config import NetConfig
+from services.nets.sr_net import SRNet
 
 WEIGHTS, CONFIG, META = "weights.safetensors", "config.json", "meta.json"
 

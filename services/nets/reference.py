@@ -10,9 +10,9 @@ from __future__ import annotations
 import torch
 from torch import Tensor, nn
 
-from services.model.nets.config import NetConfig
-from services.model.nets.pointnet2 import PointNet2Encoder, SetAbstraction, index_points
-from services.model.nets.reference_sampling import ball_query, farthest_point_sample
+from services.nets.config import NetConfig
+from services.nets.pointnet2 import PointNet2Encoder, SetAbstraction, index_points
+from services.nets.reference_sampling import ball_query, farthest_point_sample
 
 
 class ReferenceSA(nn.Module):

@@ -2,7 +2,7 @@ import math
 
 import torch
 
-from services.model.nets.gcn import GCNLayer, gcn_norm
+from services.nets.gcn import GCNLayer, gcn_norm
 
 # 4-node graph, weights[j, i] = w_ji (edge j -> i): 0 -> 1 (1.0), 1 -> 2 (0.5), 3 -> 0 (1.0).
 W = torch.tensor(
