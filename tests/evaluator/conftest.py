@@ -94,7 +94,7 @@ def wait_http(url: str, pid: int, log_path: Path, timeout: float = 30.0) -> None
 
 @pytest.fixture(scope="package")
 def eval_stack(redis_server: RedisServer, auth_secret: str, data_dir: Path, tmp_path_factory) -> Iterator[EvalStack]:
-    assert (SHIPPED / "weights.safetensors").exists(), f"no shipped model at {SHIPPED}"  # else: a random init
+    assert any(SHIPPED.rglob("weights.safetensors")), f"no shipped model under {SHIPPED}"  # else: a random init
     root = tmp_path_factory.mktemp("eval-stack")
     # fixed, so the hidden scenes (10 of them) are the same every run: a fresh seed per run made the
     # reference-vs-random gap vary with the draw (0.08 on one, above 0.3 on another)
