@@ -1,6 +1,6 @@
 """Where a cold scene prior's time goes, per serving shard, and the arithmetic floor of the encoder
-on this CPU: what the serving targets (issue "Orchestrator": 50 ms `cpu`, 500 ms `paper`, 70 new
-objects, 2 cores) can and cannot reach here.
+on this CPU: what the serving targets (50 ms `cpu`, 500 ms `paper`, 70 new objects, 2 cores;
+docs/speed.md, Where the targets stand) can and cannot reach here.
 
     .venv/bin/python bench/bench_encode_floor.py [--data-dir var/data] [--objects 35] [--presets cpu,paper]
         [--precisions float32,bfloat16] [--repeats 3] [--version-dir DIR]

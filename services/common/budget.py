@@ -1,5 +1,5 @@
 """The interaction budget, defined once for the whole system (the paper's release computed a "10%"
-budget as ``int((N + 1) * p) + 1``; see reference notes §6). Every service and baseline calls this."""
+budget as ``int((N + 1) * p) + 1``; see docs/reference.md, Budget rule). Every service and baseline calls this."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
-"""The exploration reward of the paper (reference notes §2), defined once for the orchestrator's PPO
-rollouts, the replay records and the Gymnasium env: ``2 * max_j |r_ij - e_ij| + 1[any_j e_ij] - 1``
+"""The exploration reward of the paper (docs/reference.md, Reward), defined once for the orchestrator's
+PPO rollouts, the replay records and the Gymnasium env: ``2 * max_j |r_ij - e_ij| + 1[any_j e_ij] - 1``
 on the belief BEFORE row i is revealed. Repeats and stops are not interactions: they give 0."""
 
 from __future__ import annotations

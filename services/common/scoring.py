@@ -1,4 +1,4 @@
-"""How a predicted relation graph is scored against the truth (notes §4): per scene over all N x N
+"""How a predicted relation graph is scored against the truth (docs/reference.md, Metrics): per scene over all N x N
 entries, observed rows included; the evaluation tables average these per-scene figures.
 One definition for the demo, the orchestrator's tables and remote evaluation."""
 

@@ -11,7 +11,7 @@ Spaces. A scene has a variable number of objects N; everything is padded to ``ma
   revealed), ``action_mask`` [M + 1] (int8), ``budget_left`` [1] (int64). Point clouds are large and
   fixed per episode: they are in ``info["scene"]`` (a ``SceneView``) at reset and in ``env.scene``.
 
-Reward (reference notes §2, ``services.common.reward``): with a belief provider,
+Reward (docs/reference.md, Reward; ``services.common.reward``): with a belief provider,
 ``2 * max_j |r_ij - e_ij| + 1 * 1[any_j e_ij] - 1`` on the belief BEFORE row i is revealed; repeats,
 stops and no-ops give 0. Without one the reward is 0. ``ModelBeliefProvider`` takes the belief from the
 model service (its posteriors API), so the reward is the paper's, and gives the encoder's per-object

@@ -1,4 +1,4 @@
-"""The evaluator service: remote evaluation of submitted policies (issue 12). Phases with hidden test
+"""The evaluator service: remote evaluation of submitted policies. Phases with hidden test
 scenes, submissions in policy-server and client-driven modes, daily quotas, a Redis Streams queue with
 a consumer group of evaluation workers, and the leaderboard.
 

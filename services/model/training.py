@@ -1,4 +1,4 @@
-"""Training of BR-Prior-Net and SR-Net on explored trajectories (reference notes §3).
+"""Training of BR-Prior-Net and SR-Net on explored trajectories (docs/reference.md, Replay and loops).
 
 Pure functions over in-memory data (`TrainingData`): the job worker feeds them from Redis, reports
 progress through `on_epoch`, stops them through `should_stop`, and saves the bundle. Deterministic

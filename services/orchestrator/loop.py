@@ -1,4 +1,4 @@
-"""The explore-train run as a small state machine (reference notes §3):
+"""The explore-train run as a small state machine (docs/reference.md, Replay and loops):
 
     BASELINE -> [EXPLORE k -> TRAIN k -> PROMOTE k -> UPDATE_POLICY k -> EVALUATE k] x loops -> DONE
 

@@ -1,5 +1,5 @@
 """The paper's claim, checked per room type from the saved cells, so that what the README says about
-it is computed, not read off by hand (issue 10's bar):
+it is computed, not read off by hand (the bar the paper's tables are held to):
 
 - Ours-Final has the best F1, and the best MCC, of the paper's methods at the 10% and 20% budgets;
 - Ours-PriorOnly is far above Random;
@@ -21,7 +21,7 @@ from services.reproduce import metrics
 from services.reproduce.methods import BY_NAME, OURS
 
 BUDGETS = ("10%", "20%")
-PAPER_RANDOM_F1_20 = 0.35  # reference notes §4: Random at 20% in the paper's tables
+PAPER_RANDOM_F1_20 = 0.35  # docs/reference.md, Baselines and the paper's figures: Random at 20%
 Scores = dict[tuple[str, str, str], dict[str, dict[str, float]]]  # tables.main_scores
 
 

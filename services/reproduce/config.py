@@ -12,8 +12,8 @@ from services.reproduce.methods import METHODS
 ROOM_TYPES: tuple[str, ...] = get_args(RoomType)
 BUDGETS = ("0.1", "0.2", "stop")  # 10% and 20% of the objects, the uncertainty-stop mode
 PRESETS = {
-    # loops x interactions per loop of each explore-train run: the paper's 5 x 1000 (notes §3) for both
-    # network presets, the schedule the `cpu` preset was sized to train in minutes (issue 9); only
+    # loops x interactions per loop of each explore-train run: the paper's 5 x 1000 (docs/reference.md, Replay and
+    # loops) for both network presets, the schedule the `cpu` preset was sized to train in minutes; only
     # Interaction-Exploration's own epochs shrink with it
     "cpu": {"loops": 5, "interactions_per_loop": 1000, "ie_epochs": 6},
     "paper": {"loops": 5, "interactions_per_loop": 1000, "ie_epochs": 20},

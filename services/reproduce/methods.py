@@ -19,7 +19,7 @@ from services.common.adaptation import STOP_THRESHOLD, decide
 Picker = Literal["uncertainty", "information_gain", "random", "interactiveness", "none"]
 BeliefKind = Literal["posterior", "binary_prior", "observed_only", "interaction_exploration"]
 Training = Literal["final", "random_explore", "no_binary_prior", "interaction_exploration"]
-PRIOR_THRESHOLD = 0.5  # Ours-PriorOnly thresholds R^s at 0.5 (notes §4)
+PRIOR_THRESHOLD = 0.5  # Ours-PriorOnly thresholds R^s at 0.5 (docs/reference.md, Baselines and the paper's figures)
 
 
 @dataclass(frozen=True)

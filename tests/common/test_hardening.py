@@ -1,4 +1,4 @@
-"""Server errors found by fuzzing the landed stack (issue 11), each now a 4xx/503 in the error shape:
+"""Server errors found by fuzzing the landed stack, each now a 4xx/503 in the error shape:
 on a tiny app built by the same factory as the three services."""
 
 from __future__ import annotations

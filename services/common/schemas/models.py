@@ -53,8 +53,9 @@ class SceneInput(StrictModel):
 
 
 class EdgeInit(StrictModel):
-    """This request's GCN edge initialisation instead of the version's own (notes §2; evaluation only:
-    the edge-initialisation ablation and Abla-NoBinaryPrior). ``gamma`` defaults to the version's."""
+    """This request's GCN edge initialisation instead of the version's own (docs/reference.md, SR-Net and
+    its edges; evaluation only: the edge-initialisation ablation and Abla-NoBinaryPrior). ``gamma`` defaults
+    to the version's."""
 
     mode: Literal["br_prior", "all_ones", "distance_only", "prior_only"]
     gamma: float | None = Field(None, gt=0.0, le=1.0)
@@ -172,7 +173,7 @@ class SessionState(BaseModel):
 
 
 class JobRequest(StrictModel):
-    """A training job on a replay stream (reference notes §3)."""
+    """A training job on a replay stream (docs/reference.md, Replay and loops)."""
 
     job_id: str | None = Field(
         None,

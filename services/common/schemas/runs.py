@@ -17,7 +17,7 @@ Phase = Literal["BASELINE", "EXPLORE", "TRAIN", "PROMOTE", "UPDATE_POLICY", "EVA
 
 
 class RunRequest(StrictModel):
-    """An explore-train run (reference notes §3): ``loops`` x (explore ``interactions_per_loop`` over
+    """An explore-train run (docs/reference.md, Replay and loops): ``loops`` x (explore ``interactions_per_loop`` over
     the training scenes, train BR then SR on all replay so far, promote, update the policy)."""
 
     run_id: str | None = Field(

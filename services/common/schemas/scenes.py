@@ -37,8 +37,8 @@ class ScenePage(BaseModel):
 
 
 class SceneView(BaseModel):
-    """What the paper's agent sees of a scene (notes §1): per object an id, a unit point cloud, a
-    centre and a scale. Object ``i`` of the arrays has id ``object_ids[i]`` (== i)."""
+    """What the paper's agent sees of a scene (docs/reference.md, Task and observations): per object
+    an id, a unit point cloud, a centre and a scale. Object ``i`` of the arrays has id ``object_ids[i]`` (== i)."""
 
     scene_id: str
     room_type: str

@@ -1,4 +1,4 @@
-"""The procedural IFR benchmark (issue 3): rooms of real meshes, sampled to point clouds, with
+"""The procedural IFR benchmark: rooms of real meshes, sampled to point clouds, with
 ground-truth inter-object functional relations and object states.
 
 Entry points: `store.BenchmarkStore` (list, load, generate), `dynamics.observe` (what an

@@ -19,7 +19,7 @@ from services.env.benchmark.grammar import by_name as rows_by_name
 from services.env.benchmark.oracles import oracle_f1
 from services.env.benchmark.scene import ROOM_TYPES, Scene
 
-# per scene means from the paper (reference notes, section 5): objects, interactive, relations
+# per scene means from the paper (docs/reference.md, The paper's benchmark): objects, interactive, relations
 PAPER: dict[str, dict[str, float]] = {
     "kitchen": {
         "scenes": 300,

@@ -1,7 +1,7 @@
-"""The exploration policy of the paper (reference notes §2): a 3-layer GCN trunk (hidden 32) over the
-current belief graph, a per-object logit from MLP([h_i, mean_k h_k]) -> 16 -> 4 -> 1, a stop logit from
-MLP([mean h, mean h]), a softmax over N + 1 masked to the untouched objects (stop always allowed), and
-a value head on mean h.
+"""The exploration policy of the paper (docs/reference.md, Exploration policy): a 3-layer GCN trunk
+(hidden 32) over the current belief graph, a per-object logit from MLP([h_i, mean_k h_k]) -> 16 -> 4 -> 1,
+a stop logit from MLP([mean h, mean h]), a softmax over N + 1 masked to the untouched objects (stop
+always allowed), and a value head on mean h.
 
 Node inputs are what the belief gives (row and column statistics, the diagonal, touched) plus the
 encoder's per-object features, zero-padded or cut to ``feat_dim`` (the encoder is retrained every loop,

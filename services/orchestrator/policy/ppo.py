@@ -1,7 +1,7 @@
 """PPO for the exploration policy, in CleanRL's order and names: the rollout buffer, GAE, then the
 clipped update with the value loss, the entropy bonus and gradient clipping; ``approx_kl`` and
 ``clipfrac`` are logged. The release's PPO compared a masked old probability with an unmasked new one
-(notes §6): here both come from ``ActorCritic.get_action_and_value`` on the same stored masks.
+(docs/reference.md, PPO masks): here both come from ``ActorCritic.get_action_and_value`` on the same stored masks.
 
 An episode is one training scene; transitions of all the loop's scenes form one flat buffer in play
 order, ``dones[t] = 1`` where transition t ended its scene (a stop, or the budget spent).

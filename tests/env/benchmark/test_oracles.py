@@ -1,5 +1,5 @@
 """The two reference oracles, recomputed from ground truth: by hand on a tiny room, and on a small
-sample of test scenes against the issue's targets (category oracle well below the 20% oracle)."""
+sample of test scenes against the benchmark's targets (category oracle well below the 20% oracle)."""
 
 from __future__ import annotations
 
