@@ -88,6 +88,10 @@ async def _follow_promotions(serving: ModelServing, period_s: float = 2.0) -> No
             if promoted and current is not None and promoted != current.version:
                 serving.current = await serving.model(promoted)
                 log.info("now serving %s (promoted elsewhere)", promoted)
+            routes = await anyio.to_thread.run_sync(serving.store.routes)
+            if routes != {room: m.version for room, m in serving.routes.items()}:
+                serving.routes = {room: await serving.model(version) for room, version in routes.items()}
+                log.info("now serving specialists %s (promoted elsewhere)", routes)
         except Exception:
             log.exception("checking the promoted version failed")
 

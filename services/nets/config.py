@@ -1,9 +1,9 @@
 """One dataclass with every hyperparameter of the model service's networks and losses.
 
-The defaults are the paper's configuration (reference notes §2-§3); `NetConfig.cpu()` is the preset
-this project trains and serves by default (same structure and input, sized for 2 CPU cores; see its
-docstring for the measurement); `NetConfig.tiny()` is a reduced one for fast tests. The config
-travels with the weights (config.json of a bundle); `preset(name)` names all three.
+The defaults are the paper's configuration (docs/reference.md, Networks; Replay and loops);
+`NetConfig.cpu()` is the preset this project trains and serves by default (same structure and input,
+sized for 2 CPU cores; see its docstring for the measurement); `NetConfig.tiny()` is a reduced one
+for fast tests. The config travels with the weights (config.json of a bundle); `preset(name)` names all three.
 """
 
 from __future__ import annotations

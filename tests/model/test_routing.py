@@ -91,3 +91,18 @@ def test_a_scene_is_answered_by_its_room_types_specialist(start_service, service
         "root",
         "test: bathroom specialist",
     )
+
+
+def test_another_replica_follows_a_specialists_promotion(start_service, service_env, env, tokens) -> None:
+    extra = {"IFR_MODEL_INIT_PRESET": "tiny", "IFR_MODEL_INIT_OVERRIDES": '{"n_points": 2048}'}
+    first, second = start_service("model", extra_env=extra), start_service("model", extra_env=extra)
+    store = ModelStore(Path(service_env["IFR_MODEL_STORE"]))  # the replicas share it
+    _add(store, "kitchen-specialist", NetConfig.tiny(n_points=2048), 7)
+    ModelClient(first.url, tokens["admin"]).promote("kitchen-specialist", room_type="kitchen")
+    with EnvClient(env.url, tokens["participant"]) as scenes:
+        kitchen = next(iter(scenes.iter_scenes(split="test", room_type="kitchen"))).scene_id
+    other = ModelClient(second.url, tokens["participant"])
+    deadline = time.monotonic() + 30  # the replica looks every 2 s
+    while other.models().routes != {"kitchen": "kitchen-specialist"} and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert other.prior(scene_id=kitchen).route == "kitchen"

@@ -53,7 +53,7 @@ def replay_records(redis_url: str, stream: str) -> list[ReplayRecord]:
     return [ReplayRecord.model_validate_json(fields[b"record"]) for _, fields in entries]
 
 
-@pytest.mark.skipif(not HAS_CPU_PRESET, reason="needs the model service's CPU preset (issue 9, model half)")
+@pytest.mark.skipif(not HAS_CPU_PRESET, reason="needs the model service's CPU preset")
 @pytest.mark.parametrize("served_model", [{"IFR_MODEL_INIT_PRESET": "cpu"}])
 def test_a_tiny_run_raises_validation_f1_over_the_random_init(orchestrator, redis_url) -> None:
     spec = {**TINY_RUN, "interactions_per_loop": 150, "max_train_scenes": 30, "validation_scenes": 5, "epochs": 8}
