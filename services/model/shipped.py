@@ -13,6 +13,7 @@ Without the directory nothing changes: a fresh store serves a random init (train
 
     python -m services.model.shipped VERSION [--store var/models] [--out DIR] [--data-version v1-seed0]
         [--training-command "..."] [--notes "..."]
+    python -m services.model.shipped VERSION --store DIR --out DIR --refresh-card   # after `ifr model calibrate`
 """
 
 from __future__ import annotations
@@ -108,6 +109,21 @@ def install(store: ModelStore, directory: Path) -> str:
     return version
 
 
+CARRIED = ("calibration", "validation")  # card fields fitted after training, carried into a shipped card
+
+
+def refresh_card(directory: Path, store: ModelStore, version: str) -> dict[str, Any]:
+    """The shipped card of ``directory`` with the calibration and validation figures ``store`` holds for
+    its version (fitted after it was exported); the weights and the rest of the card are left as they are."""
+    record = json.loads((directory / CARD).read_text())
+    if str(record["version"]) != version:
+        raise ValueError(f"{directory} ships {record['version']}, not {version}")
+    card = store.meta(version).card or {}
+    record["card"].update({k: card[k] for k in CARRIED if card.get(k) is not None})
+    (directory / CARD).write_text(json.dumps(record, indent=1, sort_keys=True) + "\n")
+    return record["card"]
+
+
 def install_all(store: ModelStore, directory: Path) -> dict[str, str]:
     """Every shipped model added to ``store``, promoted for its route -> {route: version}."""
     served = {}
@@ -143,8 +159,16 @@ def main() -> None:
     parser.add_argument("--data-version", default=None, help="e.g. v1-seed0 (benchmark version and seed)")
     parser.add_argument("--training-command", default=None, help="how the version was trained")
     parser.add_argument("--notes", default=None)
+    parser.add_argument(
+        "--refresh-card",
+        action="store_true",
+        help="only carry the store's calibration and validation into --out's card",
+    )
     args = parser.parse_args()
     store = ModelStore(args.store)
+    if args.refresh_card:
+        print(json.dumps(refresh_card(args.out, store, args.version), indent=1, sort_keys=True))
+        return
     card = {
         "data_version": args.data_version,
         "training_command": args.training_command,

@@ -7,6 +7,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 import torch
 from fastapi.testclient import TestClient
 from safetensors.torch import load_file
@@ -113,3 +114,20 @@ def test_shipped_specialists_are_installed_and_routed_beside_the_default(
         assert page["promoted"] == version and page["routes"] == {"bathroom": version}
         log = client.get("/v1/models/promotions", headers=bearer(tokens["evaluator"])).json()["items"]
         assert {(p["room_type"], p["by"]) for p in log} == {(None, "install"), ("bathroom", "install")}
+
+
+def test_a_refreshed_card_carries_the_calibration_and_leaves_the_weights(tmp_path: Path) -> None:
+    store, version = trained_store(tmp_path / "origin")
+    directory = tmp_path / "shipped" / "bathroom"
+    shipped.export(store, version, directory, {"training_command": "specialist"})
+    weights = (directory / shipped.WEIGHTS).read_bytes()
+    calibration = {
+        "prior": {"method": "temperature", "params": [2.0]},
+        "posterior": {"method": "identity", "params": []},
+    }
+    store.set_card(version, calibration=calibration)
+    card = shipped.refresh_card(directory, store, version)
+    assert card["calibration"] == calibration and card["training_command"] == "specialist"
+    assert (directory / shipped.WEIGHTS).read_bytes() == weights
+    with pytest.raises(ValueError, match="ships"):
+        shipped.refresh_card(directory, store, "another-version")
