@@ -121,41 +121,25 @@ def test_auto_precision_is_bfloat16_only_where_the_cpu_has_it_natively() -> None
 
 
 @pytest.mark.parametrize("n", [2, 3])
-def test_shared_br_step_equals_the_step_in_one_batch(trajectories, n):
-    """shares=n: the same loss, gradients and BatchNorm running statistics as the step in one batch
-    (the norms' statistics span the shares), up to float rounding."""
-    data = TrainingData.build(trajectories, TINY)
-    scene = data.scenes[0]
-    pairs = torch.arange(scene.rows.numel() * scene.n)
+def test_a_step_in_shares_equals_the_step_in_one_batch(trajectories, n):
+    """train_br with shares=n on one scene (one step): the same loss and BatchNorm running statistics
+    as the step in one batch (the norms' statistics span the shares), up to float rounding. (The
+    weights after Adam's step are not compared: a Linear's bias before a BatchNorm has a true gradient
+    of 0, and Adam scales its rounding-sized gradient to a full step.)"""
     shared, whole = ModelBundle.random_init(TINY, seed=0), ModelBundle.random_init(TINY, seed=0)
-    shared.br.train(), whole.br.train()
-    shares = _Shares(shared.br.encoder, n)
-    loss = _br_loss(shared, data.pool, [scene], "float32", pairs, shares)
-    again = _br_loss(shared, data.pool, [scene], "float32", pairs, shares)  # the views follow the encoder
-    shares.close()
-    expected = _br_loss(whole, data.pool, [scene], "float32", pairs, None)
-    assert loss == pytest.approx(expected, rel=5e-5)  # 1 and 2 threads differ by 1e-5
-    assert again == pytest.approx(expected, rel=5e-5)  # the running statistics do not enter a training step
-    # two steps' gradients accumulated; the tolerance is float rounding, relative to a tensor's largest
-    # entry: one batch on 1 thread and on 2 differ by up to 2e-4 of it (measured), shares by 7e-5. A
-    # Linear's bias before a BatchNorm has a true gradient of 0: rounding alone, hence the absolute term
-    scale = max(p.grad.abs().max().item() for p in whole.br.parameters())
-    for (name, a), b in zip(shared.br.named_parameters(), whole.br.parameters(), strict=True):
-        assert (a.grad - 2 * b.grad).abs().max() <= 1e-3 * (2 * b.grad).abs().max() + 1e-4 * scale, name
-    _br_loss(whole, data.pool, [scene], "float32", pairs, None)
+    scene = trajectories[:1]
+    in_shares = train_br(shared, scene, epochs=1, seed=3, shares=n)
+    in_one = train_br(whole, scene, epochs=1, seed=3, shares=1)
+    assert in_shares[0].loss == pytest.approx(in_one[0].loss, rel=5e-5)  # 1 and 2 threads differ by 1e-5
     for (name, a), b in zip(shared.br.named_buffers(), whole.br.buffers(), strict=True):
         assert torch.allclose(a.float(), b.float(), rtol=1e-4, atol=1e-5), name
-    assert shared.br.encoder.sa[0].bns[0].num_batches_tracked.item() == 2  # once per step, not per share
+    assert shared.br.encoder.sa[0].bns[0].num_batches_tracked.item() == 1  # once per step, not per share
 
 
 def test_ghost_statistics_would_differ(trajectories):
     """What the test above rules out: per-share statistics (a share normalised alone) change the
     loss, so equality there is not an accident of a tiny net."""
-    data = TrainingData.build(trajectories, TINY)
-    scene = data.scenes[0]
-    pairs = torch.arange(scene.rows.numel() * scene.n)
     ghost, whole = ModelBundle.random_init(TINY, seed=0), ModelBundle.random_init(TINY, seed=0)
-    ghost.br.train(), whole.br.train()
 
     def halves(xyz, nbhd):
         parts = torch.tensor_split(torch.arange(xyz.shape[0]), 2)
@@ -163,9 +147,9 @@ def test_ghost_statistics_would_differ(trajectories):
         return encoder.top(torch.cat([encoder.pooled(xyz[p], nbhd.select(p)) for p in parts]))
 
     ghost.br.encode = halves
-    assert _br_loss(ghost, data.pool, [scene], "float32", pairs, None) != pytest.approx(
-        _br_loss(whole, data.pool, [scene], "float32", pairs, None), rel=1e-3
-    )
+    scene = trajectories[:1]
+    alone = train_br(ghost, scene, epochs=1, seed=3)[0].loss
+    assert alone != pytest.approx(train_br(whole, scene, epochs=1, seed=3)[0].loss, rel=1e-3)
 
 
 def test_a_failing_share_fails_the_step_and_the_next_step_runs(trajectories, monkeypatch):
