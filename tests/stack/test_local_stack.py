@@ -70,12 +70,15 @@ def test_up_brings_everything_to_ready_and_down_leaves_nothing(stack: LocalStack
     assert board.exit_code == 0, board.output
     assert json.loads(board.output)["phase"] == "dev"
 
-    # the main job: a test scene played like a robot would, scored, and drawn; then a (short) live run
+    # the main job: test scenes played like a robot would, scored, and drawn; then a (short) live run
     picture_dir = stack.root / "demo"
     played = _cli(stack_env, "demo", "--out", str(picture_dir), "--live-interactions", "40", "--test-scenes", "2")
     assert played.exit_code == 0, played.output
     touches = [line for line in played.output.splitlines() if line.strip().startswith("touch")]
-    assert touches and "stopped:" in played.output and "random init: after" in played.output
+    assert touches and "stopped:" in played.output
+    # the first test scene of each room type (fixed, not chosen), then the means beside the random init's
+    assert played.output.count("\nscene ") == 4 and "served models: mean of 4" in played.output
+    assert "random init init-" in played.output
     assert "before (random init)" in played.output and "after the live run" in played.output
     assert list(picture_dir.glob("*.png"))
 
