@@ -6,6 +6,7 @@ scenes; check what a robot gets on test scenes."""
 from __future__ import annotations
 
 import json
+import subprocess
 import time
 from dataclasses import asdict
 from pathlib import Path
@@ -24,6 +25,15 @@ from services.common.schemas.models import CalibrationMap, CalibrationSet, CardU
 ROOM_TYPES = ("bathroom", "bedroom", "kitchen", "living_room")
 
 app = typer.Typer(help="Model versions, what is served for which room type, promotions and rollbacks.")
+
+
+def code_version() -> str | None:
+    """The git commit of this checkout (None outside one): what a written figure was measured with."""
+    try:
+        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return out.stdout.strip() or None if out.returncode == 0 else None
 
 
 def _client() -> ModelClient:
@@ -151,4 +161,11 @@ def check(
     if out is not None:
         out.parent.mkdir(parents=True, exist_ok=True)
         command = f"ifr model check --scenes {scenes} --budget-fraction {budget_fraction}"
-        out.write_text(json.dumps({"command": command, "rooms": [asdict(r) for r in rows]}, indent=1) + "\n")
+        document = {
+            "command": command,
+            "measured_at": time.strftime("%Y-%m-%dT%H:%MZ", time.gmtime()),
+            "code_version": code_version(),
+            "budget_fraction": budget_fraction,
+            "rooms": [asdict(r) for r in rows],
+        }
+        out.write_text(json.dumps(document, indent=1) + "\n")

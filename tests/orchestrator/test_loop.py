@@ -157,4 +157,5 @@ def test_a_worse_model_never_replaces_the_served_one_and_force_needs_an_admin(
     with ModelClient(stack[1].url, tokens["evaluator"]) as model:
         after = model.models()
     assert (after.promoted, after.routes) == (before.promoted, before.routes)
-    assert f"kept {before.promoted} for bathroom" in orchestrator.run_logs("weak").logs
+    served = before.routes.get("bathroom") or before.promoted  # the bathroom specialist, where one ships
+    assert f"kept {served} for bathroom" in orchestrator.run_logs("weak").logs
