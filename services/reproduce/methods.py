@@ -14,7 +14,7 @@ from typing import Literal
 
 import numpy as np
 
-from services.common.adaptation import STOP_THRESHOLD, decide
+from services.common.adaptation import STOP_THRESHOLD, decide, information_gain
 
 Picker = Literal["uncertainty", "information_gain", "random", "interactiveness", "none"]
 BeliefKind = Literal["posterior", "binary_prior", "observed_only", "interaction_exploration"]
@@ -89,19 +89,6 @@ METHODS: tuple[Method, ...] = (
     ),
 )
 BY_NAME = {m.name: m for m in METHODS}
-
-
-def binary_entropy(p: np.ndarray) -> np.ndarray:
-    q = np.clip(np.asarray(p, dtype=np.float64), 1e-12, 1 - 1e-12)
-    return -(q * np.log2(q) + (1 - q) * np.log2(1 - q))
-
-
-def information_gain(belief: np.ndarray) -> np.ndarray:
-    """Expected information gain of touching each object, in bits: touching i reveals row i exactly,
-    so under a belief that treats entries as independent Bernoullis the gain is the row's entropy
-    sum_j H(r_ij). Unlike the paper's max_j min(r, 1 - r), it counts every uncertain entry of the row,
-    so a trigger with many doubtful responders beats one with a single doubtful entry. [N, N] -> [N]."""
-    return binary_entropy(belief).sum(axis=1)
 
 
 def pick(
