@@ -14,17 +14,15 @@ from __future__ import annotations
 import contextlib
 from collections.abc import Awaitable, Callable, Sequence
 from dataclasses import dataclass
-from typing import Literal
 
 from services.common.clients.env import AsyncEnvClient, EnvClient
 from services.common.replay import ReplayTags
 from services.common.schemas.episodes import Episode, InteractionResult
+from services.common.schemas.policy import EndReason  # one vocabulary: what the policy protocol reports
 
 Observed = dict[int, list[int]]
 """Object acted on -> the sorted ids of the objects whose state changed (row i of the interaction
 matrix), in the order acted on. The one type for what an agent has seen of a scene."""
-
-EndReason = Literal["stopped", "budget_spent", "all_touched"]
 
 
 @dataclass(frozen=True)
