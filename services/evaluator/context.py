@@ -6,6 +6,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from services.common.clients.env import AsyncEnvClient
+from services.common.policy_server import protocol_spec
 from services.evaluator.addresses import AllowedAddresses
 from services.evaluator.phases import PhaseConfig
 from services.evaluator.records import SubmissionStore
@@ -22,6 +23,4 @@ class SubmissionsContext:
     client_deadline_s: float
 
     def protocol_spec(self) -> dict[str, Any]:
-        from services.policies.server import protocol_spec
-
         return protocol_spec()

@@ -7,9 +7,9 @@ from __future__ import annotations
 import hashlib
 import random as _random
 
+from services.common.policy_server import arguments, protocol_app, run
 from services.common.schemas.policy import EpisodeEnd, PolicyAction, PolicyObservation, PolicyPrediction
 from services.policies.memory import Episodes, observed_edges
-from services.policies.server import arguments, protocol_app, run
 
 
 class RandomPolicy:

@@ -21,9 +21,9 @@ import numpy as np
 from services.common.adaptation import DECISION_THRESHOLD, decide, final_graph
 from services.common.clients.model import AsyncModelClient
 from services.common.errors import ApiError
+from services.common.policy_server import arguments, protocol_app, run
 from services.common.schemas.policy import EpisodeEnd, PolicyAction, PolicyObservation, PolicyPrediction
 from services.policies.memory import EpisodeMemory, Episodes, graph_edges, observed_edges
-from services.policies.server import arguments, protocol_app, run
 
 T = TypeVar("T")
 RATE_LIMIT_RETRIES = 4

@@ -23,9 +23,9 @@ from fastapi import Request
 from fastapi.responses import JSONResponse, PlainTextResponse, RedirectResponse, Response
 
 from services.common.codec import BINARY_MEDIA_TYPE, unpack
+from services.common.policy_server import protocol_app, run
 from services.common.schemas.policy import EpisodeEnd, PolicyAction, PolicyObservation, PolicyPrediction
 from services.policies.random import RandomPolicy
-from services.policies.server import protocol_app, run
 
 
 class Unknown(RandomPolicy):

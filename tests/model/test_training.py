@@ -1,11 +1,14 @@
+import threading
+
 import numpy as np
 import pytest
 import torch
 
 from services.model.bundle import ModelBundle
 from services.model.datasets import TrainingData, heldout_scenes, sr_batch
-from services.model.training import EpochReport, _br_loss, _Shares, train_br, train_sr
+from services.model.training import EpochReport, train_br, train_sr
 from services.nets.config import NetConfig
+from services.nets.pointnet2 import PointNet2Encoder
 from tests.model._model_data import trajectory
 
 TINY = NetConfig.tiny()
@@ -152,23 +155,26 @@ def test_ghost_statistics_would_differ(trajectories):
     assert alone != pytest.approx(train_br(whole, scene, epochs=1, seed=3)[0].loss, rel=1e-3)
 
 
-def test_a_failing_share_fails_the_step_and_the_next_step_runs(trajectories, monkeypatch):
-    """One worker's error reaches the caller (the others are released from the norms' barrier, not
-    left waiting), and the shares work again afterwards."""
-    data = TrainingData.build(trajectories, TINY)
-    scene = data.scenes[0]
-    pairs = torch.arange(scene.rows.numel() * scene.n)
+def test_a_failing_share_fails_training_with_its_cause_and_training_runs_again(trajectories, monkeypatch):
+    """One share's error reaches train_br's caller as itself (the other share is released from the
+    norms' barrier, not left waiting, and its broken barrier is not what is reported), and the next
+    training on the same bundle runs."""
+    calls, lock, real = [0], threading.Lock(), PointNet2Encoder.pooled
+
+    def second_call_breaks(self, *args, **kwargs):
+        with lock:
+            calls[0] += 1
+            mine = calls[0]
+        if mine == 2:  # the first step's second share
+            raise RuntimeError("share broke")
+        return real(self, *args, **kwargs)
+
     bundle = ModelBundle.random_init(TINY, seed=0)
-    bundle.br.train()
-    shares = _Shares(bundle.br.encoder, 2)
-    view = shares.views[1]
-    real = view.pooled
-    monkeypatch.setattr(view, "pooled", lambda *a: (_ for _ in ()).throw(RuntimeError("share 1 broke")))
-    with pytest.raises(RuntimeError, match="share 1 broke"):
-        _br_loss(bundle, data.pool, [scene], "float32", pairs, shares)
-    monkeypatch.setattr(view, "pooled", real)
-    assert np.isfinite(_br_loss(bundle, data.pool, [scene], "float32", pairs, shares))
-    shares.close()
+    monkeypatch.setattr(PointNet2Encoder, "pooled", second_call_breaks)
+    with pytest.raises(RuntimeError, match="share broke"):
+        train_br(bundle, trajectories, epochs=1, seed=1, shares=2)
+    monkeypatch.setattr(PointNet2Encoder, "pooled", real)
+    assert all(np.isfinite(r.loss) for r in train_br(bundle, trajectories, epochs=1, seed=1, shares=2))
 
 
 def test_train_br_in_shares_learns_and_is_deterministic(trajectories):

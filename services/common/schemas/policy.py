@@ -2,7 +2,7 @@
 Shared by the evaluator service (services/evaluator/) and the shipped policy servers
 (services/policies/), so both sides validate the same models.
 
-A policy server has two routes (``services.policies.server.protocol_app`` builds one):
+A policy server has two routes (``services.common.policy_server.protocol_app`` builds one):
 - ``POST /v1/act``: a ``PolicyObservation`` (the scene's objects at step 0, then each revealed row)
   -> a ``PolicyAction`` (act on an object, or stop);
 - ``POST /v1/predict``: an ``EpisodeEnd`` -> a ``PolicyPrediction`` (the predicted relation graph).
