@@ -1,14 +1,18 @@
 """`ifr reproduce`: the evaluation schedule of the paper's tables on the running stack. Trains what the
 methods need through the orchestrator's runs API, plays every cell through real env episodes, writes
 the tables and plots with their provenance. Resumable: rerun the same command after an interruption and
-finished trainings and cells are reused (``<out>/state``, ``<out>/cells``)."""
+finished trainings and cells are reused (``<out>/state``, ``<out>/cells``), as long as they were made
+with this run's benchmark, preset and method configuration (``services/reproduce/provenance.py``).
+
+Refused (exit 2, recorded in ``runs``): a dirty tree without ``--allow-dirty``, finished cells made
+with other settings, a saved model version the model store does not hold without ``--retrain``."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import shlex
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -25,27 +29,17 @@ from services.common.errors import ApiError
 from services.reproduce.cells import CellStore
 from services.reproduce.config import PRESETS, ROOM_TYPES, ReproduceConfig
 from services.reproduce.methods import METHODS
+from services.reproduce.provenance import ProvenanceMismatch, RunContext, RunLog, code_version, new_run_id
 from services.reproduce.report import write_all
 from services.reproduce.schedule import Schedule
-from services.reproduce.training import Trainer
+from services.reproduce.training import MissingModelVersion, Trainer
 
 ALL_METHODS = ",".join(m.name for m in METHODS)
+REFUSALS = (ProvenanceMismatch, MissingModelVersion)
 
 
-def code_version() -> str:
-    """The git commit of the code, with "-dirty" when the code that runs (services/, pyproject.toml)
-    differs from it; results and docs do not count, since a reproduce writes results/ itself."""
-    try:
-        head = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True).stdout.strip()
-        dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no", "--", "services", "pyproject.toml"],
-            capture_output=True,
-            text=True,
-            check=True,
-        ).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown (not a git checkout)"
-    return head + ("-dirty" if dirty else "")
+class Refused(Exception):
+    """Refused before anything was trained or played (exit 2)."""
 
 
 def _versions(pairs: list[str]) -> dict[str, str]:
@@ -79,6 +73,18 @@ def reproduce(
     train: bool = typer.Option(
         True, "--train/--no-train", help="--no-train: roles without --version use the served one"
     ),
+    retrain: bool = typer.Option(
+        False,
+        "--retrain",
+        help="train again a saved model version the model store does not hold (else an error): the cells "
+        "still to play then use the new version, the finished ones keep theirs",
+    ),
+    allow_dirty: bool = typer.Option(
+        False,
+        "--allow-dirty",
+        help="run although the code (services/, pyproject.toml) differs from its commit; recorded in "
+        "every cell and run",
+    ),
     transfer: bool = typer.Option(True, "--transfer/--no-transfer"),
     edge_ablation: bool = typer.Option(True, "--edge-ablation/--no-edge-ablation"),
     calibration: bool = typer.Option(True, "--calibration/--no-calibration"),
@@ -100,6 +106,7 @@ def reproduce(
             interactions_per_loop=interactions_per_loop or None,
             ie_epochs=ie_epochs or None,
             train=train,
+            retrain=retrain,
             versions=_versions(version or []),
             transfer=transfer,
             edge_ablation=edge_ablation,
@@ -108,12 +115,46 @@ def reproduce(
         )
     except ValueError as exc:
         raise typer.BadParameter(str(exc)) from None
-    meta = _provenance(config, report_only)
+    started = time.time()
+    context = RunContext(
+        run_id=new_run_id(started),
+        command="ifr " + shlex.join(sys.argv[1:]),
+        code=code_version(),
+        allow_dirty=allow_dirty,
+        preset=config.preset,
+        training_schedule=config.training_schedule(),
+    )
+    log = RunLog(config.out)
+    meta = _provenance(config, context, report_only, started, log)
     failures: list[str] = []
-    if not report_only:
-        failures = _run_schedule(config, meta)
+    try:
+        if context.code.dirty is not False and not allow_dirty:
+            raise Refused(
+                f"the code is {context.code.label}: its tracked files under services/ or pyproject.toml differ "
+                "from the commit (or it is no git checkout), so no commit names what would make these cells "
+                "and tables. Commit first, or pass --allow-dirty (recorded in every cell and run)."
+            )
+        if not report_only:
+            failures = _run_schedule(config, context, meta, log)
+    except Refused as exc:
+        log.update(context.run_id, outcome="refused", reason=str(exc), finished_at=time.time())
+        typer.echo(f"refused: {exc}", err=True)
+        raise typer.Exit(2) from None
+    except REFUSALS as exc:  # raised while the schedule ran: what it played so far is saved
+        log.update(context.run_id, outcome="stopped", reason=str(exc), finished_at=time.time())
+        typer.echo(f"stopped: {exc}", err=True)
+        raise typer.Exit(2) from None
+    except BaseException as exc:  # interrupted, or the stack went away: the entry says so
+        outcome = "interrupted" if isinstance(exc, KeyboardInterrupt) else "error"
+        reason = f"exit code {exc.exit_code}" if isinstance(exc, typer.Exit) else f"{type(exc).__name__}: {exc}"
+        log.update(context.run_id, outcome=outcome, reason=reason, finished_at=time.time())
+        raise
     records = CellStore(config.out / "cells").records()
-    meta.update(finished_at=time.time(), elapsed_s=round(time.time() - meta["started_at"], 1), failures=failures)
+    finished = time.time()
+    meta.update(finished_at=finished, elapsed_s=round(finished - started, 1), failures=failures)
+    meta["runs"] = log.update(
+        context.run_id, outcome="failures" if failures else "ok", failures=len(failures), finished_at=finished
+    )
     written = write_all(config.out, records, meta, config.bootstrap_resamples)
     typer.echo(f"wrote {len(written)} files under {config.out} ({meta['elapsed_s']} s): see {config.out / 'main.md'}")
     if failures:
@@ -123,37 +164,45 @@ def reproduce(
         raise typer.Exit(1)
 
 
-def _provenance(config: ReproduceConfig, report_only: bool) -> dict[str, Any]:
-    """What the outputs were made by. The tables span every command that wrote into the same
-    directory, so each one is kept in `runs` with its code version; a `--report-only` rewrite is
-    recorded as such and makes no cell."""
-    command = "ifr " + shlex.join(sys.argv[1:])
+def _provenance(
+    config: ReproduceConfig, context: RunContext, report_only: bool, started: float, log: RunLog
+) -> dict[str, Any]:
+    """What the outputs were made by; appends this invocation to ``runs`` (the tables span every
+    command that wrote into the same directory, so each one is kept with its code version; a
+    `--report-only` rewrite is recorded as such and makes no cell)."""
     previous = config.out / "reproduce.json"
-    runs: list[dict[str, Any]] = []
     old: dict[str, Any] = {}
     if previous.exists():
         try:
             old = json.loads(previous.read_text())
         except ValueError:
             old = {}
-        runs = list(old.get("runs", []))
-        if not runs:  # written before `runs` existed: its last command is the one its code version is of
-            commands = list(old.get("commands", []))
-            runs = [{"command": c, "code_version": None, "report_only": False} for c in commands]
-            if runs:
-                runs[-1]["code_version"] = old.get("code_version")
-    version, started = code_version(), time.time()
-    runs.append({"command": command, "code_version": version, "report_only": report_only, "started_at": started})
+    entry = {
+        "run_id": context.run_id,
+        "command": context.command,
+        "code_version": context.code.label,
+        "commit": context.code.commit,
+        "dirty": context.code.dirty,
+        "allow_dirty": context.allow_dirty,
+        "retrain": config.retrain,
+        "report_only": report_only,
+        "preset": config.preset,
+        "started_at": started,
+    }
+    runs = log.start(entry)
     meta: dict[str, Any] = {
-        "command": command,
-        "commands": [r["command"] for r in runs],
+        "command": context.command,
+        "commands": [r.get("command") for r in runs],
         "runs": runs,
+        "run_id": context.run_id,
         "cwd": os.getcwd(),
         "config": config.to_dict(),
         # the env service names it when the schedule starts; a report-only rewrite keeps the one saved
+        # (each cell names its own: the tables' heads count them)
         "benchmark_version": old.get("benchmark_version") if report_only else None,
         "benchmark_seed": old.get("benchmark_seed") if report_only else None,
-        "code_version": version,
+        "code_version": context.code.label,
+        "allow_dirty": context.allow_dirty,
         "started_at": started,
     }
     trainings = config.out / "state" / "trainings.json"
@@ -162,8 +211,9 @@ def _provenance(config: ReproduceConfig, report_only: bool) -> dict[str, Any]:
     return meta
 
 
-def _run_schedule(config: ReproduceConfig, meta: dict[str, Any]) -> list[str]:
-    """Train what is missing and play every missing cell; returns the failures."""
+def _run_schedule(config: ReproduceConfig, context: RunContext, meta: dict[str, Any], log: RunLog) -> list[str]:
+    """Train what is missing and play every missing cell; returns the failures. Refused before
+    anything runs when finished cells disagree with this run or a saved version is missing."""
     env_vars = environment()
     secret = env_vars.get("IFR_AUTH_SECRET")
     if not secret:
@@ -178,14 +228,10 @@ def _run_schedule(config: ReproduceConfig, meta: dict[str, Any]) -> list[str]:
             typer.echo(f"env at {urls['env']} is not ready ({exc}): run `make up` first", err=True)
             raise typer.Exit(2) from None
         meta.update(benchmark_version=benchmark.benchmark_version, benchmark_seed=benchmark.benchmark_seed)
-        meta["runs"][-1].update(benchmark_version=benchmark.benchmark_version)
-        earlier = {r.get("benchmark_version") for r in meta["runs"][:-1] if not r.get("report_only")} - {None}
-        if earlier - {benchmark.benchmark_version}:
-            typer.echo(
-                f"warning: cells under {config.out} were played on benchmark {', '.join(sorted(earlier))}, "
-                f"env now serves {benchmark.benchmark_version}: the tables will mix them",
-                err=True,
-            )
+        log.update(context.run_id, benchmark_version=benchmark.benchmark_version)
+        context = dataclasses.replace(
+            context, benchmark_version=benchmark.benchmark_version, benchmark_seed=benchmark.benchmark_seed
+        )
         trainer = Trainer(
             config,
             env,
@@ -194,7 +240,11 @@ def _run_schedule(config: ReproduceConfig, meta: dict[str, Any]) -> list[str]:
             token=token,
             progress=typer.echo,
         )
-        schedule = Schedule(config, env, model, trainer, progress=typer.echo)
+        schedule = Schedule(config, env, model, trainer, context, progress=typer.echo)
+        try:
+            schedule.preflight()
+        except REFUSALS as exc:
+            raise Refused(str(exc)) from None
         schedule.run()
     meta["trainings"] = trainer.state.data
     return schedule.failures

@@ -3,7 +3,10 @@ scenes. What makes ``ifr reproduce`` resumable.
 
 Layout under ``<out>/cells/``: ``<table>/<method>/<train>__<test>/seed<k>/<budget>.json`` once the cell
 is complete (written atomically), and ``...<budget>.partial.jsonl`` while it is being played, one scene
-result per line, so an interrupted cell resumes at its next scene. A finished cell is never replayed.
+result per line, so an interrupted cell resumes at its next scene, with ``...<budget>.partial.provenance``
+beside it (the provenance of the run that played its first scenes). A finished cell is never replayed;
+it carries the provenance of the run that played it (``provenance.py``; None in cells saved before
+cells recorded it).
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from pathlib import Path
 from pydantic import BaseModel, ValidationError
 
 from services.reproduce.episode import SceneResult
+from services.reproduce.provenance import CellProvenance
 
 TABLES = ("main", "transfer", "edges", "calibrated")
 
@@ -49,6 +53,7 @@ class CellRecord(BaseModel):
     edge_init: dict | None = None
     scenes: list[SceneResult]
     finished_at: float
+    provenance: CellProvenance | None = None  # None: saved before cells recorded it ("unknown")
 
     @property
     def cell(self) -> Cell:
@@ -81,6 +86,9 @@ class CellStore:
     def partial_path(self, cell: Cell) -> Path:
         return self._dir(cell) / f"{_slug(cell.budget)}.partial.jsonl"
 
+    def provenance_path(self, cell: Cell) -> Path:
+        return self._dir(cell) / f"{_slug(cell.budget)}.partial.provenance"
+
     def finished(self, cell: Cell) -> CellRecord | None:
         path = self.path(cell)
         if not path.exists():
@@ -103,6 +111,26 @@ class CellStore:
                 done[result.scene_id] = result
         return done
 
+    def partial_provenance(self, cell: Cell) -> CellProvenance | None:
+        """The provenance of the run that played a partial cell's first scenes (None: no partial
+        cell, or one saved before partial cells recorded it)."""
+        path = self.provenance_path(cell)
+        if not path.exists() or not self.partial_path(cell).exists():
+            return None
+        try:
+            return CellProvenance.model_validate_json(path.read_text())
+        except ValidationError:
+            return None
+
+    def begin(self, cell: Cell, provenance: CellProvenance) -> None:
+        """Record who plays a cell's first scenes (kept if a partial cell already names its run)."""
+        if not self.partial_path(cell).exists():
+            _atomic_write(self.provenance_path(cell), provenance.model_dump_json())
+
+    def discard_partial(self, cell: Cell) -> None:
+        self.partial_path(cell).unlink(missing_ok=True)
+        self.provenance_path(cell).unlink(missing_ok=True)
+
     def append(self, cell: Cell, result: SceneResult) -> None:
         path = self.partial_path(cell)
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -124,7 +152,7 @@ class CellStore:
             **meta,  # type: ignore[arg-type]
         )
         _atomic_write(self.path(cell), record.model_dump_json())
-        self.partial_path(cell).unlink(missing_ok=True)
+        self.discard_partial(cell)
         return record
 
     def records(self, table: str | None = None) -> list[CellRecord]:

@@ -33,7 +33,8 @@ class ReproduceConfig:
     """room_types: where to train and test. seeds: seeds 0..K-1 for ``seeded_methods``; every other
     method is played with seed 0. versions: model versions given per training role ("final",
     "random_explore", "no_binary_prior"), which are then not trained; with ``train`` off every role
-    without one uses the version the model service serves. max_scenes: test scenes per set (None: all).
+    without one uses the version the model service serves. retrain: train again a saved version the
+    model store does not hold (else that is an error). max_scenes: test scenes per set (None: all).
     """
 
     out: Path = Path("results")
@@ -49,6 +50,7 @@ class ReproduceConfig:
     interactions_per_loop: int | None = None
     ie_epochs: int | None = None
     train: bool = True
+    retrain: bool = False
     versions: dict[str, str] = field(default_factory=dict)
     transfer: bool = True
     edge_ablation: bool = True
@@ -77,6 +79,10 @@ class ReproduceConfig:
 
     def seeds_of(self, method: str) -> range:
         return range(self.seeds if method in self.seeded_methods else 1)
+
+    def training_schedule(self) -> dict[str, int]:
+        """The preset's schedule as this run uses it (--loops and the like override it)."""
+        return {name: self.preset_value(name) for name in ("loops", "interactions_per_loop", "ie_epochs")}
 
     def to_dict(self) -> dict[str, Any]:
         data = asdict(self)

@@ -1,7 +1,8 @@
 """Writes every output of ``ifr reproduce`` under the results directory: the tables (Markdown + JSON),
 the plots and ``reproduce.json`` (exact command, configuration, seeds, benchmark and code versions,
-model versions, failures). Every Markdown file opens with the provenance block, so a table is never
-separated from how it was made."""
+model versions, failures, every invocation in ``runs``). Every Markdown file opens with the provenance
+block, so a table is never separated from how it was made: the code versions, benchmark versions and
+presets of the cells it is computed from, and the commands that wrote here."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ from typing import Any
 from services.reproduce import bar, plots, tables
 from services.reproduce.cells import CellRecord
 from services.reproduce.methods import METHODS, OURS
+from services.reproduce.provenance import UNKNOWN, RunLog, run_ids, summary
 from services.reproduce.tables import markdown_table, write_json
 
 OUTPUT_FILES = (
@@ -34,18 +36,35 @@ OUTPUT_FILES = (
 )
 
 
-def provenance(meta: dict[str, Any]) -> str:
-    runs = meta["runs"]  # every command that wrote into this directory (cli/reproduce.py)
-    made = [r for r in runs if not r.get("report_only")]
+def provenance(meta: dict[str, Any], played: set[str]) -> str:
+    """The head of every Markdown file: what the cells were made with (counted over the cells
+    themselves, "unknown" for cells saved without provenance), the commands that played them (``played``:
+    the run ids the cells name; a run recorded before runs had ids is listed as it may have), and the
+    command that wrote the tables."""
+    runs = meta["runs"]  # every invocation that wrote into this directory (provenance.RunLog)
+    made = [r for r in runs if not r.get("report_only") and r.get("run_id", None) in played | {None}]
+    cells = meta["cells"]
+
+    def counted(values: dict[str, int]) -> str:
+        return ", ".join(f"{name} ({n})" if name == UNKNOWN else f"`{name}` ({n})" for name, n in values.items())
+
+    total = sum(cells["code_versions"].values())
     lines = [
-        "Cells made by: "
-        + "; ".join(f"`{r['command']}` (code `{r.get('code_version') or 'unrecorded'}`)" for r in made),
-        f"Benchmark `{meta['benchmark_version']}`; preset `{meta['config']['preset']}`; each row lists its seeds "
-        f"and model versions in main.json",
+        f"Provenance of the {total} cells: code {counted(cells['code_versions'])}; benchmark "
+        f"{counted(cells['benchmark_versions'])}; preset {counted(cells['presets'])}",
+        ("unknown: saved before cells recorded their provenance; " if UNKNOWN in cells["code_versions"] else "")
+        + "each row lists its seeds and model versions in main.json, each cell its provenance in cells/",
+        "Commands that played cells here: "
+        + "; ".join(
+            f"`{r['command']}` (code `{r.get('code_version') or 'unrecorded'}`"
+            + (f", {r['outcome']})" if r.get("outcome") not in (None, "ok") else ")")
+            for r in made
+        ),
         f"Model versions: {meta.get('model_versions') or 'see reproduce.json'}",
     ]
-    if runs[-1].get("report_only"):
-        lines.append(f"Tables rewritten from the saved cells by `{meta['command']}` (code `{meta['code_version']}`)")
+    this: dict[str, Any] = next((r for r in runs if r.get("run_id") == meta.get("run_id")), {})
+    if this.get("report_only"):
+        lines.append(f"Tables rewritten from the saved cells by `{this['command']}` (code `{this['code_version']}`)")
     if meta.get("untrained"):
         lines.append("**Some rows use an untrained (random-init) model version: not results of the method.**")
     return "\n".join(f"> {line}  " for line in lines) + "\n\n"
@@ -301,8 +320,9 @@ def write_all(out: Path, records: list[CellRecord], meta: dict[str, Any], resamp
     out.mkdir(parents=True, exist_ok=True)
     meta = {**meta, "untrained": any(r.trained is False for r in records)}
     meta["model_versions"] = sorted({r.model_version for r in records if r.model_version})
-    write_json(out / "reproduce.json", meta)
-    head = provenance(meta)
+    meta["cells"] = summary(r.provenance for r in records)
+    meta = RunLog(out).write_report(meta)  # with every run on disk, concurrent ones included
+    head = provenance(meta, run_ids(r.provenance for r in records))
     main = tables.main_rows(records, resamples)
     write_main(out, main, head, meta)
     write_summary(out, main, tables.main_scores(records), head, meta)

@@ -3,6 +3,9 @@ x budget), the transfer matrix, the edge-initialisation ablation and the tempera
 each played on its test scenes through real env episodes and saved as soon as it is done.
 
 A failed training or cell is reported and skipped; the rest of the schedule goes on (``failures``).
+What would make the tables wrong stops it instead, before anything is played (``preflight``): finished
+cells made with another benchmark, preset or method configuration than this run (``ProvenanceMismatch``)
+and a saved model version the model store does not hold (``MissingModelVersion``, unless --retrain).
 """
 
 from __future__ import annotations
@@ -28,7 +31,8 @@ from services.reproduce.config import EDGE_VARIANTS, ROOM_TYPES, ReproduceConfig
 from services.reproduce.episode import SceneResult, play_scene
 from services.reproduce.interaction_exploration import IEBeliefs
 from services.reproduce.methods import BY_NAME, OURS, Method
-from services.reproduce.training import Trainer
+from services.reproduce.provenance import CellProvenance, ProvenanceMismatch, RunContext, differences
+from services.reproduce.training import MissingModelVersion, Trainer
 from services.reproduce.truth import SceneTruth, scene_truth
 
 TRANSFER_BUDGET = EDGE_BUDGET = "0.2"
@@ -40,6 +44,7 @@ class Schedule:
     env: EnvClient
     model: ModelClient
     trainer: Trainer
+    context: RunContext
     progress: Callable[[str], None] = print
     failures: list[str] = field(default_factory=list)
 
@@ -73,10 +78,12 @@ class Schedule:
 
     # --- methods --------------------------------------------------------------------------------
     def beliefs(self, method: Method, room: str, seed: int) -> tuple[Beliefs, str | None]:
+        """The beliefs a cell plays, and the version of the networks behind them (None: none)."""
         if method.belief == "observed_only":
             return ObservedOnly(), None
         if method.belief == "interaction_exploration":
-            return IEBeliefs(self.trainer.interaction_exploration(room, seed), self.env), None
+            net = self.trainer.interaction_exploration(room, seed)
+            return IEBeliefs(net, self.env), self.trainer.ie_version(room, seed)
         assert method.training is not None
         version = self.trainer.version(method.training, room, seed)
         return ModelBeliefs(self.model, version, method.belief, method.edge_init), version
@@ -84,12 +91,19 @@ class Schedule:
     def play_cell(
         self, cell: Cell, method: Method, scenes: list[str], *, keep_edges: bool = False
     ) -> CellRecord | None:
-        """Play (or resume) one cell; None if it could not be played (the reason is in failures)."""
+        """Play (or resume) one cell; None if it could not be played (the reason is in failures).
+        A finished cell is reused only if it matches this run (else ProvenanceMismatch)."""
         done = self.store.finished(cell)
         if done is not None:
+            found = self.mismatches(done, method, scenes)
+            if found:
+                raise ProvenanceMismatch(self.config.out, {what: [cell.label()] for what in found})
             return done
         try:
             beliefs, version = self.beliefs(method, cell.train_room, cell.seed)
+            provenance = self.context.cell(method, [version] if version else [], cell.seed)
+            resumed_from = self.resume_partial(cell, provenance)
+            self.store.begin(cell, provenance)
             results = self.store.partial(cell)
             # into a log file (no terminal), one bar line per 30 s rather than one per scene
             interval = 0.1 if sys.stderr.isatty() else 30.0
@@ -99,6 +113,8 @@ class Schedule:
                 result = self.play_with_retries(method, beliefs, self.truth(scene_id), cell, keep_edges=keep_edges)
                 self.store.append(cell, result)
                 results[scene_id] = result
+        except (ProvenanceMismatch, MissingModelVersion):
+            raise  # the run's configuration is wrong, not this cell
         except Exception as exc:  # noqa: BLE001 - one cell's failure must not end the schedule
             self.failures.append(f"{cell.label()}: {type(exc).__name__}: {exc}")
             self.progress(f"FAILED {self.failures[-1]}")
@@ -111,10 +127,103 @@ class Schedule:
             trained=trained,
             temperature=method.temperature,
             edge_init=method.edge_init,
+            provenance=provenance.model_copy(update={"resumed_from": resumed_from}),
         )
         f1 = np.mean([r.final.f1 for r in record.scenes]) if record.scenes else float("nan")
         self.progress(f"done {cell.label()}: F1 {f1:.3f} over {len(record.scenes)} scenes (model {version or 'none'})")
         return record
+
+    def mismatches(self, record: CellRecord, method: Method, scenes: list[str]) -> list[str]:
+        """How a finished cell differs from what this run would play (``field: saved vs this run``);
+        a cell saved without provenance is checked on its scenes only."""
+        out = []
+        if record.provenance is not None:
+            out += differences(record.provenance, self.context.cell(method, [], record.seed))
+        played = [s.scene_id for s in record.scenes]
+        if played != scenes:
+            out.append(f"test scenes: {_scene_span(played)} vs {_scene_span(scenes)}")
+        return out
+
+    def resume_partial(self, cell: Cell, provenance: CellProvenance) -> dict[str, object] | None:
+        """Check the scenes a partial cell saved against this run: made with other settings, they
+        stop the run (ProvenanceMismatch); played on another model version, they are dropped and the
+        cell starts again (a cell plays one set of networks). Returns who played them, when that was
+        another run."""
+        saved = self.store.partial_provenance(cell)
+        if saved is None:
+            return None
+        found = differences(saved, provenance)
+        if found:
+            raise ProvenanceMismatch(self.config.out, {what: [f"{cell.label()} (partial)"] for what in found})
+        if saved.model_versions != provenance.model_versions:
+            self.progress(
+                f"{cell.label()}: its saved scenes were played on {saved.model_versions}, this run plays "
+                f"{provenance.model_versions}: playing the cell again from its first scene"
+            )
+            self.store.discard_partial(cell)
+            return None
+        if saved.run_id == provenance.run_id:
+            return None
+        return {k: getattr(saved, k) for k in ("run_id", "command", "commit", "dirty")}
+
+    def preflight(self) -> None:
+        """Before anything is trained or played: every finished cell under the output directory must
+        agree with this run on the benchmark and the preset (the tables combine them all), every
+        finished cell this run would reuse on its method's configuration and scenes too
+        (ProvenanceMismatch naming what differs); and every trained version a cell still to play
+        needs must be in the model store (MissingModelVersion, unless --retrain)."""
+        found: dict[str, list[str]] = {}
+        planned = {cell: (method, scenes) for cell, method, scenes, _ in self.cells()}
+        planned.update(self.calibration_plan())
+        unknown = 0
+        for record in self.store.records():
+            if record.cell in planned:
+                method, scenes = planned[record.cell]
+                what = self.mismatches(record, method, scenes)
+            elif record.provenance is not None:
+                fields = ("benchmark_version", "benchmark_seed", "preset", "training_schedule")
+                what = differences(record.provenance, self.context.cell(OURS, [], 0), fields)
+            else:
+                what = []
+            unknown += record.provenance is None
+            for item in what:
+                found.setdefault(item, []).append(record.cell.label())
+        if found:
+            raise ProvenanceMismatch(self.config.out, found)
+        if unknown:
+            self.progress(
+                f"{unknown} finished cells carry no provenance (saved before cells recorded it): reused, "
+                "and reported with an unknown code version, benchmark version and preset"
+            )
+        missing = sorted(
+            {
+                gap
+                for cell, (method, _) in planned.items()
+                if self.store.finished(cell) is None
+                for role in _roles(method)
+                if (gap := self.trainer.missing_version(role, cell.train_room, cell.seed)) is not None
+            }
+        )
+        if missing and not self.config.retrain:
+            raise MissingModelVersion(self.trainer.missing_message(missing))
+
+    def calibration_plan(self) -> dict[Cell, tuple[Method, list[str]]]:
+        """The calibrated cells this run would play, with the temperature its state saved, without
+        asking the model service anything (none for a room whose temperature is not fitted yet)."""
+        out: dict[Cell, tuple[Method, list[str]]] = {}
+        if not (self.config.calibration and OURS.name in self.config.methods):
+            return out
+        for room in self.config.room_types:
+            validation, held_out = self.validation_split(room)
+            if not validation or not held_out:
+                continue
+            saved = self.trainer.state.get(self.temperature_key(room)).get("temperature")
+            if saved is None:
+                continue  # fitted when first played; its cells are checked then
+            method = dataclasses.replace(OURS, name="Ours-Final+T", temperature=float(saved))
+            for budget in self.config.budgets:
+                out[Cell("calibrated", method.name, room, room, 0, budget)] = (method, held_out)
+        return out
 
     def play_with_retries(
         self, method: Method, beliefs: Beliefs, truth: SceneTruth, cell: Cell, *, keep_edges: bool, attempts: int = 3
@@ -167,9 +276,12 @@ class Schedule:
             for budget in self.config.budgets:
                 yield Cell("calibrated", method.name, room, room, 0, budget), method, held_out, False
 
+    def temperature_key(self, room: str) -> str:
+        return f"temperature/{room}/seed0/{self.config.preset}"
+
     def temperature(self, room: str, validation: list[str]) -> float:
         """Fit on the scene priors of the validation slice (Ours-Final's version), kept in the state."""
-        key = f"temperature/{room}/seed0/{self.config.preset}"
+        key = self.temperature_key(room)
         saved = self.trainer.state.get(key)
         if "temperature" in saved:
             return float(saved["temperature"])
@@ -200,6 +312,8 @@ class Schedule:
         if self.config.calibration and OURS.name in self.config.methods:
             try:
                 calibrated = list(self.calibrated_cells())
+            except MissingModelVersion:
+                raise
             except Exception as exc:  # noqa: BLE001
                 self.failures.append(f"calibration: {type(exc).__name__}: {exc}")
                 calibrated = []
@@ -208,6 +322,20 @@ class Schedule:
                 if record is not None:
                     records.append(record)
         return records
+
+
+def _roles(method: Method) -> tuple[str, ...]:
+    """The trained model versions a method's cells need (Interaction-Exploration's network is
+    trained here, from a replay stream, not kept in the model store)."""
+    if method.training is None or method.training == "interaction_exploration":
+        return ()
+    return (method.training,)
+
+
+def _scene_span(ids: list[str]) -> str:
+    if not ids:
+        return "no scenes"
+    return f"{len(ids)} scenes ({ids[0]} .. {ids[-1]})" if len(ids) > 1 else f"1 scene ({ids[0]})"
 
 
 def scene_results(records: list[CellRecord]) -> list[SceneResult]:

@@ -3,11 +3,14 @@ orchestrator (Ours-Final: PPO; Abla-RandomExplore: random exploration; Abla-NoBi
 edges at 1), given versions, or the served version; the Interaction-Exploration baseline trained here.
 
 Outcomes are kept in ``<out>/state/trainings.json`` (run ids as soon as submitted), so a rerun never
-trains twice. Test-time-only methods never train: they reuse Ours-Final's version.
+trains twice. Test-time-only methods never train: they reuse Ours-Final's version. A saved version the
+model store does not hold is an error (``MissingModelVersion``) unless ``--retrain`` asks to train it
+again: never a silent retrain.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 from collections.abc import Callable
@@ -54,6 +57,10 @@ class TrainingState:
         tmp.replace(self.path)
 
 
+class MissingModelVersion(RuntimeError):
+    """A trained version the saved state names is not in the model store, and --retrain was not given."""
+
+
 class Trainer:
     def __init__(
         self,
@@ -93,12 +100,18 @@ class Trainer:
             return self.served_version()
         key = self.key(role, room, seed)
         saved = self.state.get(key)
-        if saved.get("model_version"):
-            if self._stored(str(saved["model_version"])):
-                return str(saved["model_version"])
+        missing = self.missing_version(role, room, seed)
+        if saved.get("model_version") and missing is None:
+            return str(saved["model_version"])
+        if missing is not None:
             # trained on another machine (results/state is committed, the model store is not): the
-            # rows already played keep the version they name; what is still to play gets a new one
-            self.progress(f"{key}: version {saved['model_version']} is not in this model store; training again")
+            # cells already played name that version; new ones would play other networks
+            if not self.config.retrain:
+                raise MissingModelVersion(self.missing_message([missing]))
+            self.progress(
+                f"{key}: version {missing[1]} is not in this model store; training it again (--retrain): "
+                "the cells still to play get the new version, the finished ones keep the old"
+            )
             saved = {}
         if key in self.failed:
             raise RunFailed(f"training {key} failed earlier in this run: {self.failed[key]}")
@@ -107,6 +120,27 @@ class Trainer:
         except Exception as exc:
             self.failed[key] = f"{type(exc).__name__}: {exc}"
             raise
+
+    def missing_version(self, role: str, room: str, seed: int) -> tuple[str, str] | None:
+        """(training key, version) when the state names a trained version of this role that the model
+        store does not hold; None when it holds it, or nothing was trained yet, or the role is not
+        trained here (given with --version, or --no-train)."""
+        if role in self.config.versions or not self.config.train or role not in ROLE_RUNS:
+            return None
+        key = self.key(role, room, seed)
+        version = self.state.get(key).get("model_version")
+        if not version or self._stored(str(version)):
+            return None
+        return key, str(version)
+
+    def missing_message(self, missing: list[tuple[str, str]]) -> str:
+        listed = "; ".join(f"{key}: {version}" for key, version in missing)
+        return (
+            f"model versions that {self.state.path} names and cells still to play need are not in the model "
+            f"store ({listed}). Retraining would play the remaining cells on other networks than the finished "
+            "ones. Make the model service's store hold those versions, or pass --retrain to train them again "
+            "(the finished cells keep the versions they name), or start a fresh --out directory."
+        )
 
     def _stored(self, version: str) -> bool:
         try:
@@ -148,6 +182,12 @@ class Trainer:
             / "interaction_exploration"
             / f"{room}-seed{seed}-{self.config.preset}.safetensors"
         )
+
+    def ie_version(self, room: str, seed: int) -> str:
+        """A name for the Interaction-Exploration network a cell plays: its file and the start of
+        its SHA-256 (it lives in ``<out>/state``, not in the model store)."""
+        path = self.ie_path(room, seed)
+        return f"interaction-exploration:{path.name}@{hashlib.sha256(path.read_bytes()).hexdigest()[:12]}"
 
     def interaction_exploration(self, room: str, seed: int) -> ie.InteractionExplorationNet:
         path = self.ie_path(room, seed)

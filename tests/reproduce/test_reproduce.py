@@ -49,7 +49,19 @@ def stack(start_service, service_env) -> dict[str, str]:  # noqa: ANN001
 
 
 def reproduce(env: dict[str, str], out: Path, *args: str) -> subprocess.CompletedProcess:
-    command = [sys.executable, "-m", "services.cli.main", "reproduce", "--out", str(out), *TINY_SCHEDULE, *args]
+    # --allow-dirty: the working copy these tests run from is shared, so whether its code is committed is
+    # not theirs to say (test_provenance.py tests the refusal on a checkout of its own)
+    command = [
+        sys.executable,
+        "-m",
+        "services.cli.main",
+        "reproduce",
+        "--out",
+        str(out),
+        "--allow-dirty",
+        *TINY_SCHEDULE,
+        *args,
+    ]
     return subprocess.run(command, env=env, capture_output=True, text=True, timeout=900, cwd=os.getcwd())
 
 
@@ -158,11 +170,14 @@ def test_reproduce_trains_through_the_orchestrator(request, start_service, tmp_p
     retrained = json.loads((out / "state" / "trainings.json").read_text())["final/bathroom/seed0/cpu"]
     assert retrained["run_id"] not in {"run-from-another-machine", final["run_id"]} and retrained["model_version"]
 
-    # likewise a saved version this model store does not hold
+    # a saved version this model store does not hold is an error, and trained again only with --retrain
     state["final/bathroom/seed0/cpu"] = {**retrained, "model_version": "job-from-another-machine"}
     (out / "state" / "trainings.json").write_text(json.dumps(state))
     store.path(next(r for r in store.records("main") if r.method == "Ours-Final").cell).unlink()
-    third = reproduce(env, out, "--methods", "Ours-Final", "--no-transfer", "--no-edge-ablation", "--no-calibration")
+    only_final = ["--methods", "Ours-Final", "--no-transfer", "--no-edge-ablation", "--no-calibration"]
+    refused = reproduce(env, out, *only_final)
+    assert refused.returncode == 2 and "--retrain" in refused.stderr, refused.stdout[-3000:] + refused.stderr[-3000:]
+    third = reproduce(env, out, *only_final, "--retrain")
     assert third.returncode == 0, third.stdout[-3000:] + third.stderr[-3000:]
     assert "not in this model store" in third.stdout + third.stderr
     fresh = json.loads((out / "state" / "trainings.json").read_text())["final/bathroom/seed0/cpu"]
