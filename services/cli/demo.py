@@ -15,7 +15,7 @@ import numpy as np
 import typer
 
 from services.cli.context import environment, service_urls
-from services.cli.run import follow
+from services.cli.run import follow, queued
 from services.common.auth import issue_token
 from services.common.budget import DEFAULT_BUDGET_FRACTION
 from services.common.clients.env import EnvClient
@@ -174,6 +174,9 @@ def _live_run(
         validation_scenes=5,
     )
     started = orchestrator.start_run(request)
+    if (waiting := queued(started)) and started.queue_position:
+        # runs execute a few at a time (IFR_ORCH_RUN_CONCURRENCY): this one waits behind earlier ones
+        typer.echo(f"run {started.run_id}: {waiting}; `ifr run list --active` shows them, `ifr run stop ID` stops one")
     status = follow(orchestrator, started.run_id)
     if status.status != "SUCCEEDED" or status.model_version is None:
         # a run that did not succeed is the orchestrator's verdict, not an HTTP error: say it, exit 1

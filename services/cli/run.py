@@ -1,6 +1,7 @@
-"""``ifr run start|status|logs|stop``: explore-train runs on the orchestrator, with a progress bar over
-the run's interactions (loops x interactions per loop). The command mints an evaluator token with the
-stack's secret, like ``ifr demo``."""
+"""``ifr run start|status|list|logs|stop``: explore-train runs on the orchestrator, with a progress bar
+over the run's interactions (loops x interactions per loop); a run waiting for a worker says so ("queued,
+N ahead") instead of showing an empty bar. The command mints an evaluator token with the stack's secret,
+like ``ifr demo``."""
 
 from __future__ import annotations
 
@@ -38,14 +39,27 @@ def _done_interactions(status: RunStatus) -> int:
     return finished + status.interactions_spent  # the loop in progress keeps its count after EXPLORE
 
 
+def queued(status: RunStatus) -> str | None:
+    """While the run waits for a worker, "queued, N ahead" (N: the active runs before it); else None."""
+    if status.queue_position is not None:
+        return f"queued, {status.queue_position} ahead"
+    return "queued" if status.status == "PENDING" else None
+
+
 def follow(client: OrchestratorClient, run_id: str, poll_s: float = 1.0) -> RunStatus:
-    """A progress bar until the run ends; returns its last status."""
+    """A progress bar until the run ends (a line each time its place in the queue changes); returns
+    its last status."""
     status = client.run(run_id)
     total = status.request.loops * status.request.interactions_per_loop
+    said: str | None = None
     with tqdm(total=total, unit="interaction", desc=run_id) as bar:
         while True:
+            waiting = queued(status)
+            if waiting != said and (said or status.queue_position) and status.status not in TERMINAL_RUN_STATES:
+                bar.write(f"run {run_id}: {waiting or 'started'}")  # nothing for a run that starts at once
+                said = waiting
             bar.n = min(total, _done_interactions(status))
-            bar.set_postfix_str(_line(status))
+            bar.set_postfix_str(waiting or _line(status))
             bar.refresh()
             if status.status in TERMINAL_RUN_STATES:
                 return status
@@ -57,7 +71,9 @@ def _report(status: RunStatus, as_json: bool) -> None:
     if as_json:
         typer.echo(status.model_dump_json(indent=2))
         return
-    typer.echo(f"{status.run_id}: {status.status}{' - ' + status.message if status.message else ''}; {_line(status)}")
+    waiting = f" ({w})" if (w := queued(status)) else ""
+    message = f" - {status.message}" if status.message else ""
+    typer.echo(f"{status.run_id}: {status.status}{waiting}{message}; {_line(status)}")
     eta = f", ETA {status.eta_s:.0f} s" if status.eta_s is not None and status.status == "RUNNING" else ""
     typer.echo(f"interactions {status.interactions_total} so far{eta}; model {status.model_version}")
     for s in status.loops:
@@ -121,7 +137,8 @@ def start(
         raise typer.Exit(2) from None
     with _client(admin=promote == "force") as client:
         status = client.start_run(request)
-        typer.echo(f"run {status.run_id}: {status.status}")
+        waiting = f" ({w})" if (w := queued(status)) else ""
+        typer.echo(f"run {status.run_id}: {status.status}{waiting}")
         if wait:
             status = follow(client, status.run_id)
             _report(status, False)
@@ -149,10 +166,54 @@ def logs(run_id: str) -> None:
         typer.echo(client.run_logs(run_id).logs)
 
 
-@app.command("stop")
-def stop(run_id: str) -> None:
-    """Stop a run (idempotent)."""
+@app.command("list")
+def list_(
+    active: bool = typer.Option(False, "--active", help="only the runs queued or running, in queue order"),
+    limit: int = typer.Option(50, min=1, max=500),
+    as_json: bool = typer.Option(False, "--json"),
+) -> None:
+    """Runs, newest first; with --active the ones queued or running, in the order they are taken up."""
     with _client() as client:
-        status = client.stop_run(run_id)
-        ended = status.status in TERMINAL_RUN_STATES and not status.stop_requested
-        typer.echo(f"{run_id}: {status.status}" + (" (had ended)" if ended else ", stop requested"))
+        page = client.runs(limit=limit, active=active)
+    if as_json:
+        typer.echo(page.model_dump_json(indent=2))
+        return
+    if not page.items:
+        typer.echo("no active runs" if active else "no runs")
+    for status in page.items:
+        state = f"{status.status} ({w})" if (w := queued(status)) else status.status
+        created = time.strftime("%Y-%m-%d %H:%M", time.localtime(status.created_at))
+        typer.echo(
+            f"{status.run_id:<28} {state:<24} {status.owner:<12} created {created}  {_line(status)}, "
+            f"{status.interactions_total} interactions"
+        )
+
+
+@app.command("stop")
+def stop(
+    run_ids: list[str] = typer.Argument(None, help="the runs to stop", show_default=False),
+    all_active: bool = typer.Option(False, "--all-active", help="also every run queued or running"),
+) -> None:
+    """Stop runs (idempotent): each ID given, and with --all-active every active run. Exit 1 if one
+    could not be stopped (the others are stopped all the same)."""
+    ids = list(run_ids or [])
+    if not ids and not all_active:
+        typer.echo("name the runs to stop, or --all-active", err=True)
+        raise typer.Exit(2)
+    failed = 0
+    with _client() as client:
+        if all_active:
+            ids += [r.run_id for r in client.runs(limit=500, active=True).items if r.run_id not in ids]
+        if not ids:
+            typer.echo("no active runs")
+        for run_id in ids:
+            try:
+                status = client.stop_run(run_id)
+            except ApiError as exc:
+                typer.echo(f"{run_id}: {exc.message}", err=True)
+                failed += 1
+                continue
+            ended = status.status in TERMINAL_RUN_STATES and not status.stop_requested
+            typer.echo(f"{run_id}: {status.status}" + (" (had ended)" if ended else ", stop requested"))
+    if failed:
+        raise typer.Exit(1)

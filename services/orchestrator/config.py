@@ -20,3 +20,6 @@ class OrchestratorSettings(ServiceSettings):
     run_lease_s: float = Field(10.0, gt=0, description="a run's process lease; a dead process frees it after this")
     run_poll_s: float = Field(1.0, gt=0, description="how often the worker looks for runs and polls jobs")
     run_worker: bool = Field(True, description="drive runs in this process")
+    run_concurrency: int = Field(
+        1, ge=1, description="runs this process drives at once; later ones wait queued (PENDING, with their position)"
+    )

@@ -92,7 +92,9 @@ def create_app(settings: OrchestratorSettings | None = None) -> FastAPI:
             policy_dir=settings.policy_store,
             poll_s=settings.run_poll_s,
         )
-        app.state.run_worker = RunWorker(deps, lease_s=settings.run_lease_s, poll_s=settings.run_poll_s)
+        app.state.run_worker = RunWorker(
+            deps, lease_s=settings.run_lease_s, poll_s=settings.run_poll_s, concurrency=settings.run_concurrency
+        )
         worker = asyncio.create_task(app.state.run_worker.serve()) if settings.run_worker else None
         try:
             yield
@@ -122,7 +124,9 @@ def create_app(settings: OrchestratorSettings | None = None) -> FastAPI:
     async def _dependency_down(_: Request, exc: httpx.TransportError) -> JSONResponse:
         # a route that calls a dependency (/v1/status) while it goes down: the dependency's outage, not a bug
         return error_response(
-            503, "dependency_unavailable", f"a service this one calls does not answer ({exc.__class__.__name__})",
+            503,
+            "dependency_unavailable",
+            f"a service this one calls does not answer ({exc.__class__.__name__})",
             headers={"Retry-After": str(RETRY_AFTER_S)},
         )
 

@@ -5,10 +5,17 @@ Keys:
 - ``ifr:orch:run:<id>``: the RunStatus JSON (the state machine's state; written after each step);
 - ``ifr:orch:runs``: sorted set of all run ids by creation time; ``ifr:orch:runs:active``: PENDING/RUNNING;
 - ``ifr:orch:run:<id>:lease``: the process driving it (expires unless renewed: a kill -9 frees it);
+- ``ifr:orch:run:<id>:stop``: set when a stop was asked for (the runner's saves cannot overwrite it);
 - ``ifr:orch:run:<id>:loop:<k>:scenes``: scene -> JSON {episode_id, done, interactions};
 - ``ifr:orch:run:<id>:loop:<k>:traj``: scene -> the finished scene's trajectory (safetensors), written
   in the same transaction as its ``done`` so a scene is either committed whole or replayed;
 - ``ifr:orch:run:<id>:logs``: list of log lines (capped).
+
+The queue is no key of its own: it is the active runs in the order the workers take them up (``queue``):
+RUNNING ones first (a run in progress is resumed before a new one starts), then PENDING ones by creation
+time. A run's ``queue_position`` is computed from it on every read and never stored, so it holds across
+restarts with nothing to repair: a run that no process drives (PENDING, or RUNNING with no lease) is
+behind every active run before it in the queue.
 """
 
 from __future__ import annotations
@@ -21,7 +28,7 @@ from typing import Any
 
 from redis.asyncio import Redis
 
-from services.common.schemas.runs import RunRequest, RunStatus
+from services.common.schemas.runs import ACTIVE_RUN_STATES, RunRequest, RunStatus
 
 _PREFIX = "ifr:orch:run:"
 ALL_RUNS = "ifr:orch:runs"
@@ -80,8 +87,8 @@ class RunStore:
 
     async def save(self, status: RunStatus) -> None:
         async with self.redis.pipeline(transaction=True) as pipe:
-            pipe.set(_key(status.run_id), status.model_dump_json())
-            if status.status in {"PENDING", "RUNNING"}:
+            pipe.set(_key(status.run_id), status.model_dump_json(exclude={"queue_position"}))
+            if status.status in ACTIVE_RUN_STATES:
                 pipe.sadd(ACTIVE_RUNS, status.run_id)
             else:
                 pipe.srem(ACTIVE_RUNS, status.run_id)
@@ -95,6 +102,29 @@ class RunStore:
     async def active(self) -> list[str]:
         ids: Any = await self.redis.smembers(ACTIVE_RUNS)
         return sorted(i.decode() for i in ids)
+
+    async def queue(self) -> list[RunStatus]:
+        """The active runs in the order the workers take them up: RUNNING first, then PENDING, each
+        by creation time."""
+        ids = await self.active()
+        raws: Any = await self.redis.mget([_key(i) for i in ids]) if ids else []
+        runs = [RunStatus.model_validate_json(raw) for raw in raws if raw]
+        runs = [r for r in runs if r.status in ACTIVE_RUN_STATES]
+        return sorted(runs, key=lambda r: (r.status != "RUNNING", r.created_at, r.run_id))
+
+    async def queue_positions(self) -> dict[str, int]:
+        """run id -> how many active runs are ahead of it, for each run that waits for a worker:
+        PENDING ones, and RUNNING ones no process holds the lease of."""
+        queue = await self.queue()
+        async with self.redis.pipeline(transaction=False) as pipe:
+            for run in queue:
+                pipe.exists(_key(run.run_id, "lease"))
+            leased = await pipe.execute() if queue else []
+        return {
+            run.run_id: ahead
+            for ahead, (run, held) in enumerate(zip(queue, leased, strict=True))
+            if run.status == "PENDING" or not held
+        }
 
     async def request_stop(self, run_id: str) -> None:
         # a flag of its own, so the runner's next save of the status cannot overwrite it

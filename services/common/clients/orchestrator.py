@@ -18,8 +18,11 @@ class _Calls:
         return Call("GET", f"/v1/runs/{run_id}", RunStatus)
 
     @staticmethod
-    def runs(limit: int) -> Call[RunPage]:
-        return Call("GET", "/v1/runs", RunPage, params={"limit": limit})
+    def runs(limit: int, active: bool) -> Call[RunPage]:
+        params: dict[str, object] = {"limit": limit}
+        if active:
+            params["active"] = "true"
+        return Call("GET", "/v1/runs", RunPage, params=params)
 
     @staticmethod
     def run_logs(run_id: str) -> Call[RunLogs]:
@@ -38,8 +41,9 @@ class OrchestratorClient(ServiceClient):
     def run(self, run_id: str) -> RunStatus:
         return self.call(_Calls.run(run_id))
 
-    def runs(self, limit: int = 50) -> RunPage:
-        return self.call(_Calls.runs(limit))
+    def runs(self, limit: int = 50, active: bool = False) -> RunPage:
+        """Newest first; ``active``: only the runs queued or running, in the order the workers take them up."""
+        return self.call(_Calls.runs(limit, active))
 
     def run_logs(self, run_id: str) -> RunLogs:
         return self.call(_Calls.run_logs(run_id))
@@ -55,8 +59,8 @@ class AsyncOrchestratorClient(AsyncServiceClient):
     async def run(self, run_id: str) -> RunStatus:
         return await self.call(_Calls.run(run_id))
 
-    async def runs(self, limit: int = 50) -> RunPage:
-        return await self.call(_Calls.runs(limit))
+    async def runs(self, limit: int = 50, active: bool = False) -> RunPage:
+        return await self.call(_Calls.runs(limit, active))
 
     async def run_logs(self, run_id: str) -> RunLogs:
         return await self.call(_Calls.run_logs(run_id))

@@ -1,5 +1,8 @@
 """Wire models of the orchestrator's explore-train runs: what starting one takes and what its status
-shows. States are Ray Jobs' vocabulary (api-conventions), like the model service's training jobs."""
+shows. States are Ray Jobs' vocabulary (api-conventions), like the model service's training jobs:
+PENDING (queued: no worker has started it yet), RUNNING, then SUCCEEDED, FAILED or STOPPED. A run waiting
+for a worker (PENDING, or RUNNING but driven by no process, say after a restart with fewer workers)
+says how many active runs are ahead of it in ``queue_position``."""
 
 from __future__ import annotations
 
@@ -12,6 +15,7 @@ from services.common.schemas.strict import StrictModel, fields_error
 
 RunState = JobState
 TERMINAL_RUN_STATES = TERMINAL_JOB_STATES
+ACTIVE_RUN_STATES: frozenset[str] = frozenset({"PENDING", "RUNNING"})
 RoomTypeName = Literal["kitchen", "bathroom", "bedroom", "living_room"]
 Phase = Literal["BASELINE", "EXPLORE", "TRAIN", "PROMOTE", "UPDATE_POLICY", "EVALUATE", "DONE"]
 
@@ -115,6 +119,11 @@ class RunStatus(BaseModel):
     started_at: float | None = None
     finished_at: float | None = None
     stop_requested: bool = False
+    queue_position: int | None = Field(
+        default=None,
+        description="while the run waits for a worker: how many active runs are ahead of it (running ones "
+        "first, then queued ones by creation time); None while a worker drives it and once it ended",
+    )
     phase: Phase = "BASELINE"
     loop: int = Field(default=0, description="the loop in progress (0-based)")
     interactions_spent: int = Field(default=0, description="in the loop in progress")

@@ -1,15 +1,17 @@
 """``/v1/runs``: explore-train runs as jobs (Ray Jobs' shape): submit -> 202 + id, status, logs, stop.
-The route only records the run in Redis and wakes the worker; the worker drives it (worker.py)."""
+The route only records the run in Redis and wakes the worker; the worker drives it (worker.py). Every
+status answered carries its ``queue_position`` while it waits for a worker (computed on each read,
+runs.py); ``GET /v1/runs?active=true`` lists the queue itself."""
 
 from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Depends, Request, Response
+from fastapi import APIRouter, Depends, Query, Request, Response
 
 from services.common.auth import EvaluatorDep, Principal, may_access
 from services.common.errors import ApiError, ErrorResponse
-from services.common.schemas.runs import TERMINAL_RUN_STATES, RunLogs, RunPage, RunRequest, RunStatus
+from services.common.schemas.runs import ACTIVE_RUN_STATES, TERMINAL_RUN_STATES, RunLogs, RunPage, RunRequest, RunStatus
 from services.orchestrator.runs import RunStore
 
 router = APIRouter(prefix="/v1/runs", tags=["runs"])
@@ -28,7 +30,16 @@ async def _owned(store: RunStore, principal: Principal, run_id: str) -> RunStatu
     if status is None or not may_access(principal, status.owner):
         raise ApiError(404, "run_not_found", f"no run {run_id!r}")
     status.stop_requested = await store.stop_requested(run_id)
+    await _place(store, [status])
     return status
+
+
+async def _place(store: RunStore, runs: list[RunStatus]) -> None:
+    """Set each active run's queue position (None for the ones a worker drives)."""
+    if any(r.status in ACTIVE_RUN_STATES for r in runs):
+        positions = await store.queue_positions()
+        for run in runs:
+            run.queue_position = positions.get(run.run_id)
 
 
 @router.post("", status_code=202, response_model=RunStatus, summary="Start an explore-train run", responses=_ERRORS)
@@ -40,6 +51,7 @@ async def start_run(
             403, "insufficient_scope", "promote", "promote 'force' (served whatever it scores) needs an admin token"
         )
     status, created = await store.create(body, principal.subject)
+    await _place(store, [status])
     if created:
         await store.log(status.run_id, f"submitted by {principal.subject}: {body.model_dump_json()}")
         request.app.state.run_worker.wake.set()
@@ -48,10 +60,22 @@ async def start_run(
     return status
 
 
-@router.get("", response_model=RunPage, summary="Runs, newest first", responses=_ERRORS)
-async def list_runs(principal: EvaluatorDep, store: StoreDep, limit: int = 50) -> RunPage:
-    runs = await store.recent(max(1, min(limit, 500)))
-    return RunPage(items=[r for r in runs if may_access(principal, r.owner)])
+@router.get(
+    "", response_model=RunPage, summary="Runs, newest first; or the active ones, in queue order", responses=_ERRORS
+)
+async def list_runs(
+    principal: EvaluatorDep,
+    store: StoreDep,
+    limit: int = 50,
+    active: Annotated[
+        bool, Query(description="only the runs queued or running, in the order the workers take them up")
+    ] = False,
+) -> RunPage:
+    limit = max(1, min(limit, 500))
+    runs = (await store.queue())[:limit] if active else await store.recent(limit)
+    items = [r for r in runs if may_access(principal, r.owner)]
+    await _place(store, items)
+    return RunPage(items=items)
 
 
 @router.get(
@@ -77,6 +101,7 @@ async def stop_run(run_id: str, principal: EvaluatorDep, store: StoreDep) -> Run
     await store.request_stop(run_id)
     if status.status == "PENDING":
         status.status, status.message = "STOPPED", "stopped before it started"
+        status.queue_position = None
         await store.save(status)
     status.stop_requested = True
     return status
