@@ -66,7 +66,7 @@ def main() -> None:
     parser.add_argument("--preset", default=None, help="IFR_MODEL_INIT_PRESET of the served random init")
     parser.add_argument("--max-train-scenes", type=int, default=None)
     parser.add_argument("--data-dir", default=os.environ.get("IFR_DATA_DIR", "var/data"))
-    parser.add_argument("--shares", type=int, default=1, help="BR training shares per step (RunRequest.shares)")
+    parser.add_argument("--train-workers", type=int, default=1, help="Ray Train workers a job")
     parser.add_argument("--no-train", action="store_true", help="explore + policy updates only, fixed model")
     parser.add_argument("--model-store", default=None, help="copy this model store in (default: a fresh one)")
     parser.add_argument("--base-version", default=None, help="the version every run starts from (default: served)")
@@ -101,7 +101,7 @@ def main() -> None:
                     base_version=served,
                     max_train_scenes=args.max_train_scenes,
                     train=not args.no_train,
-                    shares=args.shares,
+                    train_workers=args.train_workers,
                 )
                 client.start_run(request)
                 results.append(wait(client, request.run_id or ""))

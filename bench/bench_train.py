@@ -2,7 +2,7 @@
 
     .venv/bin/python bench/bench_train.py [--data-dir DIR] [--room bathroom] [--loops 5]
         [--interactions 1000] [--epochs 8] [--preset cpu] [--baseline paper] [--threads 2]
-        [--precision float32] [--scenes-per-step 1] [--shares 1] [--test-scenes 30] [--compare-wide LOOPS]
+        [--precision float32] [--scenes-per-step 1] [--test-scenes 30] [--compare-wide LOOPS]
 
 Loop k adds `--interactions` of replay (episodes of 10-15 objects picked at random in train scenes
 picked at random, rows from the ground truth), then trains exactly what a model-service job does on
@@ -102,11 +102,10 @@ def train_loop(bundle: ModelBundle, trajs: list[Trajectory], files: Neighbourhoo
         seed=loop,
         scenes_per_step=args.scenes_per_step,
         precision=args.precision,
-        shares=args.shares,
     )
     br_s = time.perf_counter() - started
     started = time.perf_counter()
-    train_sr(bundle, data, epochs=args.epochs, seed=loop, shares=args.shares)
+    train_sr(bundle, data, epochs=args.epochs, seed=loop)
     sr_s = time.perf_counter() - started
     objects = sum(s.n for s in data.scenes if s.rows.numel()) * args.epochs
     return LoopFigures(
@@ -208,7 +207,6 @@ def main() -> None:
     ap.add_argument("--baseline", default="paper", choices=["cpu", "cpu_wide", "paper", "none"])
     ap.add_argument("--precision", default="float32", choices=["float32", "bfloat16"])
     ap.add_argument("--scenes-per-step", type=int, default=1)
-    ap.add_argument("--shares", type=int, default=1, help="single-threaded workers per BR step (1: intra-op threads)")
     ap.add_argument("--slice-scenes", type=int, default=3, help="BR steps timed for the baseline's estimate")
     ap.add_argument("--test-scenes", type=int, default=30)
     ap.add_argument("--compare-wide", type=int, default=0, metavar="LOOPS")
@@ -222,7 +220,7 @@ def main() -> None:
     print(
         f"benchmark {BENCHMARK_VERSION} at {args.data_dir}, {args.room}: {args.loops} loops x {args.interactions} "
         f"interactions, {args.epochs} epochs BR then SR per loop on all replay so far; preset {args.preset}, "
-        f"precision {args.precision}, {args.scenes_per_step} scene(s) per BR step, {args.shares} share(s), "
+        f"precision {args.precision}, {args.scenes_per_step} scene(s) per BR step, "
         f"{args.threads} threads, "
         f"load average {os.getloadavg()[0]:.2f}",
         flush=True,

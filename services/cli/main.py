@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import typer
 
-from services.cli import demo, reproduce, stack, status, submissions, tokens
+from services.cli import cluster, demo, reproduce, stack, status, submissions, tokens
 from services.cli.data import app as data_app
 from services.cli.model import app as model_app
 from services.cli.run import app as run_app
@@ -25,6 +25,7 @@ app.add_typer(tokens.app, name="token")
 app.add_typer(data_app, name="data")
 app.add_typer(run_app, name="run")
 app.add_typer(model_app, name="model")
+app.add_typer(cluster.app, name="cluster")
 
 if __name__ == "__main__":
     app()

@@ -102,8 +102,8 @@ def start(
     ),
     epochs: int = typer.Option(8),
     precision: str = typer.Option("auto", help="auto | float32 | bfloat16 (auto: bfloat16 where the CPU has it)"),
-    shares: int = typer.Option(
-        1, help="BR training in shares per step (one batch's steps, on single-threaded workers)"
+    train_workers: int = typer.Option(
+        1, help="BR training on this many Ray Train workers (needs a Ray cluster: ifr cluster up)"
     ),
     run_id: str | None = typer.Option(None, help="client-chosen id (idempotent)"),
     promote: str = typer.Option(
@@ -128,7 +128,7 @@ def start(
                 base_version=base_version,
                 epochs=epochs,
                 precision=precision,
-                shares=shares,
+                train_workers=train_workers,
                 promote={"gate": True, "force": "force", "no": False}.get(promote, promote),
             )
         )

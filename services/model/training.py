@@ -12,28 +12,15 @@ pool instead of a backward pass through PointNet++ every step), and the R^b that
 from stays the one BR-Prior-Net serves (the encoder is shared: SR's loss would otherwise move R^b
 with no BR loss watching it).
 
-With `shares` > 1 a BR step's distinct clouds are split into that many shares, each run through
-the set-abstraction levels and back-propagated by its own single-threaded worker, while the
-encoder's head and the pair head see the whole step. The levels' BatchNorm statistics are gathered
-across the workers at every layer (services/nets/synced_norm.py), so a step in shares is the step in one
-batch up to float rounding. Why workers at all: intra-op threads meet at the end of every small op,
-which costs dearly when the idle one has gone to sleep (the training worker's threads now spin a
-bounded while instead: jobs/runner.py). Measured on 2 cores with sleeping threads (README, Speed):
-BR steps in shares x0.84 of one batch, the default schedule x0.91 (1,116 s against 1,011 s), so the
-default is 1; with spinning threads one batch keeps both cores busy (shares not remeasured).
-Without the synchronisation (ghost BatchNorm, each share normalised alone) held-out accuracy fell
-(R^b AP 0.573 -> 0.332 at equal data; bench/bench_shares_accuracy.py).
+With `train_workers` > 1 (a job's setting, on a Ray cluster) BR runs data-parallel on Ray Train
+workers, each step the same step as here up to float rounding: services/model/parallel.py.
 """
 
 from __future__ import annotations
 
-import concurrent.futures
-import copy
-import threading
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from functools import partial
-from typing import Any, TypeVar
 
 import numpy as np
 import torch
@@ -51,9 +38,7 @@ from services.model.datasets import (
     sr_batch,
 )
 from services.nets.edges import edges_from_config, write_observed_rows
-from services.nets.fast import FastEncoder, ObjectShards, bf16_supported
-from services.nets.pointnet2 import PointNet2Encoder, SetAbstraction
-from services.nets.synced_norm import NormGroup, SyncedNorm, ordered_sum
+from services.nets.fast import FastEncoder, bf16_supported
 
 __all__ = [
     "PRECISIONS",
@@ -118,22 +103,12 @@ def _counts(prob: Tensor, target: Tensor, tau: float) -> Tensor:
 
 
 @torch.no_grad()
-def pool_features(
-    bundle: ModelBundle, pool: CloudPool, clouds: Tensor | None = None, workers: ObjectShards | None = None
-) -> Tensor:
-    """Eval-mode features of pool clouds (all, or `clouds` [U'] long) -> [U or U', F] float32,
-    split over `workers` if given."""
+def pool_features(bundle: ModelBundle, pool: CloudPool, clouds: Tensor | None = None) -> Tensor:
+    """Eval-mode features of pool clouds (all, or `clouds` [U'] long) -> [U or U', F] float32."""
     bundle.br.eval()
     enc = FastEncoder(bundle.br.encoder, dtype=torch.float32)
     rows = torch.arange(pool.size) if clouds is None else clouds
-    if workers is None:
-        return enc(pool.xyz[rows], pool.nbhd.select(rows))
-
-    def encode(part: Tensor) -> Tensor:
-        return enc(pool.xyz[part], pool.nbhd.select(part))
-
-    futures = [workers.pool.submit(encode, part) for part in torch.tensor_split(rows, workers.n) if part.numel()]
-    return torch.cat([f.result() for f in futures])
+    return enc(pool.xyz[rows], pool.nbhd.select(rows))
 
 
 def _pairs(scenes: list[SceneRows], offsets: list[int]) -> tuple[Tensor, Tensor, Tensor, Tensor]:
@@ -149,9 +124,7 @@ def _pairs(scenes: list[SceneRows], offsets: list[int]) -> tuple[Tensor, Tensor,
     return t, r, t == r, torch.cat(target)
 
 
-def _br_loss(
-    bundle: ModelBundle, pool: CloudPool, scenes: list[SceneRows], precision: str, pairs: Tensor, shares: _Shares | None
-) -> float:
+def _br_loss(bundle: ModelBundle, pool: CloudPool, scenes: list[SceneRows], precision: str, pairs: Tensor) -> float:
     """Weighted BCE of one optimiser step and its gradients; `pairs` [P'] selects among the step's
     observed pairs. -> the loss."""
     offsets = np.cumsum([0] + [s.n for s in scenes[:-1]]).tolist()
@@ -162,112 +135,16 @@ def _br_loss(
     slot = torch.full((objects.shape[0],), -1, dtype=torch.long)
     slot[used] = inverse
 
-    def loss_of(feats: Tensor) -> Tensor:
-        logits = bundle.br.head(feats[slot[trig]], feats[slot[resp]], same)
-        return weighted_bce(logits, target, bundle.config.pos_weight)
-
-    # a step of fewer than two clouds per share runs as one batch: BatchNorm needs two values per share
-    if shares is None or clouds.shape[0] < 2 * shares.n:
-        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bfloat16"):
-            feats = bundle.br.encode(pool.xyz[clouds], pool.nbhd.select(clouds))
-        loss = loss_of(feats.float())
-        loss.backward()
-        return loss.item()
-    return shares.step(pool, clouds, precision, loss_of)
+    with torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bfloat16"):
+        feats = bundle.br.encode(pool.xyz[clouds], pool.nbhd.select(clouds)).float()
+    loss = weighted_bce(bundle.br.head(feats[slot[trig]], feats[slot[resp]], same), target, bundle.config.pos_weight)
+    loss.backward()
+    return loss.item()
 
 
-class _Shares:
-    """BR steps split over n single-threaded workers by cloud (see the module docstring).
-
-    Each worker runs its own view of the encoder's set-abstraction levels: the views share the
-    parameters (so every optimiser step reaches them), and their BatchNorm layers are SyncedNorm
-    views of the encoder's, which normalise with the statistics of the whole step. A step: the
-    step's clouds are split into n shares in order (the statistics span the shares, so which cloud
-    goes where does not matter); the workers run the levels on their shares; the encoder's head and
-    the pair head run on all the step's objects at once; their loss is back-propagated to the pooled
-    features; the workers back-propagate their shares to the levels' parameters; the gradients are
-    summed in share order (deterministic). The result is the step in one batch, up to float rounding.
-    """
-
-    def __init__(self, encoder: PointNet2Encoder, n: int) -> None:
-        self.n, self.encoder = n, encoder
-        self.params = list(encoder.sa.parameters())
-        self.group = NormGroup(n)
-        self.views = [_synced_view(encoder, self.group, rank) for rank in range(n)]
-        self.workers = ObjectShards(n)
-
-    def step(self, pool: CloudPool, clouds: Tensor, precision: str, loss_of: Callable[[Tensor], Tensor]) -> float:
-        parts = torch.tensor_split(clouds, self.n)
-
-        def encode(k: int) -> Tensor:
-            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=precision == "bfloat16"):
-                rows = parts[k]
-                return self.views[k].pooled(pool.xyz[rows], pool.nbhd.select(rows)).float()
-
-        feats = self._map(encode)
-        leaves = [f.detach().requires_grad_(True) for f in feats]
-        loss = loss_of(self.encoder.top(torch.cat(leaves)))
-        loss.backward()  # the head's parameters and the features
-
-        def backward(k: int) -> tuple[Tensor, ...]:
-            return torch.autograd.grad(feats[k], self.params, leaves[k].grad)
-
-        for p, *grads in zip(self.params, *self._map(backward), strict=True):
-            total = ordered_sum(grads)
-            p.grad = total if p.grad is None else p.grad + total
-        return loss.item()
-
-    def _map(self, fn: Callable[[int], Any]) -> list[Any]:
-        """fn(k) for every share at once; a failing share aborts the others' waits at the norms."""
-
-        def run(k: int) -> Any:
-            try:
-                return fn(k)
-            except BaseException:
-                self.group.abort()
-                raise
-
-        futures = [self.workers.pool.submit(run, k) for k in range(self.n)]
-        concurrent.futures.wait(futures)
-        errors = [e for e in (f.exception() for f in futures) if e is not None]
-        if errors:
-            self.group.reset()  # the barrier is broken: ready it for the next step
-            # the cause, not the others' broken barrier
-            raise next((e for e in errors if not isinstance(e, threading.BrokenBarrierError)), errors[0])
-        return [f.result() for f in futures]
-
-    def close(self) -> None:
-        self.workers.close()
-
-
-def _synced_view(encoder: PointNet2Encoder, group: NormGroup, rank: int) -> PointNet2Encoder:
-    """A copy of encoder sharing its parameters, whose set-abstraction BatchNorm layers are
-    SyncedNorm views of encoder's own (rank `rank` of `group`)."""
-    view = _sharing_parameters(encoder)
-    for mine, theirs in zip(view.sa, encoder.sa, strict=True):
-        assert isinstance(mine, SetAbstraction) and isinstance(theirs, SetAbstraction)
-        mine.bns = torch.nn.ModuleList(SyncedNorm(bn, group, rank) for bn in theirs.bns)  # type: ignore[arg-type]
-    return view.train()
-
-
-_M = TypeVar("_M", bound=torch.nn.Module)
-
-
-def _sharing_parameters(module: _M) -> _M:
-    """A deep copy of module whose parameters are module's own (buffers stay copies)."""
-    twin = copy.deepcopy(module)
-    for name, sub in module.named_modules():
-        target = twin.get_submodule(name) if name else twin
-        for key, param in sub._parameters.items():
-            target._parameters[key] = param
-    return twin
-
-
-def _br_heldout(
-    bundle: ModelBundle, pool: CloudPool, scenes: list[SceneRows], shares: _Shares | None
-) -> tuple[float, float]:
+def _br_heldout(bundle: ModelBundle, pool: CloudPool, scenes: list[SceneRows]) -> tuple[float, float]:
     clouds = torch.unique(torch.cat([s.clouds for s in scenes]))
-    feats = pool_features(bundle, pool, clouds, None if shares is None else shares.workers)
+    feats = pool_features(bundle, pool, clouds)
     slot = torch.full((pool.size,), -1, dtype=torch.long)
     slot[clouds] = torch.arange(clouds.shape[0])
     counts = torch.zeros(3, dtype=torch.float64)
@@ -323,7 +200,6 @@ def train_br(
     scenes_per_step: int = 1,
     batch_size: int | None = None,
     precision: str = "float32",
-    shares: int = 1,
     lr: float = 1e-3,
     weight_decay: float = 1e-4,
     on_epoch: Callable[[EpochReport], None] | None = None,
@@ -333,17 +209,12 @@ def train_br(
 
     One optimiser step per `scenes_per_step` scenes, on all their observed pairs (or chunks of at
     most `batch_size` pairs, each its own step); `precision` "bfloat16" runs the encoder under CPU
-    autocast; `shares` workers encode a step's clouds (1: the calling thread alone; see the module
-    docstring). Stops early (before the next step) when should_stop() is true; that epoch is not
+    autocast. Stops early (before the next step) when should_stop() is true; that epoch is not
     reported.
     """
-    if shares < 1:
-        raise ValueError(f"shares must be >= 1, got {shares}")
     precision = resolve_precision(precision)
     data = _data(bundle, data)
     rng = np.random.default_rng(seed)
-
-    workers = _Shares(bundle.br.encoder, shares) if shares > 1 else None
 
     def batches() -> Iterator[Callable[[], float]]:
         for scenes in scene_steps(data.scenes, scenes_per_step, rng):
@@ -351,21 +222,13 @@ def train_br(
             order = torch.from_numpy(rng.permutation(total))
             for chunk in torch.tensor_split(order, max(1, -(-total // (batch_size or total)))):
                 if chunk.numel() >= 2:  # BatchNorm needs two
-                    yield partial(_br_loss, bundle, data.pool, scenes, precision, chunk, workers)
+                    yield partial(_br_loss, bundle, data.pool, scenes, precision, chunk)
 
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)
         opt = torch.optim.Adam(bundle.br.parameters(), lr=lr, weight_decay=weight_decay)
-        held = partial(_br_heldout, bundle, data.pool, data.held_scenes, workers)
-        threads = torch.get_num_threads()
-        try:
-            if workers is not None:  # the workers do the heavy part; the rest is small ops, best on one thread
-                torch.set_num_threads(1)
-            reports = _fit("br", bundle.br, opt, epochs, batches, held, on_epoch, should_stop)
-        finally:
-            torch.set_num_threads(threads)
-            if workers is not None:
-                workers.close()
+        held = partial(_br_heldout, bundle, data.pool, data.held_scenes)
+        reports = _fit("br", bundle.br, opt, epochs, batches, held, on_epoch, should_stop)
     bundle.trained = bundle.trained or bool(reports)
     return reports
 
@@ -424,14 +287,12 @@ def train_sr(
     *,
     epochs: int,
     seed: int,
-    shares: int = 1,
     lr: float = 1e-3,
     weight_decay: float = 1e-4,
     on_epoch: Callable[[EpochReport], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
 ) -> list[EpochReport]:
-    """Train SR-Net in place on SR-Prior and SR-Posterior targets, one episode per step; `shares`
-    single-threaded workers compute the frozen features.
+    """Train SR-Net in place on SR-Prior and SR-Posterior targets, one episode per step.
 
     The BR net is frozen (see the module docstring): its features and prior are computed once. Per
     episode one batch of m graphs: graph 0 has no rows written (SR-Prior target: every observed
@@ -439,12 +300,7 @@ def train_sr(
     follow the config's edge init; BCE with positives weighted by config.pos_weight.
     """
     data = _data(bundle, data)
-    workers = ObjectShards(shares) if shares > 1 else None
-    try:
-        feats = pool_features(bundle, data.pool, workers=workers)
-    finally:
-        if workers is not None:
-            workers.close()
+    feats = pool_features(bundle, data.pool)
     train, held = _sr_graphs(bundle, feats, data.episodes), _sr_graphs(bundle, feats, data.held_episodes)
     rng = np.random.default_rng(seed)
 

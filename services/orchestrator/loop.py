@@ -344,7 +344,7 @@ class ExploreTrainRun:
             replay_stream=status.replay_stream,
             epochs=request.epochs,
             precision=request.precision,
-            shares=request.shares,
+            train_workers=request.train_workers,
             seed=request.seed + status.loop,
             **start,  # type: ignore[arg-type]
         )

@@ -66,7 +66,6 @@ def test_tiny_job_end_to_end_lowers_the_loss(jobs_client, tokens, play_replay, e
         "net_config": TINY,
         "lr": 3e-3,
         "batch_size": 64,  # three training scenes: whole-scene steps would be three per epoch
-        "shares": 2,  # BR steps in two worker threads (the other jobs here train in one batch, the default)
     }
     submitted = jobs_client.post("/v1/jobs", json=spec, headers=bearer(ev))
     assert submitted.status_code == 202, submitted.text
@@ -88,7 +87,7 @@ def test_tiny_job_end_to_end_lowers_the_loss(jobs_client, tokens, play_replay, e
     assert sr[-1] < sr[0], sr
     assert job["progress"]["stage"] == "sr" and job["progress"]["epoch"] == 6
     logs = jobs_client.get("/v1/jobs/tiny-e2e/logs", headers=bearer(ev)).json()["logs"]
-    assert replay.log_line in logs and "br epoch 6/6" in logs and "2 share(s) per step" in logs
+    assert replay.log_line in logs and "br epoch 6/6" in logs and "in this process" in logs
 
     version = job["result_version"]
     listed = jobs_client.get("/v1/models", headers=bearer(ev)).json()
@@ -138,6 +137,18 @@ def test_a_bad_net_config_is_refused_at_submit_and_never_queued(jobs_client, tok
         assert answer.status_code == 422, (config, answer.text)
         assert answer.json()["error"]["code"] == "validation_error" and "net_config" in answer.text
     assert jobs_client.get("/v1/jobs", headers=bearer(ev)).json()["items"] == []
+
+
+def test_train_workers_without_a_cluster_are_refused_at_submit(jobs_client, tokens, monkeypatch) -> None:
+    """More than one Ray Train worker needs the service on a cluster: a 422 naming the field, not a
+    job that fails later."""
+    monkeypatch.delenv("IFR_RAY_ADDRESS", raising=False)
+    body = {"job_id": "wide", "kind": "br", "replay_stream": "s-wide", "net_config": {"preset": "tiny"}}
+    answer = jobs_client.post("/v1/jobs", json={**body, "train_workers": 2}, headers=bearer(tokens["evaluator"]))
+    assert answer.status_code == 422, answer.text
+    error = answer.json()["error"]
+    assert error["code"] == "no_cluster" and "IFR_RAY_ADDRESS" in error["message"]
+    assert jobs_client.get("/v1/jobs", headers=bearer(tokens["evaluator"])).json()["items"] == []
 
 
 def test_client_chosen_id_is_idempotent(jobs_client, tokens) -> None:

@@ -1,4 +1,3 @@
-import threading
 
 import numpy as np
 import pytest
@@ -8,7 +7,6 @@ from services.model.bundle import ModelBundle
 from services.model.datasets import TrainingData, heldout_scenes, sr_batch
 from services.model.training import EpochReport, train_br, train_sr
 from services.nets.config import NetConfig
-from services.nets.pointnet2 import PointNet2Encoder
 from tests.model._model_data import trajectory
 
 TINY = NetConfig.tiny()
@@ -121,66 +119,3 @@ def test_auto_precision_is_bfloat16_only_where_the_cpu_has_it_natively() -> None
     assert resolve_precision("float32") == "float32" and resolve_precision("bfloat16") == "bfloat16"
     with pytest.raises(ValueError, match="precision must be one of"):
         resolve_precision("float16")
-
-
-@pytest.mark.parametrize("n", [2, 3])
-def test_a_step_in_shares_equals_the_step_in_one_batch(trajectories, n):
-    """train_br with shares=n on one scene (one step): the same loss and BatchNorm running statistics
-    as the step in one batch (the norms' statistics span the shares), up to float rounding. (The
-    weights after Adam's step are not compared: a Linear's bias before a BatchNorm has a true gradient
-    of 0, and Adam scales its rounding-sized gradient to a full step.)"""
-    shared, whole = ModelBundle.random_init(TINY, seed=0), ModelBundle.random_init(TINY, seed=0)
-    scene = trajectories[:1]
-    in_shares = train_br(shared, scene, epochs=1, seed=3, shares=n)
-    in_one = train_br(whole, scene, epochs=1, seed=3, shares=1)
-    assert in_shares[0].loss == pytest.approx(in_one[0].loss, rel=5e-5)  # 1 and 2 threads differ by 1e-5
-    for (name, a), b in zip(shared.br.named_buffers(), whole.br.buffers(), strict=True):
-        assert torch.allclose(a.float(), b.float(), rtol=1e-4, atol=1e-5), name
-    assert shared.br.encoder.sa[0].bns[0].num_batches_tracked.item() == 1  # once per step, not per share
-
-
-def test_ghost_statistics_would_differ(trajectories):
-    """What the test above rules out: per-share statistics (a share normalised alone) change the
-    loss, so equality there is not an accident of a tiny net."""
-    ghost, whole = ModelBundle.random_init(TINY, seed=0), ModelBundle.random_init(TINY, seed=0)
-
-    def halves(xyz, nbhd):
-        parts = torch.tensor_split(torch.arange(xyz.shape[0]), 2)
-        encoder = ghost.br.encoder
-        return encoder.top(torch.cat([encoder.pooled(xyz[p], nbhd.select(p)) for p in parts]))
-
-    ghost.br.encode = halves
-    scene = trajectories[:1]
-    alone = train_br(ghost, scene, epochs=1, seed=3)[0].loss
-    assert alone != pytest.approx(train_br(whole, scene, epochs=1, seed=3)[0].loss, rel=1e-3)
-
-
-def test_a_failing_share_fails_training_with_its_cause_and_training_runs_again(trajectories, monkeypatch):
-    """One share's error reaches train_br's caller as itself (the other share is released from the
-    norms' barrier, not left waiting, and its broken barrier is not what is reported), and the next
-    training on the same bundle runs."""
-    calls, lock, real = [0], threading.Lock(), PointNet2Encoder.pooled
-
-    def second_call_breaks(self, *args, **kwargs):
-        with lock:
-            calls[0] += 1
-            mine = calls[0]
-        if mine == 2:  # the first step's second share
-            raise RuntimeError("share broke")
-        return real(self, *args, **kwargs)
-
-    bundle = ModelBundle.random_init(TINY, seed=0)
-    monkeypatch.setattr(PointNet2Encoder, "pooled", second_call_breaks)
-    with pytest.raises(RuntimeError, match="share broke"):
-        train_br(bundle, trajectories, epochs=1, seed=1, shares=2)
-    monkeypatch.setattr(PointNet2Encoder, "pooled", real)
-    assert all(np.isfinite(r.loss) for r in train_br(bundle, trajectories, epochs=1, seed=1, shares=2))
-
-
-def test_train_br_in_shares_learns_and_is_deterministic(trajectories):
-    reports = train_br(ModelBundle.random_init(TINY, seed=0), trajectories, epochs=12, seed=1, lr=3e-3, shares=2)
-    assert reports[-1].loss < 0.7 * reports[0].loss
-    again = train_br(ModelBundle.random_init(TINY, seed=0), trajectories, epochs=2, seed=1, lr=3e-3, shares=2)
-    assert [r.loss for r in again] == [r.loss for r in reports[:2]]
-    with pytest.raises(ValueError, match="shares"):
-        train_br(ModelBundle.random_init(TINY, seed=0), trajectories, epochs=1, seed=1, shares=0)

@@ -190,13 +190,13 @@ class JobRequest(StrictModel):
     scenes_per_step: int = Field(
         1, ge=1, le=1024, description="scenes per BR optimiser step: all their observed pairs, each cloud encoded once"
     )
-    shares: int = Field(
+    train_workers: int = Field(
         1,
         ge=1,
         le=64,
-        description="single-threaded workers that split each BR step's clouds among them, BatchNorm "
-        "statistics gathered across them (the step in one batch, up to float rounding); 1: one batch on the "
-        "worker's intra-op threads. On 2 cores both take about as long end to end (README, Speed)",
+        description="BR training data-parallel on this many Ray Train workers (gloo): each step's clouds split "
+        "among them, BatchNorm statistics all-reduced, gradients summed (the step of one process, up to float "
+        "rounding); 1: in the job's own process. > 1 needs the model service on a Ray cluster (IFR_RAY_ADDRESS)",
     )
     precision: Literal["auto", "float32", "bfloat16"] = Field(
         "auto",

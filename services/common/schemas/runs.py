@@ -61,12 +61,12 @@ class RunRequest(StrictModel):
         "multiplies bfloat16 natively (AMX / AVX512-BF16: about 1.5x faster), else float32 (emulated bfloat16 "
         "is about 6x slower); README, Speed",
     )
-    shares: int = Field(
+    train_workers: int = Field(
         default=1,
         ge=1,
         le=64,
-        description="BR training in this many single-threaded shares per step (the job request's `shares`): "
-        "the same steps as one batch, up to float rounding; on 2 cores about as fast end to end (README, Speed)",
+        description="BR training on this many Ray Train workers per job (the job request's `train_workers`): "
+        "the same steps as one process, up to float rounding; > 1 needs a Ray cluster (IFR_RAY_ADDRESS)",
     )
     promote: bool | Literal["force"] = Field(
         default=True,

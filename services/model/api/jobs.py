@@ -10,6 +10,7 @@ from fastapi.responses import JSONResponse
 
 from services.common.auth import EvaluatorDep, Principal, may_access
 from services.common.errors import ApiError, ErrorResponse
+from services.common.ray_runtime import ADDRESS_ENV, ray_address
 from services.common.schemas.models import JobLogs, JobPage, JobRequest, JobStatus
 from services.model.api.deps import JobsDep, ServingDep
 from services.model.jobs.records import JobRecords
@@ -41,6 +42,9 @@ async def submit(
     body: JobRequest, request: Request, principal: EvaluatorDep, records: JobsDep, serving: ServingDep
 ) -> Response:
     base = body.base_version
+    if body.train_workers > 1 and ray_address() is None:
+        message = f"train_workers {body.train_workers} needs a Ray cluster: start the model service with {ADDRESS_ENV}"
+        raise ApiError.for_field(422, "no_cluster", "train_workers", message)
     if body.net_config is not None:
         try:  # refused here, before anything is queued or allocated, not as a FAILED job later
             requested_net_config(body.net_config)

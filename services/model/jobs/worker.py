@@ -17,6 +17,7 @@ import sys
 import time
 import traceback
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -30,6 +31,7 @@ from services.model.bundle import ModelBundle
 from services.model.datasets import NeighbourhoodFiles, TrainingData, Trajectory
 from services.model.jobs import replay_source
 from services.model.jobs.replay_source import ReplaySnapshot
+from services.model.parallel import train_br_parallel
 from services.model.scene_source import EnvScenes
 from services.model.serving import SceneArrays
 from services.model.store import ModelStore, VersionMeta, new_version_name, requested_net_config
@@ -151,21 +153,21 @@ def train(bundle: ModelBundle, data: TrainingData, request: JobRequest) -> list[
         should_stop=lambda: _stop,
     )
     reports: list[EpochReport] = []
-    shares = request.shares
     if request.kind in ("br", "both"):
         precision = resolve_precision(request.precision)
-        _log(f"BR precision {precision} (asked: {request.precision}), {shares} share(s) per step")
-        reports += train_br(
+        where = "in this process" if request.train_workers == 1 else f"on {request.train_workers} Ray Train workers"
+        _log(f"BR precision {precision} (asked: {request.precision}), {where}")
+        fit = train_br if request.train_workers == 1 else partial(train_br_parallel, workers=request.train_workers)
+        reports += fit(
             bundle,
             data,
             scenes_per_step=request.scenes_per_step,
             batch_size=request.batch_size,
             precision=precision,
-            shares=shares,
             **common,
         )
     if request.kind in ("sr", "both") and not _stop:
-        reports += train_sr(bundle, data, shares=shares, **common)
+        reports += train_sr(bundle, data, **common)
     return reports
 
 
