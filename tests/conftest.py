@@ -1,5 +1,6 @@
-"""Fixtures for every suite: a real redis-server on a free port, tokens, a shared benchmark data
-dir, and real service processes started with the same code as `make up`."""
+"""Fixtures for every suite: a real redis-server on a free port (and, for the tests that ask, a local
+Redis Cluster), tokens, a shared benchmark data dir, and real service processes started with the same
+code as `make up`."""
 
 from __future__ import annotations
 
@@ -15,6 +16,7 @@ from services.common.auth import issue_token
 from services.stack.local import PREFIXES, URL_VARS, LocalStack, address
 from services.stack.processes import alive, stop, wait_ready
 from services.stack.redis_server import RedisServer, free_port
+from tests.redis_cluster import LocalRedisCluster, cluster_unsupported
 
 
 @pytest.fixture(scope="session")
@@ -36,6 +38,25 @@ def redis_url(redis_server: RedisServer) -> str:
     client.flushall()
     client.close()
     return redis_server.url
+
+
+@pytest.fixture(scope="session")
+def redis_cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LocalRedisCluster]:
+    """A 3-master Redis Cluster on loopback (tests/redis_cluster.py), started the first time a test asks."""
+    reason = cluster_unsupported()
+    if reason is not None:
+        pytest.skip(f"no local Redis Cluster: {reason}")
+    cluster = LocalRedisCluster(tmp_path_factory.mktemp("redis-cluster"), masters=3)
+    cluster.start()
+    yield cluster
+    cluster.stop()
+
+
+@pytest.fixture
+def redis_cluster_url(redis_cluster: LocalRedisCluster) -> str:
+    """The test cluster, empty: a ``redis+cluster://`` URL (``open_redis`` answers a cluster client)."""
+    redis_cluster.flush()
+    return redis_cluster.url
 
 
 @pytest.fixture(scope="session")

@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import NoReturn
 
 import typer
-from redis.exceptions import RedisError
+from redis.exceptions import RedisClusterException, RedisError
 
 from services.cli.context import environment, stack_root
 from services.common.auth import DEFAULT_TTL_S, RevokedTokens, issue_token, token_id
@@ -27,8 +27,10 @@ def _secret(secret_file: Path | None) -> str:
         return values.get("IFR_AUTH_SECRET") or secret_file.read_text().strip()
     secret = environment().get("IFR_AUTH_SECRET")
     if not secret:
-        _fail(f"no IFR_AUTH_SECRET in the environment or {stack_root() / 'stack.env'}: run `make up`, "
-              "or give --secret-file")
+        _fail(
+            f"no IFR_AUTH_SECRET in the environment or {stack_root() / 'stack.env'}: run `make up`, "
+            "or give --secret-file"
+        )
     return secret
 
 
@@ -42,9 +44,10 @@ def issue(
     subject: str = typer.Option(..., help="who the token is for (owner of its episodes and sessions)"),
     scope: list[str] = typer.Option(["participant"], help="participant, evaluator or admin; repeatable"),
     ttl: float = typer.Option(
-        0.0, help="lifetime in seconds; 0 = the default of the scope "
+        0.0,
+        help="lifetime in seconds; 0 = the default of the scope "
         f"(participant {DEFAULT_TTL_S['participant'] / 86400:g} d, evaluator {DEFAULT_TTL_S['evaluator'] / 86400:g} d, "
-        f"admin {DEFAULT_TTL_S['admin'] / 86400:g} d)"
+        f"admin {DEFAULT_TTL_S['admin'] / 86400:g} d)",
     ),
     secret_file: Path | None = typer.Option(None, help="env file with IFR_AUTH_SECRET (or the bare secret)"),
 ) -> None:
@@ -79,6 +82,6 @@ def revoke(token_or_id: str = typer.Argument(..., help="the token itself, or its
 
     try:
         asyncio.run(write())
-    except (OSError, RedisError) as exc:
+    except (OSError, RedisError, RedisClusterException) as exc:
         _fail(f"cannot reach the stack's Redis ({exc.__class__.__name__}): run `make up`, or set IFR_REDIS_URL")
     typer.echo(f"revoked {jti}")

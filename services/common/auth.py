@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from typing import Annotated, Any, Literal
 
 from fastapi import Depends, Request
-from redis.exceptions import RedisError
+from redis.exceptions import RedisClusterException, RedisError
 
 from services.common.errors import ApiError
 
@@ -164,7 +164,7 @@ class RevokedTokens:
         if time.monotonic() - self._read_at > self.refresh_s:
             try:
                 await self._refresh(redis)
-            except RedisError:
+            except (RedisError, RedisClusterException):
                 self._read_at = time.monotonic()
         return jti in self._ids
 

@@ -14,6 +14,7 @@ from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel
+from redis.exceptions import ClusterDownError, RedisClusterUnreachableError
 from redis.exceptions import ConnectionError as RedisConnectionError
 from redis.exceptions import TimeoutError as RedisTimeoutError
 from starlette.exceptions import HTTPException as StarletteHTTPException
@@ -45,9 +46,7 @@ class ErrorResponse(BaseModel):
 class ApiError(Exception):
     """Raise in a route (or receive from a client) for any non-2xx outcome."""
 
-    def __init__(
-        self, status: int, code: str, message: str, details: list[ErrorDetail] | None = None
-    ) -> None:
+    def __init__(self, status: int, code: str, message: str, details: list[ErrorDetail] | None = None) -> None:
         super().__init__(f"{status} {code}: {message}")
         self.status = status
         self.code = code
@@ -85,7 +84,10 @@ _DEFAULT_CODES = {
 
 
 def error_response(
-    status: int, code: str, message: str, details: list[ErrorDetail] | None = None,
+    status: int,
+    code: str,
+    message: str,
+    details: list[ErrorDetail] | None = None,
     headers: dict[str, str] | None = None,
 ) -> JSONResponse:
     body = ErrorResponse(
@@ -155,11 +157,15 @@ def install_error_handlers(app: FastAPI) -> None:
 
     @app.exception_handler(RedisConnectionError)
     @app.exception_handler(RedisTimeoutError)
+    @app.exception_handler(RedisClusterUnreachableError)  # a cluster: no node answers
+    @app.exception_handler(ClusterDownError)  # a cluster: a slot's master is down
     async def _redis_down(_: Request, exc: Exception) -> JSONResponse:
         # an outage of a dependency, not a bug: one line in the log, and a 503 the client may retry
         log.warning("redis unavailable: %s: %s", exc.__class__.__name__, exc)
         return error_response(
-            503, "redis_unavailable", "the service's Redis does not answer; retry later",
+            503,
+            "redis_unavailable",
+            "the service's Redis does not answer; retry later",
             headers={"Retry-After": str(RETRY_AFTER_S)},
         )
 

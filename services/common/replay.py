@@ -1,9 +1,10 @@
 """The replay record: one interaction in a training scene and the row it revealed (see
 docs/reference.md, "Replay and loops").
 
-Written to a Redis Stream ``ifr:replay:<name>`` (field ``record``, JSON) by the env service alone,
-atomically with the interaction that spends the budget, when an episode names a stream; read by the
-model service's training jobs and, by clients, through env's ``GET /v1/replay/{name}`` (pages of
+Written to a Redis Stream ``ifr:replay:{<name>}`` (field ``record``, JSON) by the env service alone,
+exactly once per interaction that spends the budget, when an episode names a stream (the stream's
+per-episode cursors ``ifr:replay:{<name>}:cursor:<episode id>`` see to that: services/env/episodes.py);
+read by the model service's training jobs and, by clients, through env's ``GET /v1/replay/{name}`` (pages of
 ``schemas.replay.ReplayPage``); kept across loops (the release trained each loop on that loop's data
 only). An episode opened by an explore-train run also names its ``ReplayTags`` (run, loop, model and
 policy versions), which env copies into every record. What PPO needs beyond the record (the belief
@@ -68,9 +69,21 @@ class ReplayRecord(ReplayTags):
 
 
 def stream_key(name: str) -> str:
+    """The stream's key; its name is the hash tag, shared by its cursors (services/common/redis_client.py)."""
     if not _NAME.match(name):
         raise ValueError(f"replay stream name {name!r} must match {_NAME.pattern}")
-    return f"ifr:replay:{name}"
+    return f"ifr:replay:{{{name}}}"
+
+
+def cursor_key(name: str, episode_id: str) -> str:
+    """How many of the episode's records the stream holds (env's append step), in the stream's slot."""
+    return f"{stream_key(name)}:cursor:{episode_id}"
+
+
+def untagged_stream_name(key: str) -> str | None:
+    """``ifr:replay:<name>`` as streams were named before hash tags: its key now, else None."""
+    name = key.removeprefix("ifr:replay:")
+    return stream_key(name) if name != key and _NAME.match(name) else None
 
 
 REPLAY_MAX_RECORDS = 500_000

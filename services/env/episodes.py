@@ -1,18 +1,37 @@
 """Episode state, kept in Redis only, so any replica serves any episode and a restart loses none.
 
-Keys (all expire together after the idle TTL, refreshed on every use):
-- ``ifr:env:episode:<id>``: hash of the episode's facts plus ``status`` and ``spent``;
-- ``ifr:env:episode:<id>:obs``: hash ``object id -> "<step>:<changed JSON>"``, the first observation
+Keys (all expire together after the idle TTL, refreshed on every use), the episode id their hash tag:
+- ``ifr:env:episode:{<id>}``: hash of the episode's facts plus ``status`` and ``spent``;
+- ``ifr:env:episode:{<id>}:obs``: hash ``object id -> "<step>:<changed JSON>"``, the first observation
   of each object acted on.
 
-The budget check, the spending, the history append and (when the episode names a replay stream) the
-XADD of the replay record are ONE Lua script: concurrent requests can never spend more than the budget,
-and no interaction is ever granted without its replay record. A process-local cache holds only facts
-that never change after creation (scene, owner, budget), so it cannot go stale across replicas.
+The budget check, the spending and the history append are ONE Lua script on the episode's slot:
+concurrent requests can never spend more than the budget. When the episode names a replay stream,
+its record goes to the stream in a second script, on the stream's slot (a run's episodes share one
+stream, so the two cannot share a tag; that is what lets the same code run on Redis Cluster). What
+the single script used to guarantee, the pair still does:
+
+- **Exactly once, in step order.** The stream keeps, per episode, a cursor
+  ``ifr:replay:{<name>}:cursor:<id>``: how many of the episode's records it holds. The append script
+  adds the record of step ``k`` only when the cursor is ``k`` and moves it on in the same step, so a
+  retried or concurrent append never writes a record twice.
+- **No answer without its record.** A granted interaction (new or a free repeat), a refused one over
+  the budget and a close are answered only after the cursor has passed every step granted so far: an
+  append that finds the cursor behind its step (a process died between the two scripts, or a
+  concurrent request's append has not run yet) first appends the missing steps, rebuilt from the
+  episode's ``obs`` hash, which the first script wrote atomically with the spending. So a record can
+  be missing only for an interaction nobody was ever answered for, and only until the next call on
+  that episode (a client retrying it gets a free repeat, which appends it).
+- The cursor lives as long as the episode: every call that refreshes the episode's TTL refreshes the
+  cursor's after it, so a cursor never expires under a live episode (which would append again).
+
+A process-local cache holds only facts that never change after creation (scene, owner, budget), so it
+cannot go stale across replicas.
 """
 
 from __future__ import annotations
 
+import json
 import re
 import time
 import uuid
@@ -20,19 +39,25 @@ from collections import OrderedDict
 from dataclasses import dataclass
 from typing import Any
 
-from redis.asyncio import Redis
 from redis.typing import EncodableT, FieldT
 
 from services.common.errors import ApiError
-from services.common.replay import REPLAY_MAX_RECORDS, ReplayRecord, ReplayTags, stream_key
+from services.common.redis_client import RedisClient
+from services.common.replay import REPLAY_MAX_RECORDS, ReplayRecord, ReplayTags, cursor_key, stream_key
 
-_PREFIX = "ifr:env:episode:"
 # ids are str(uuid4()); anything else is unknown, and must never reach a key name (``<id>:obs``!)
 _ID = re.compile(r"^[0-9a-f]{8}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{12}$")
 
-# KEYS: meta, obs[, replay stream]. ARGV: object id, changed JSON, ttl[, record head, record tail,
-# the stream's retention in records (approximate MAXLEN)].
-# The record's step is only known here, so the caller sends the JSON split around it.
+
+def episode_key(episode_id: str) -> str:
+    return f"ifr:env:episode:{{{episode_id}}}"
+
+
+def obs_key(episode_id: str) -> str:
+    return episode_key(episode_id) + ":obs"
+
+
+# KEYS: meta, obs (the episode's slot). ARGV: object id, changed JSON, ttl.
 _INTERACT = """
 local meta = redis.call('HMGET', KEYS[1], 'status', 'budget', 'spent')
 if not meta[1] then return {'missing'} end
@@ -47,20 +72,37 @@ if spent >= budget then return {'exhausted', 0} end
 redis.call('HSET', KEYS[2], ARGV[1], spent .. ':' .. ARGV[2])
 redis.call('EXPIRE', KEYS[2], ARGV[3])
 redis.call('HSET', KEYS[1], 'spent', spent + 1)
-if KEYS[3] then
-  redis.call('XADD', KEYS[3], 'MAXLEN', '~', ARGV[6], '*', 'record', ARGV[4] .. spent .. ARGV[5])
-end
 return {'new', budget - spent - 1, spent .. ':' .. ARGV[2]}
 """
 
-# KEYS: meta, obs. ARGV: ttl. Closing never recreates an expired episode.
+# KEYS: meta, obs. ARGV: ttl. Closing never recreates an expired episode; returns -1 for a gone one,
+# else what was spent (the steps whose records the stream must hold before the close is answered).
 _CLOSE = """
-if redis.call('EXISTS', KEYS[1]) == 0 then return 0 end
+if redis.call('EXISTS', KEYS[1]) == 0 then return -1 end
 redis.call('HSET', KEYS[1], 'status', 'closed')
 redis.call('EXPIRE', KEYS[1], ARGV[1])
 redis.call('EXPIRE', KEYS[2], ARGV[1])
-return 1
+return tonumber(redis.call('HGET', KEYS[1], 'spent'))
 """
+
+# KEYS: replay stream, the episode's cursor in it (the stream's slot). ARGV: ttl, the stream's
+# retention in records (approximate MAXLEN), the step of the first record given, then the records of
+# consecutive steps. Appends the record of step n only while the cursor is n (exactly once, in step
+# order); a first step past the cursor is a gap: nothing is written, the caller sends the missing ones.
+_APPEND = """
+local n = tonumber(redis.call('GET', KEYS[2]) or '0')
+local first = tonumber(ARGV[3])
+if first > n then return {'gap', n} end
+for i = 4, #ARGV do
+  if first + i - 4 == n then
+    redis.call('XADD', KEYS[1], 'MAXLEN', '~', ARGV[2], '*', 'record', ARGV[i])
+    n = n + 1
+  end
+end
+redis.call('SET', KEYS[2], n, 'EX', ARGV[1])
+return {'ok', n}
+"""
+_APPEND_TRIES = 3  # a gap filled once stays filled; more only if a cursor vanished meanwhile
 
 
 @dataclass(frozen=True)
@@ -78,7 +120,21 @@ class EpisodeFacts:
 
     @property
     def key(self) -> str:
-        return _PREFIX + self.episode_id
+        return episode_key(self.episode_id)
+
+    def record(self, step: int, object_id: int, changed: list[int]) -> str:
+        """The replay record of ``step`` as stream JSON."""
+        tags = self.replay_tags.model_dump() if self.replay_tags else {}
+        record = ReplayRecord(
+            **tags,
+            scene_id=self.scene_id,
+            episode_id=self.episode_id,
+            step=step,
+            object_id=object_id,
+            num_objects=self.num_objects,
+            changed=changed,
+        )
+        return record.model_dump_json()
 
 
 @dataclass(frozen=True)
@@ -112,7 +168,7 @@ def _split_obs(value: bytes | str) -> tuple[int, str]:
 class EpisodeStore:
     def __init__(
         self,
-        redis: Redis,
+        redis: RedisClient,
         idle_ttl_s: int,
         facts_cache_size: int = 10_000,
         replay_max_records: int = REPLAY_MAX_RECORDS,
@@ -122,6 +178,7 @@ class EpisodeStore:
         self.replay_max_records = replay_max_records
         self._interact = redis.register_script(_INTERACT)
         self._close = redis.register_script(_CLOSE)
+        self._append = redis.register_script(_APPEND)
         self._facts: OrderedDict[str, EpisodeFacts] = OrderedDict()
         self._facts_cache_size = facts_cache_size
 
@@ -163,31 +220,30 @@ class EpisodeStore:
             return cached
         if not _ID.match(episode_id):
             return None
-        raw = await self.redis.hgetall(_PREFIX + episode_id)
+        raw = await self.redis.hgetall(episode_key(episode_id))
         return self._remember(_facts_from(episode_id, raw)) if raw else None
 
-    async def interact(
-        self, facts: EpisodeFacts, object_id: int, changed_json: str, record: ReplayRecord | None
-    ) -> Outcome:
-        """Spend one interaction on ``object_id`` (or repeat its first observation for free), atomically.
+    async def interact(self, facts: EpisodeFacts, object_id: int, changed_json: str, changed: list[int]) -> Outcome:
+        """Spend one interaction on ``object_id`` (or repeat its first observation for free), atomically;
+        with a replay stream, answered once the stream holds every record granted so far (module docstring).
+        ``changed``: the ids in ``changed_json`` (the record's row).
 
         Raises ApiError 404 (gone), 409 ``episode_closed`` or 409 ``budget_exhausted``."""
-        keys = [facts.key, facts.key + ":obs"]
-        args: list[Any] = [object_id, changed_json, self.idle_ttl_s]
-        if facts.replay_stream is not None and record is not None:
-            keys.append(stream_key(facts.replay_stream))
-            text = record.model_dump_json(exclude={"step"})
-            args += [text[:-1] + ',"step":', "}", self.replay_max_records]
-        reply = await self._interact(keys=keys, args=args)
+        keys = [facts.key, obs_key(facts.episode_id)]
+        reply = await self._interact(keys=keys, args=[object_id, changed_json, self.idle_ttl_s])
         kind = reply[0].decode()
         if kind in {"new", "repeat"}:
-            step, changed = _split_obs(reply[2])
-            return Outcome(kind == "repeat", step, changed, int(reply[1]))
+            step, changed_text = _split_obs(reply[2])
+            if facts.replay_stream is not None:
+                await self._replay(facts, step, [facts.record(step, object_id, changed)])
+            return Outcome(kind == "repeat", step, changed_text, int(reply[1]))
         if kind == "missing":
             self._facts.pop(facts.episode_id, None)
             raise not_found(facts.episode_id)
         if kind == "closed":
             raise ApiError(409, "episode_closed", f"episode {facts.episode_id} is closed")
+        if facts.replay_stream is not None:
+            await self._replay(facts, facts.budget, [])  # all spent: the stream holds all of them
         raise ApiError(
             409,
             "budget_exhausted",
@@ -195,11 +251,41 @@ class EpisodeStore:
             "repeating an object already acted on is still free",
         )
 
+    async def _replay(self, facts: EpisodeFacts, first: int, records: list[str]) -> None:
+        """Records of steps ``first, first + 1, ...`` into the episode's stream, each exactly once, after
+        any granted step before ``first`` the stream lacks (rebuilt from the ``obs`` hash)."""
+        assert facts.replay_stream is not None
+        keys = [stream_key(facts.replay_stream), cursor_key(facts.replay_stream, facts.episode_id)]
+        for _ in range(_APPEND_TRIES):
+            reply = await self._append(keys=keys, args=[self.idle_ttl_s, self.replay_max_records, first, *records])
+            if reply[0] == b"ok":
+                return
+            held = int(reply[1])
+            records = await self._rebuilt(facts, held, first) + records
+            first = held
+        raise RuntimeError(f"the replay cursor of episode {facts.episode_id} kept moving back")
+
+    async def _rebuilt(self, facts: EpisodeFacts, start: int, stop: int) -> list[str]:
+        """The records of steps ``start .. stop - 1`` from the episode's first observations."""
+        by_step: dict[int, tuple[int, str]] = {}
+        for field, value in (await self.redis.hgetall(obs_key(facts.episode_id))).items():
+            step, changed_text = _split_obs(value)
+            by_step[step] = (int(field), changed_text)
+        missing = [k for k in range(start, stop) if k not in by_step]
+        if missing:  # the first script writes obs with the spending: only an expired episode lacks them
+            raise not_found(facts.episode_id)
+        records = []
+        for step in range(start, stop):
+            object_id, changed_text = by_step[step]
+            changed = [change["object_id"] for change in json.loads(changed_text)]
+            records.append(facts.record(step, object_id, changed))
+        return records
+
     async def state(self, episode_id: str) -> EpisodeState | None:
         """Everything about an episode (and a refreshed TTL), or None if it is gone."""
         if not _ID.match(episode_id):
             return None
-        key = _PREFIX + episode_id
+        key = episode_key(episode_id)
         async with self.redis.pipeline(transaction=True) as pipe:
             pipe.hgetall(key)
             pipe.hgetall(key + ":obs")
@@ -209,14 +295,24 @@ class EpisodeStore:
         if not raw:
             self._facts.pop(episode_id, None)
             return None
+        facts = _facts_from(episode_id, raw)
+        if facts.replay_stream is not None:  # the cursor outlives the episode (module docstring)
+            await self.redis.expire(cursor_key(facts.replay_stream, episode_id), self.idle_ttl_s)
         observations = {int(k): _split_obs(v) for k, v in obs.items()}
-        return EpisodeState(_facts_from(episode_id, raw), raw[b"status"].decode(), int(raw[b"spent"]), observations)
+        return EpisodeState(facts, raw[b"status"].decode(), int(raw[b"spent"]), observations)
 
     async def close(self, episode_id: str) -> bool:
-        if not _ID.match(episode_id):
+        """Close it (idempotent); with a replay stream, returns once the stream holds every record."""
+        facts = await self.facts(episode_id)
+        if facts is None:
             return False
-        key = _PREFIX + episode_id
-        return bool(await self._close(keys=[key, key + ":obs"], args=[self.idle_ttl_s]))
+        spent = int(await self._close(keys=[facts.key, obs_key(episode_id)], args=[self.idle_ttl_s]))
+        if spent < 0:
+            self._facts.pop(episode_id, None)
+            return False
+        if facts.replay_stream is not None:
+            await self._replay(facts, spent, [])
+        return True
 
     def _remember(self, facts: EpisodeFacts) -> EpisodeFacts:
         self._facts[facts.episode_id] = facts

@@ -17,6 +17,8 @@ from starlette.concurrency import run_in_threadpool
 from services.common.app import create_service_app
 from services.common.hidden_scenes import hidden_seed
 from services.common.limits import RateLimit
+from services.common.redis_client import rename_untagged_keys_at_start
+from services.common.replay import untagged_stream_name
 from services.common.schemas.benchmark import BenchmarkInfo
 from services.env.api import episodes, replay, scenes
 from services.env.benchmark.store import BENCHMARK_VERSION, BenchmarkStore
@@ -26,6 +28,7 @@ from services.env.hidden import HiddenScenes
 from services.env.scenes import SceneCache
 
 VERSION = "0.1.0"
+KEYS_TAGGED = "ifr:env:keys-tagged"  # set once the replay streams named before the hash tags are renamed
 DESCRIPTION = (
     "Serves the IFR-Explore benchmark: what an agent may see of a scene, budgeted interaction "
     "episodes whose state lives in Redis, and (to evaluators only) the ground truth and the replay streams "
@@ -58,6 +61,7 @@ def create_app(settings: EnvSettings | None = None) -> FastAPI:
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         store = await run_in_threadpool(BenchmarkStore, settings.data_dir, settings.benchmark_seed)
+        await rename_untagged_keys_at_start(app.state.redis, KEYS_TAGGED, [("ifr:replay:*", untagged_stream_name)])
         app.state.episodes = EpisodeStore(
             app.state.redis, settings.episode_idle_ttl_s, replay_max_records=settings.replay_max_records
         )

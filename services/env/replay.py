@@ -1,5 +1,5 @@
 """Reading a replay stream a page at a time, for ``GET /v1/replay/{name}``. Env is the one writer of
-replay (``episodes.py``: each record is appended atomically with the interaction that spends the
+replay (``episodes.py``: each record is appended exactly once per interaction that spends the
 budget); clients read it through this route and never open Redis themselves.
 
 A page token is the stream entry id of the previous page's last record, so pages stay consistent while
@@ -10,9 +10,8 @@ from __future__ import annotations
 import re
 from typing import Any
 
-from redis.asyncio import Redis
-
 from services.common.errors import ApiError
+from services.common.redis_client import RedisClient
 from services.common.replay import STREAM_FIELD, ReplayRecord, stream_key
 from services.common.schemas.replay import ReplayPage
 
@@ -37,7 +36,7 @@ def _next_id(ms: int, seq: int) -> str | None:
     return f"{ms + 1}-0" if ms + 1 < _UINT64 else None
 
 
-async def replay_page(redis: Redis, name: str, *, limit: int, page_token: str | None) -> ReplayPage:
+async def replay_page(redis: RedisClient, name: str, *, limit: int, page_token: str | None) -> ReplayPage:
     """Up to ``limit`` records after ``page_token`` (from the start without one). 404 for a stream that
     does not exist; 422 for a token this route never gave: not an entry id, or not an entry of the
     stream (made up, from another stream, or trimmed away since by the stream's retention)."""

@@ -56,6 +56,7 @@ def create_app(settings: EvaluatorSettings | None = None) -> FastAPI:
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         token = issue_token(app.state.auth_secret, "evaluator", ["evaluator"])
         app.state.env = AsyncEnvClient(settings.env_url, token, timeout=120.0)
+        await runtime.rename_untagged(app.state.redis)
         app.state.submissions = runtime.context(settings, app.state.redis, app.state.env)
         workers = [
             asyncio.create_task(runtime.worker(settings, app.state.submissions, app.state.redis).serve())

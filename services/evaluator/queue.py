@@ -1,4 +1,5 @@
-"""The evaluation queue: a Redis Stream read by the consumer group ``ifr:sub:evaluators``. Each worker
+"""The evaluation queue: a Redis Stream ``ifr:sub:{sub}:queue`` read by the consumer group ``ifr:sub:evaluators``
+(a group name, not a key). Each worker
 (one of the evaluator service's, or of ``python -m services.evaluator.standalone`` on another machine)
 is one consumer: more workers take more submissions, with no other change.
 
@@ -8,9 +9,13 @@ than ``claim_idle_s`` belongs to a worker that died, and the next worker to look
 XAUTOCLAIM and resumes the submission from its committed tasks.
 
 Fairness between participants: a participant has at most one submission evaluated at a time (its slot,
-``ifr:sub:running:<owner>``, held and renewed like the claim). A worker that takes an entry whose owner's
+``ifr:sub:{sub}:running:<owner>``, held and renewed like the claim). A worker that takes an entry whose owner's
 slot is held moves it to the back of the queue and takes the next, so a participant with slow policies
 holds one worker, never all of them.
+
+Every evaluator key starts with ``KEYS`` (hash tag ``{sub}``): a submission's creation writes its
+record, its quota slot and its queue entry in one script (``records.py``), so on Redis Cluster they
+must share a slot; the evaluator's traffic is a few commands per task, one slot's worth.
 """
 
 from __future__ import annotations
@@ -21,12 +26,14 @@ from collections.abc import AsyncIterator
 from dataclasses import dataclass
 from typing import Any
 
-from redis.asyncio import Redis
 from redis.exceptions import ResponseError
 
-STREAM = "ifr:sub:queue"
+from services.common.redis_client import RedisClient
+
+KEYS = "ifr:sub:{sub}:"
+STREAM = KEYS + "queue"
 GROUP = "ifr:sub:evaluators"
-_SLOT = "ifr:sub:running:"
+_SLOT = KEYS + "running:"
 
 # KEYS[1] stream; ARGV: group, entry id, submission id. The entry goes to the back: added anew, then
 # acknowledged and deleted, in one step (a crash in between can neither lose it nor queue it twice)
@@ -49,6 +56,12 @@ return 0
 """
 
 
+def untagged_key(key: str) -> str | None:
+    """An evaluator key as named before the hash tag (``ifr:sub:<rest>``): its name now, else None."""
+    rest = key.removeprefix("ifr:sub:")
+    return None if rest == key or "{" in rest else KEYS + rest
+
+
 @dataclass(frozen=True)
 class Delivery:
     entry_id: str
@@ -57,7 +70,7 @@ class Delivery:
 
 
 class EvaluationQueue:
-    def __init__(self, redis: Redis, consumer: str, claim_idle_s: float) -> None:
+    def __init__(self, redis: RedisClient, consumer: str, claim_idle_s: float) -> None:
         self.redis = redis
         self.consumer = consumer
         self.claim_idle_ms = int(claim_idle_s * 1000)

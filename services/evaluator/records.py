@@ -1,15 +1,17 @@
 """Submissions in Redis: the record, its per-task results, the owner's index, the daily quota and the
 leaderboard, so everything survives a restart of any process.
 
-Keys:
-- ``ifr:sub:<id>``: the Submission JSON; every write goes through one Lua script that refuses to change a
-  finished or failed record, so a submission ends once (and is counted once);
-- ``ifr:sub:<id>:tasks``: task index -> TaskResult JSON, each written once (HSETNX): a task replayed after
-  a crash cannot count twice;
-- ``ifr:sub:all`` / ``ifr:sub:owner:<subject>``: ids by creation time;
-- ``ifr:sub:quota:<phase>:<subject>:<YYYYMMDD>``: the ids counted against that UTC day's quota (a set, so
-  a resumed submission is never counted again); an infra failure removes its id, giving the slot back;
-- ``ifr:sub:board:<phase>``: finished ids, by finishing time (the leaderboard ranks them).
+Keys, all under the evaluator's hash tag ``{sub}`` (``queue.KEYS``; one slot on Redis Cluster, since
+the scripts below join a record to the quota, the indexes, the leaderboard and the queue):
+- ``ifr:sub:{sub}:<id>``: the Submission JSON; every write goes through one Lua script that refuses to
+  change a finished or failed record, so a submission ends once (and is counted once);
+- ``ifr:sub:{sub}:<id>:tasks``: task index -> TaskResult JSON, each written once (HSETNX): a task replayed
+  after a crash cannot count twice; ``ifr:sub:{sub}:<id>:episodes``: a client-mode task's env episode;
+- ``ifr:sub:{sub}:all`` / ``ifr:sub:{sub}:owner:<subject>``: ids by creation time;
+- ``ifr:sub:{sub}:quota:<phase>:<subject>:<YYYYMMDD>``: the ids counted against that UTC day's quota (a
+  set, so a resumed submission is never counted again); an infra failure removes its id, giving the slot
+  back;
+- ``ifr:sub:{sub}:board:<phase>``: finished ids, by finishing time (the leaderboard ranks them).
 """
 
 from __future__ import annotations
@@ -22,18 +24,18 @@ from datetime import UTC, datetime, timedelta
 from typing import Any
 
 from pydantic import BaseModel
-from redis.asyncio import Redis
 
+from services.common.redis_client import RedisClient
 from services.common.schemas.submissions import TERMINAL_SUBMISSION_STATES, Submission
-from services.evaluator.queue import STREAM
+from services.evaluator.queue import KEYS, STREAM
 
-_PREFIX = "ifr:sub:"
-ALL = "ifr:sub:all"
+_PREFIX = KEYS
+ALL = KEYS + "all"
 QUOTA_TTL_S = 3 * 86400
 
 # KEYS: record, quota set, all, owner index, queue stream. ARGV: id, record JSON, limit (-1: none),
 # quota ttl, created_at, enqueue (1/0). The record, the quota slot and the queue entry are one step:
-# a crash can leave none of them without the others.
+# a crash can leave none of them without the others (one hash tag: one slot, so this holds on a cluster).
 _CREATE = """
 if redis.call('EXISTS', KEYS[1]) == 1 then return 'exists' end
 local limit = tonumber(ARGV[3])
@@ -107,6 +109,10 @@ def _key(submission_id: str, *parts: str) -> str:
     return _PREFIX + ":".join([submission_id, *parts])
 
 
+def tasks_key(submission_id: str) -> str:
+    return _key(submission_id, "tasks")
+
+
 def quota_key(phase: str, owner: str, day: str) -> str:
     return f"{_PREFIX}quota:{phase}:{owner}:{day}"
 
@@ -116,7 +122,7 @@ def board_key(phase: str) -> str:
 
 
 class SubmissionStore:
-    def __init__(self, redis: Redis) -> None:
+    def __init__(self, redis: RedisClient) -> None:
         self.redis = redis
         self._create = redis.register_script(_CREATE)
         self._save = redis.register_script(_SAVE)
@@ -174,7 +180,7 @@ class SubmissionStore:
 
     async def commit_task(self, submission_id: str, result: TaskResult) -> bool:
         """Record a task's result once; False if it was already recorded (a replay after a crash)."""
-        return bool(await self.redis.hsetnx(_key(submission_id, "tasks"), str(result.task), result.model_dump_json()))
+        return bool(await self.redis.hsetnx(tasks_key(submission_id), str(result.task), result.model_dump_json()))
 
     async def set_episode(self, submission_id: str, task: int, episode_id: str) -> str:
         """Record the env episode of a client-mode task once; returns the one recorded (a concurrent
@@ -202,7 +208,7 @@ class SubmissionStore:
         return submission
 
     async def task_results(self, submission_id: str) -> dict[int, TaskResult]:
-        raw: Any = await self.redis.hgetall(_key(submission_id, "tasks"))
+        raw: Any = await self.redis.hgetall(tasks_key(submission_id))
         return {int(k): TaskResult.model_validate_json(v) for k, v in raw.items()}
 
     async def page(self, owner: str | None, limit: int, page_token: str | None) -> tuple[list[Submission], str | None]:

@@ -5,16 +5,23 @@ from __future__ import annotations
 
 import socket
 
-from redis.asyncio import Redis
-
 from services.common.clients.env import AsyncEnvClient
+from services.common.redis_client import RedisClient, rename_untagged_keys_at_start
 from services.evaluator.addresses import AllowedAddresses
 from services.evaluator.config import EvaluatorSettings
 from services.evaluator.context import SubmissionsContext
 from services.evaluator.phases import phases_from
-from services.evaluator.queue import EvaluationQueue
+from services.evaluator.queue import EvaluationQueue, untagged_key
 from services.evaluator.records import SubmissionStore
 from services.evaluator.worker import EvaluationSettings, EvaluationWorker, Truths, consumer_name
+
+KEYS_TAGGED = "ifr:evaluator:keys-tagged"  # set once the keys named before the hash tag are renamed
+
+
+async def rename_untagged(redis: RedisClient) -> None:
+    """Submissions, quotas, the leaderboard and the queue written before the hash tag, renamed once
+    (a service or a standalone worker, whichever starts first)."""
+    await rename_untagged_keys_at_start(redis, KEYS_TAGGED, [("ifr:sub:*", untagged_key)])
 
 
 def allowed_addresses(settings: EvaluatorSettings) -> AllowedAddresses:
@@ -27,7 +34,7 @@ def allowed_addresses(settings: EvaluatorSettings) -> AllowedAddresses:
     return AllowedAddresses.from_settings(settings.policy_allowed_networks, own)
 
 
-def context(settings: EvaluatorSettings, redis: Redis, env: AsyncEnvClient) -> SubmissionsContext:
+def context(settings: EvaluatorSettings, redis: RedisClient, env: AsyncEnvClient) -> SubmissionsContext:
     return SubmissionsContext(
         store=SubmissionStore(redis),
         phases=phases_from(settings),
@@ -38,7 +45,7 @@ def context(settings: EvaluatorSettings, redis: Redis, env: AsyncEnvClient) -> S
     )
 
 
-def worker(settings: EvaluatorSettings, ctx: SubmissionsContext, redis: Redis) -> EvaluationWorker:
+def worker(settings: EvaluatorSettings, ctx: SubmissionsContext, redis: RedisClient) -> EvaluationWorker:
     queue = EvaluationQueue(redis, consumer_name(), settings.claim_idle_s)
     evaluation = EvaluationSettings(
         call_timeout_s=settings.policy_call_timeout_s,

@@ -22,6 +22,7 @@ async def main() -> None:
     token = issue_token(settings.auth_secret.get_secret_value(), "evaluator", ["evaluator"])
     env = AsyncEnvClient(settings.env_url, token, timeout=120.0)
     try:
+        await runtime.rename_untagged(redis)
         ctx = runtime.context(settings, redis, env)
         workers = [runtime.worker(settings, ctx, redis) for _ in range(max(1, settings.workers))]
         await asyncio.gather(*(w.serve() for w in workers))

@@ -17,12 +17,13 @@ import anyio
 from fastapi import FastAPI
 
 from services.common.app import ReadyCheck, ServiceLifespan, create_service_app
+from services.common.redis_client import rename_untagged_keys_at_start
 from services.common.tasks import cancel_and_wait
 from services.model import shipped
 from services.model.api import jobs, models, priors, sessions
 from services.model.api.limits import InferenceLimits
 from services.model.config import ModelSettings
-from services.model.jobs.records import JobRecords
+from services.model.jobs.records import JobRecords, untagged_job_key
 from services.model.jobs.runner import JobRunner
 from services.model.scene_source import EnvScenes
 from services.model.serving import ModelServing
@@ -31,6 +32,7 @@ from services.model.store import ModelStore, net_config_from, random_init_versio
 
 log = logging.getLogger("ifr.model")
 VERSION = "0.1.0"
+KEYS_TAGGED = "ifr:model:keys-tagged"  # set once the job keys named before the hash tags are renamed
 NO_MODEL = (
     "the model store has no version: train one (POST /v1/jobs with net_config) and promote it "
     "(POST /v1/models/{version}/promote, admin token), or set IFR_MODEL_SERVE_RANDOM_INIT=true"
@@ -114,6 +116,7 @@ def _lifespan(settings: ModelSettings) -> ServiceLifespan:
         app.state.env_scenes = EnvScenes(settings.env_url, settings.auth_secret.get_secret_value())
         app.state.sessions = SessionStore(app.state.redis, serving, settings.session_ttl_s)
         app.state.jobs = JobRecords(app.state.redis, retention_s=settings.job_retention_s)
+        await rename_untagged_keys_at_start(app.state.redis, KEYS_TAGGED, [("ifr:model:job*", untagged_job_key)])
         runner = app.state.job_runner = JobRunner(app.state.jobs, settings)
         tasks = [
             asyncio.create_task(_load_promoted(app, serving, settings)),

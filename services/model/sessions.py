@@ -4,6 +4,9 @@ robot's own stack, kept in Redis.
 A session stores what inference needs without the clouds (features, R^b, centres, scales) plus the
 current belief and the observed rows, under an idle TTL; so it survives a restart of the service
 and keeps answering with the model version it started with. The rule is ``adaptation.decide``.
+
+Keys: ``ifr:model:session:{<id>}`` (hash: ``meta`` JSON, ``arrays`` codec bytes) and the lock that
+serialises its updates, ``ifr:model:session:{<id>}:lock``; one hash tag, so one slot on a cluster.
 """
 
 from __future__ import annotations
@@ -14,13 +17,13 @@ import uuid
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
-from redis.asyncio import Redis
 
 from services.common.adaptation import Rule, decide, final_graph, write_observations
 from services.common.auth import Principal, may_access
 from services.common.budget import interaction_budget
 from services.common.codec import pack, unpack
 from services.common.errors import ApiError
+from services.common.redis_client import RedisClient
 from services.common.schemas.models import Observation, SessionState
 from services.model.serving import EncodedScene, LoadedModel, ModelServing
 
@@ -28,7 +31,12 @@ _ARRAYS = ("feats", "binary_prior", "centres", "scales", "belief")
 
 
 def session_key(session_id: str) -> str:
-    return f"ifr:model:session:{session_id}"
+    """The session's hash; its lock is ``<this>:lock``, under the same hash tag (one slot)."""
+    return f"ifr:model:session:{{{session_id}}}"
+
+
+def lock_key(session_id: str) -> str:
+    return session_key(session_id) + ":lock"
 
 
 @dataclass
@@ -75,7 +83,7 @@ def observation_problem(obs: Observation, n: int, where: str) -> ApiError | None
 
 
 class SessionStore:
-    def __init__(self, redis: Redis, serving: ModelServing, ttl_s: int) -> None:
+    def __init__(self, redis: RedisClient, serving: ModelServing, ttl_s: int) -> None:
         self.redis = redis
         self.serving = serving
         self.ttl_s = ttl_s
@@ -151,7 +159,7 @@ class SessionStore:
     async def observe(self, session_id: str, principal: Principal, obs: Observation) -> SessionState:
         """Write the observed row, rerun SR-Posterior-Net with the session's own version, decide."""
         # one update at a time per session: two robots' posts must not drop each other's row
-        lock = self.redis.lock(session_key(session_id) + ":lock", timeout=30, blocking_timeout=30)
+        lock = self.redis.lock(lock_key(session_id), timeout=30, blocking_timeout=30)
         async with lock:
             session = await self._load(session_id, principal)
             record, n = session.record, session.scene.num_objects

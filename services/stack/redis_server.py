@@ -7,6 +7,7 @@ import shutil
 import socket
 import subprocess
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 from services.stack.processes import alive, spawn, stop
@@ -22,8 +23,11 @@ def find_redis_server(install: bool = True) -> str:
     if install and os.geteuid() == 0 and shutil.which("apt-get"):
         print("redis-server missing: installing Debian's package (apt-get install redis-server)...")
         subprocess.run(["apt-get", "update", "-qq"], check=False)
-        subprocess.run(["apt-get", "install", "-y", "-qq", "redis-server"], check=False,
-                       env={**os.environ, "DEBIAN_FRONTEND": "noninteractive"})
+        subprocess.run(
+            ["apt-get", "install", "-y", "-qq", "redis-server"],
+            check=False,
+            env={**os.environ, "DEBIAN_FRONTEND": "noninteractive"},
+        )
         path = shutil.which("redis-server")
         if path:
             return path
@@ -40,11 +44,19 @@ class RedisServer:
     """One redis-server process. ``stop()`` then ``start()`` keeps the port, password and data, so a
     test can take Redis away and bring it back."""
 
-    def __init__(self, directory: Path, port: int, password: str, pid_path: Path | None = None) -> None:
+    def __init__(
+        self,
+        directory: Path,
+        port: int,
+        password: str,
+        pid_path: Path | None = None,
+        extra_args: Sequence[str] = (),
+    ) -> None:
         self.directory = directory
         self.port = port
         self.password = password
         self.pid_path = pid_path
+        self.extra_args = tuple(extra_args)  # more redis-server options (a cluster node's, in the tests)
         self.pid: int | None = None
 
     @property
@@ -55,9 +67,26 @@ class RedisServer:
         self.directory.mkdir(parents=True, exist_ok=True, mode=0o700)
         self.directory.chmod(0o700)  # the AOF holds every episode and token revocation
         argv = [
-            find_redis_server(), "--port", str(self.port), "--bind", "127.0.0.1", "--protected-mode", "yes",
-            "--requirepass", self.password, "--appendonly", "yes", "--appendfsync", "everysec",
-            "--dir", str(self.directory), "--save", "", "--daemonize", "no",
+            find_redis_server(),
+            "--port",
+            str(self.port),
+            "--bind",
+            "127.0.0.1",
+            "--protected-mode",
+            "yes",
+            "--requirepass",
+            self.password,
+            "--appendonly",
+            "yes",
+            "--appendfsync",
+            "everysec",
+            "--dir",
+            str(self.directory),
+            "--save",
+            "",
+            "--daemonize",
+            "no",
+            *self.extra_args,
         ]
         self.pid = spawn(argv, env=os.environ, log_path=self.directory / "redis.log", pid_path=self.pid_path)
         self._wait(timeout)

@@ -12,6 +12,7 @@ from services.common.budget import interaction_budget
 from services.common.schemas.episodes import Episode, EpisodeHistory, InteractionResult
 from services.env.benchmark import dynamics
 from services.env.benchmark.store import BenchmarkStore
+from services.env.episodes import episode_key
 from tests.env._replay import replay_records
 
 
@@ -171,7 +172,7 @@ def test_idle_ttl_is_refreshed_on_use_and_expiry_is_404(
     api: TestClient, auth: dict, scene_id: str, redis_url: str
 ) -> None:
     episode = _create(api, auth["participant"], scene_id, budget=3)
-    key = f"ifr:env:episode:{episode.episode_id}"
+    key = episode_key(episode.episode_id)
     client = redis_sync.Redis.from_url(redis_url)
     try:
         assert 0 < client.ttl(key) <= episode.idle_ttl_s

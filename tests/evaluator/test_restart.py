@@ -11,7 +11,7 @@ import redis as redis_sync
 
 from services.common.schemas.submissions import SubmissionCreate
 from services.evaluator.queue import GROUP, STREAM
-from services.evaluator.records import TaskResult, board_key, quota_key
+from services.evaluator.records import TaskResult, board_key, quota_key, tasks_key
 from services.stack.processes import alive
 from tests.evaluator.conftest import TASKS, wait_ended, wait_until
 
@@ -34,7 +34,7 @@ def test_a_submission_interrupted_by_a_restart_is_resumed_not_lost_nor_counted_t
     assert done.tasks_done == TASKS and len(done.results) == 4
 
     r = redis_sync.Redis.from_url(eval_stack.redis_url)
-    results = [TaskResult.model_validate_json(v) for v in r.hgetall(f"ifr:sub:{done.submission_id}:tasks").values()]
+    results = [TaskResult.model_validate_json(v) for v in r.hgetall(tasks_key(done.submission_id)).values()]
     assert sorted(t.task for t in results) == list(range(TASKS))  # every task once
     workers = {t.evaluated_by for t in results}
     assert len(workers) == 2  # tasks committed before the kill were kept, not replayed by the new worker

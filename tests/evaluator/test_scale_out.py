@@ -12,7 +12,7 @@ from pathlib import Path
 import redis as redis_sync
 
 from services.common.schemas.submissions import SubmissionCreate
-from services.evaluator.records import TaskResult
+from services.evaluator.records import TaskResult, tasks_key
 from services.stack.processes import alive, spawn, stop
 from tests.evaluator.conftest import EVAL_WORKERS, wait_ended, wait_until
 
@@ -46,7 +46,7 @@ def test_a_standalone_worker_takes_submissions_beside_the_services_own(eval_stac
     r = redis_sync.Redis.from_url(eval_stack.redis_url)
     by = {}
     for submitted in made:
-        results = r.hgetall(f"ifr:sub:{submitted.submission_id}:tasks").values()
+        results = r.hgetall(tasks_key(submitted.submission_id)).values()
         by[submitted.submission_id] = {TaskResult.model_validate_json(v).evaluated_by for v in results}
     assert all(len(workers) == 1 for workers in by.values())  # each submission by one worker...
     assert len(set.union(*by.values())) == len(made)  # ...and each by a different one

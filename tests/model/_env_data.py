@@ -25,7 +25,7 @@ def small_scenes(explorer: EnvClient, count: int, room_type: str = "bathroom") -
 
 @dataclass
 class Replay:
-    """What ``play_episodes`` wrote: stream ``ifr:replay:<stream>``, one episode per scene."""
+    """What ``play_episodes`` wrote: stream ``ifr:replay:{<stream>}``, one episode per scene."""
 
     stream: str
     scene_ids: list[str]

@@ -8,7 +8,7 @@ import time
 
 from services.common.redis_client import open_redis
 from services.common.schemas.models import JobRequest
-from services.model.jobs.records import JobRecords
+from services.model.jobs.records import INDEX, JobRecords, job_key
 
 TINY = {"preset": "tiny"}
 
@@ -32,7 +32,7 @@ def test_looking_for_work_does_not_scan_finished_jobs(redis_url: str) -> None:
         pending = await records.with_status("PENDING")
         cost = _commands(await redis.info("stats")) - before - 1  # the INFO itself counts once
         finished = await records.with_status("SUCCEEDED")
-        ttl = await redis.ttl("ifr:model:job:j0")
+        ttl = await redis.ttl(job_key("j0"))
         await redis.aclose()
         return cost, pending, finished, ttl
 
@@ -48,14 +48,15 @@ def test_expired_records_leave_the_listing(redis_url: str) -> None:
         redis = open_redis(redis_url)
         records = JobRecords(redis, retention_s=1)
         for job_id in ("old", "new"):
-            await records.create(job_id, "judge", JobRequest(job_id=job_id, kind="br", replay_stream="x",
-                                                             net_config=TINY), None)
+            await records.create(
+                job_id, "judge", JobRequest(job_id=job_id, kind="br", replay_stream="x", net_config=TINY), None
+            )
         await records.finish("old", "FAILED", "gone soon")
         deadline = time.monotonic() + 5
-        while await redis.exists("ifr:model:job:old") and time.monotonic() < deadline:
+        while await redis.exists(job_key("old")) and time.monotonic() < deadline:
             await asyncio.sleep(0.1)
         ids = await records.ids()
-        still_indexed = await redis.zrange("ifr:model:jobs", 0, -1)
+        still_indexed = await redis.zrange(INDEX, 0, -1)
         await redis.aclose()
         return [*ids, "|", *[x.decode() for x in still_indexed]]
 

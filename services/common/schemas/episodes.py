@@ -35,7 +35,7 @@ class EpisodeCreate(StrictModel):
     replay_stream: str | None = Field(
         default=None,
         pattern=r"^[a-z0-9][a-z0-9._-]{0,63}$",
-        description="evaluator scope: append each new interaction to Redis stream ifr:replay:<name>",
+        description="evaluator scope: append each new interaction to Redis stream ifr:replay:{<name>}",
     )
     owner: str | None = Field(
         default=None,

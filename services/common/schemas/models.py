@@ -181,7 +181,7 @@ class JobRequest(StrictModel):
         description="client-chosen id: resubmitting the same request returns the same job",
     )
     kind: Literal["br", "sr", "both"] = Field(description="train BR-Prior-Net, SR-Net, or BR then SR")
-    replay_stream: str = Field(pattern=r"^[a-z0-9][a-z0-9._-]{0,63}$", description="ifr:replay:<name>")
+    replay_stream: str = Field(pattern=r"^[a-z0-9][a-z0-9._-]{0,63}$", description="ifr:replay:{<name>}")
     epochs: int = Field(8, ge=1, le=1000)
     seed: int = Field(0, ge=0, le=SEED_MAX, description="torch and numpy seed of the job")
     batch_size: int | None = Field(

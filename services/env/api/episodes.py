@@ -4,8 +4,10 @@ Ownership: an episode belongs to the subject of the token that created it. Anoth
 **404** ``episode_not_found`` (the same answer as an unknown id, so episode ids cannot be probed);
 evaluators and admins reach every episode (``auth.may_access``).
 
-The interaction route is the hot path: one EVALSHA, no response-model serialisation (the body is
-assembled from the scene's cached row JSON), the scene and the episode facts from process caches.
+The interaction route is the hot path: one EVALSHA (two when the episode names a replay stream: the
+record is appended on the stream's slot, ``services/env/episodes.py``), no response-model serialisation
+(the body is assembled from the scene's cached row JSON), the scene and the episode facts from process
+caches.
 """
 
 from __future__ import annotations
@@ -16,7 +18,6 @@ from fastapi import APIRouter, Response
 
 from services.common.auth import ParticipantDep, Principal, may_access
 from services.common.errors import ApiError, ErrorResponse
-from services.common.replay import ReplayRecord
 from services.common.schemas.episodes import (
     Episode,
     EpisodeCreate,
@@ -107,18 +108,7 @@ async def interact(
         )
     loaded = await load_scene(scenes, facts.scene_id, principal)
     changed_json, changed_ids = loaded.row(object_id)
-    record = None
-    if facts.replay_stream is not None:
-        record = ReplayRecord(
-            **(facts.replay_tags.model_dump() if facts.replay_tags else {}),
-            scene_id=facts.scene_id,
-            episode_id=episode_id,
-            step=0,
-            object_id=object_id,
-            num_objects=facts.num_objects,
-            changed=changed_ids,
-        )
-    outcome = await episodes.interact(facts, object_id, changed_json, record)
+    outcome = await episodes.interact(facts, object_id, changed_json, changed_ids)
     return Response(_result_json(episode_id, object_id, outcome), media_type="application/json")
 
 

@@ -1,17 +1,23 @@
 """Job records in Redis: one hash per job, an index sorted by creation time, a capped log list.
 
-    ifr:model:job:<id>        hash: request, base, owner, status, message, created_at, started_at,
-                              finished_at, stop_requested, progress, history, result_version, runner,
-                              replay_upto, replay_records, replay_acknowledged (what a SUCCEEDED job used)
-    ifr:model:jobs            zset: job id -> created_at (listing, and the order jobs run in)
-    ifr:model:jobs:active     zset: the PENDING and RUNNING ones only, so the runner's once-a-second
-                              look for work costs one command however many jobs have finished
-    ifr:model:job:<id>:logs   list of log lines (the last LOG_LINES)
-    ifr:model:runner:<id>     a runner's heartbeat (expires when its process is gone)
+    ifr:model:{jobs}:job:<id>       hash: request, base, owner, status, message, created_at, started_at,
+                                    finished_at, stop_requested, progress, history, result_version, runner,
+                                    replay_upto, replay_records, replay_acknowledged (what a SUCCEEDED job used)
+    ifr:model:{jobs}                zset: job id -> created_at (listing, and the order jobs run in)
+    ifr:model:{jobs}:active         zset: the PENDING and RUNNING ones only, so the runner's once-a-second
+                                    look for work costs one command however many jobs have finished
+    ifr:model:{jobs}:job:<id>:logs  list of log lines (the last LOG_LINES)
+    ifr:model:runner:<id>           a runner's heartbeat (expires when its process is gone; used alone)
 
 Status changes go through one compare-and-set script, so a stop racing a start (or a worker's end)
 can never resurrect a finished job or leave one RUNNING after it ended. A job that ends expires
 (record and logs) after ``retention_s``; the indexes drop it when they next meet it.
+
+Every job key shares the hash tag ``{jobs}``: the create script writes a record and both indexes, and
+the transition script a record, its logs' expiry and the active index, each in one atomic step, which
+on Redis Cluster needs them in one slot. Jobs are few (each trains for minutes to hours), so the one
+slot they share is never the bottleneck; splitting them would trade the atomic create (no record
+without its index entries, which the runner finds work by) for a repair protocol.
 """
 
 from __future__ import annotations
@@ -20,12 +26,11 @@ import json
 import time
 from typing import Any
 
-from redis.asyncio import Redis
-
+from services.common.redis_client import RedisClient
 from services.common.schemas.models import EpochProgress, JobRequest, JobStatus
 
-INDEX = "ifr:model:jobs"
-ACTIVE = "ifr:model:jobs:active"
+INDEX = "ifr:model:{jobs}"
+ACTIVE = "ifr:model:{jobs}:active"
 LOG_LINES = 5000
 JOB_RETENTION_S = 30 * 86400
 ACTIVE_STATES = ("PENDING", "RUNNING")
@@ -59,7 +64,16 @@ return 0
 
 
 def job_key(job_id: str) -> str:
-    return f"ifr:model:job:{job_id}"
+    return f"{INDEX}:job:{job_id}"
+
+
+def untagged_job_key(key: str) -> str | None:
+    """A job key as named before the hash tags (``ifr:model:job:<id>[:logs]``, ``ifr:model:jobs[:active]``):
+    its name now, else None."""
+    if key in {"ifr:model:jobs", "ifr:model:jobs:active"}:
+        return INDEX + key.removeprefix("ifr:model:jobs")
+    rest = key.removeprefix("ifr:model:job:")
+    return None if rest == key or "{" in rest else job_key(rest)
 
 
 def _text(value: Any) -> str | None:
@@ -67,7 +81,7 @@ def _text(value: Any) -> str | None:
 
 
 class JobRecords:
-    def __init__(self, redis: Redis, retention_s: float = JOB_RETENTION_S) -> None:
+    def __init__(self, redis: RedisClient, retention_s: float = JOB_RETENTION_S) -> None:
         self.redis = redis
         self.retention_s = retention_s
         self._active_checked = False

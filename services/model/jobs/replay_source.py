@@ -1,4 +1,4 @@
-"""Replay for a training job through the Redis consumer group ``ifr:model:train`` of ``ifr:replay:<name>``.
+"""Replay for a training job through the Redis consumer group ``ifr:model:train`` of ``ifr:replay:{<name>}``.
 
 A job trains on ALL replay so far (every loop's, acknowledged or not) and acknowledges exactly what
 it used: at start it fixes ``upto``, the newest entry id, and takes delivery of the entries after
@@ -14,9 +14,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from redis.asyncio import Redis
 from redis.exceptions import ResponseError
 
+from services.common.redis_client import RedisClient
 from services.common.replay import STREAM_FIELD, ReplayRecord, stream_key
 
 GROUP = "ifr:model:train"
@@ -41,7 +41,7 @@ def _after(entry_id: str) -> str:
     return "(" + entry_id
 
 
-async def ensure_group(redis: Redis, key: str) -> None:
+async def ensure_group(redis: RedisClient, key: str) -> None:
     """Create the group at the start of the stream (the stream must exist); idempotent."""
     try:
         await redis.xgroup_create(key, GROUP, id="0")
@@ -50,14 +50,14 @@ async def ensure_group(redis: Redis, key: str) -> None:
             raise
 
 
-async def _last_delivered(redis: Redis, key: str) -> str:
+async def _last_delivered(redis: RedisClient, key: str) -> str:
     for group in await redis.xinfo_groups(key):
         if _text(group["name"]) == GROUP:
             return _text(group["last-delivered-id"])
     raise RuntimeError(f"consumer group {GROUP} of {key} vanished")
 
 
-async def _count(redis: Redis, key: str, start: str, end: str) -> int:
+async def _count(redis: RedisClient, key: str, start: str, end: str) -> int:
     n, cursor = 0, start
     while True:
         entries: Any = await redis.xrange(key, min=cursor, max=end, count=_BATCH)
@@ -67,7 +67,7 @@ async def _count(redis: Redis, key: str, start: str, end: str) -> int:
         cursor = _after(_text(entries[-1][0]))
 
 
-async def _read_all(redis: Redis, key: str, end: str) -> list[ReplayRecord]:
+async def _read_all(redis: RedisClient, key: str, end: str) -> list[ReplayRecord]:
     records: list[ReplayRecord] = []
     cursor = "-"
     while True:
@@ -78,7 +78,7 @@ async def _read_all(redis: Redis, key: str, end: str) -> list[ReplayRecord]:
         cursor = _after(_text(entries[-1][0]))
 
 
-async def claim(redis: Redis, name: str, consumer: str) -> ReplaySnapshot:
+async def claim(redis: RedisClient, name: str, consumer: str) -> ReplaySnapshot:
     """Fix ``upto``, take delivery (as ``consumer``) of the group's new entries up to it, return all
     records up to it. An empty or missing stream gives an empty snapshot and creates nothing."""
     key = stream_key(name)
@@ -98,7 +98,7 @@ async def claim(redis: Redis, name: str, consumer: str) -> ReplaySnapshot:
     return ReplaySnapshot(name, upto, await _read_all(redis, key, upto), delivered)
 
 
-async def acknowledge(redis: Redis, snapshot: ReplaySnapshot) -> int:
+async def acknowledge(redis: RedisClient, snapshot: ReplaySnapshot) -> int:
     """Acknowledge every pending entry of the group up to ``snapshot.upto``; -> how many."""
     if snapshot.upto is None:
         return 0
@@ -120,7 +120,7 @@ class GroupState:
     pending: int
 
 
-async def group_state(redis: Redis, name: str) -> GroupState | None:
+async def group_state(redis: RedisClient, name: str) -> GroupState | None:
     """None while no job has read the stream."""
     key = stream_key(name)
     try:
