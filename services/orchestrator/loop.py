@@ -25,6 +25,7 @@ import torch
 
 from services.common.clients.env import AsyncEnvClient
 from services.common.clients.model import AsyncModelClient
+from services.common.ray_runtime import connect
 from services.common.replay import ReplayTags
 from services.common.schemas.models import JobRequest
 from services.common.schemas.runs import LoopSummary, RunStatus
@@ -32,6 +33,7 @@ from services.orchestrator.policy.actor_critic import ActorCritic, PolicyConfig
 from services.orchestrator.policy.checkpoint import load_optimizer_state, load_policy, save_policy
 from services.orchestrator.policy.ppo import PPOConfig, RolloutBuffer, make_optimizer, ppo_update
 from services.orchestrator.rollout import RolloutContext, SceneTrajectory, play_scene
+from services.orchestrator.rollout_workers import Played, RolloutPool, play_in_parallel
 from services.orchestrator.runs import RunStore, SceneProgress
 from services.orchestrator.validation import validation_scores
 
@@ -159,36 +161,35 @@ class ExploreTrainRun:
         order = self._play_order(len(train))
         progress = await store.scenes(status.run_id, status.loop)
         ctx = self._rollout_context()
-        for index in order:
-            spent = sum(p.interactions for p in progress.values() if p.done)
-            if spent >= budget:
-                break
-            scene_id, num_objects = train[index]
-            known = progress.get(scene_id)
-            if known is not None and known.done:
-                continue
-            await self.check_stop()
-            if known is None:
-                episode = await self.deps.env.create_episode(
-                    scene_id,
-                    budget=min(num_objects, budget - spent),
-                    replay_stream=status.replay_stream,
-                    replay_tags=ReplayTags(
-                        run_id=status.run_id,
-                        loop=status.loop,
-                        model_version=ctx.model_version,
-                        policy_version=self.policy_version,
-                    ),
-                )
-                known = SceneProgress(episode.episode_id)
-                await store.start_scene(status.run_id, status.loop, scene_id, known.episode_id)
-            trajectory = await play_scene(ctx, scene_id, int(index), known.episode_id)
-            done = SceneProgress(known.episode_id, True, trajectory.interactions)
-            await store.commit_scene(status.run_id, status.loop, scene_id, done, trajectory.to_bytes())
-            await self.deps.env.close_episode(known.episode_id)
-            progress[scene_id] = done
-            status.interactions_spent = spent + trajectory.interactions
-            await self.save()
+        workers, nodes = status.request.rollout_workers, []
+        if workers > 1:
+            nodes = await self._explore_on_actors(order, train, progress, ctx, budget, workers)
+        else:
+            for index in order:
+                spent = sum(p.interactions for p in progress.values() if p.done)
+                if spent >= budget:
+                    break
+                scene_id, num_objects = train[index]
+                known = progress.get(scene_id)
+                if known is not None and known.done:
+                    continue
+                await self.check_stop()
+                if known is None:
+                    episode = await self.deps.env.create_episode(
+                        scene_id,
+                        budget=min(num_objects, budget - spent),
+                        replay_stream=status.replay_stream,
+                        replay_tags=self._replay_tags(ctx),
+                    )
+                    known = SceneProgress(episode.episode_id)
+                    await store.start_scene(status.run_id, status.loop, scene_id, known.episode_id)
+                trajectory = await play_scene(ctx, scene_id, int(index), known.episode_id)
+                done = SceneProgress(known.episode_id, True, trajectory.interactions)
+                await store.commit_scene(status.run_id, status.loop, scene_id, done, trajectory.to_bytes())
+                await self.deps.env.close_episode(known.episode_id)
+                progress[scene_id] = done
+                status.interactions_spent = spent + trajectory.interactions
+                await self.save()
         trajectories = await self._trajectories()
         rewards = [t.reward for traj in trajectories for t in traj.transitions]
         status.interactions_spent = sum(t.interactions for t in trajectories)
@@ -199,6 +200,8 @@ class ExploreTrainRun:
             scenes=len(trajectories),
             mean_reward=float(np.mean(rewards)) if rewards else 0.0,
             explore_s=time.monotonic() - started,
+            rollout_workers=workers,
+            rollout_nodes=nodes,
         )
         status.loops = [s for s in status.loops if s.loop != status.loop] + [summary]
         status.mean_reward = summary.mean_reward
@@ -207,6 +210,75 @@ class ExploreTrainRun:
             f"mean reward {summary.mean_reward:.3f} ({summary.explore_s:.1f} s)"
         )
         status.phase = "TRAIN" if status.request.train else "UPDATE_POLICY"
+
+    async def _explore_on_actors(
+        self,
+        order: np.ndarray,
+        train: list[tuple[str, int]],
+        progress: dict[str, SceneProgress],
+        ctx: RolloutContext,
+        budget: int,
+        workers: int,
+    ) -> list[str]:
+        """EXPLORE with ``workers`` scenes in flight on Ray actors (rollout_workers.py); -> the nodes."""
+        status, store = self.status, self.deps.store
+        ray = await asyncio.to_thread(connect)
+        given: dict[str, int] = {}  # scene -> the budget its episode was opened with
+        episodes: dict[str, str] = {}
+        resumed = []
+        for index in order:  # a crash left these started: they finish first, on their own episodes
+            scene_id = train[index][0]
+            known = progress.get(scene_id)
+            if known is not None and not known.done:
+                history = await self.deps.env.get_episode(known.episode_id)
+                given[scene_id], episodes[scene_id] = history.budget, known.episode_id
+                resumed.append((scene_id, int(index), known.episode_id))
+        reserved = sum(p.interactions for p in progress.values() if p.done) + sum(given.values())
+        fresh = iter(index for index in order if train[index][0] not in progress)
+
+        async def next_scene() -> tuple[str, int, str] | None:
+            nonlocal reserved
+            await self.check_stop()
+            index = next(fresh, None)
+            if index is None or reserved >= budget:
+                return None
+            scene_id, num_objects = train[index]
+            give = min(num_objects, budget - reserved)
+            episode = await self.deps.env.create_episode(
+                scene_id, budget=give, replay_stream=status.replay_stream, replay_tags=self._replay_tags(ctx)
+            )
+            await store.start_scene(status.run_id, status.loop, scene_id, episode.episode_id)
+            reserved += give
+            given[scene_id], episodes[scene_id] = give, episode.episode_id
+            return scene_id, int(index), episode.episode_id
+
+        nodes: set[str] = set()
+
+        async def on_done(played: Played) -> None:
+            nonlocal reserved
+            scene_id, spent = played.scene_id, played.trajectory.interactions
+            done = SceneProgress(episodes[scene_id], True, spent)
+            await store.commit_scene(status.run_id, status.loop, scene_id, done, played.trajectory.to_bytes())
+            await self.deps.env.close_episode(episodes[scene_id])
+            progress[scene_id] = done
+            reserved -= given[scene_id] - spent  # what the policy left unspent goes to later scenes
+            nodes.add(played.node_id)
+            status.interactions_spent = sum(p.interactions for p in progress.values() if p.done)
+            await self.save()
+
+        pool = await asyncio.to_thread(RolloutPool, ray, workers, self.deps.env, self.deps.model, ctx)
+        try:
+            await play_in_parallel(pool, resumed, next_scene, on_done, workers)
+        finally:
+            await asyncio.to_thread(pool.close)
+        await self.log(f"loop {status.loop}: {workers} rollout workers on {len(nodes)} node(s)")
+        return sorted(nodes)
+
+    def _replay_tags(self, ctx: RolloutContext) -> ReplayTags:
+        status = self.status
+        return ReplayTags(
+            run_id=status.run_id, loop=status.loop, model_version=ctx.model_version, policy_version=self.policy_version
+        )
 
     async def train(self) -> None:
         status = self.status

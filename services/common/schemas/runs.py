@@ -61,6 +61,15 @@ class RunRequest(StrictModel):
         "multiplies bfloat16 natively (AMX / AVX512-BF16: about 1.5x faster), else float32 (emulated bfloat16 "
         "is about 6x slower); README, Speed",
     )
+    rollout_workers: int = Field(
+        default=1,
+        ge=1,
+        le=64,
+        description="EXPLORE plays this many scenes at once on Ray actors (each calls env and model over HTTP; "
+        "replay stays once per interaction; a lost actor's scene is replayed by another); > 1 needs the "
+        "orchestrator on a Ray cluster (IFR_RAY_ADDRESS). With more than one, how a loop's budget splits "
+        "over scenes depends on the order they finish",
+    )
     train_workers: int = Field(
         default=1,
         ge=1,
@@ -105,6 +114,8 @@ class LoopSummary(BaseModel):
     promoted: bool | None = Field(default=None, description="whether this loop's version became the served one")
     policy: dict[str, float] = Field(default_factory=dict, description="PPO's losses/* and charts/* figures")
     explore_s: float = 0.0
+    rollout_workers: int = Field(default=1, description="how many workers played this loop's scenes")
+    rollout_nodes: list[str] = Field(default_factory=list, description="the Ray nodes they ran on (empty in-process)")
     train_s: float = 0.0
     update_s: float = 0.0
 

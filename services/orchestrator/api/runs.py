@@ -11,6 +11,7 @@ from fastapi import APIRouter, Depends, Query, Request, Response
 
 from services.common.auth import EvaluatorDep, Principal, may_access
 from services.common.errors import ApiError, ErrorResponse
+from services.common.ray_runtime import ADDRESS_ENV, ray_address
 from services.common.schemas.runs import ACTIVE_RUN_STATES, TERMINAL_RUN_STATES, RunLogs, RunPage, RunRequest, RunStatus
 from services.orchestrator.runs import RunStore
 
@@ -50,6 +51,11 @@ async def start_run(
         raise ApiError.for_field(
             403, "insufficient_scope", "promote", "promote 'force' (served whatever it scores) needs an admin token"
         )
+    if body.rollout_workers > 1 and ray_address() is None:
+        message = (
+            f"rollout_workers {body.rollout_workers} needs a Ray cluster: start the orchestrator with {ADDRESS_ENV}"
+        )
+        raise ApiError.for_field(422, "no_cluster", "rollout_workers", message)
     status, created = await store.create(body, principal.subject)
     await _place(store, [status])
     if created:
