@@ -38,4 +38,5 @@ nav:
   - Results: results.md
   - Remote evaluation: remote-evaluation.md
   - Speed: speed.md
+  - Past one machine: scale-out.md
   - Reference: reference.md

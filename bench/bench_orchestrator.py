@@ -2,6 +2,7 @@
 
     .venv/bin/python bench/bench_orchestrator.py [--room-type bathroom] [--loops 1] [--interactions 1000]
         [--settings gae,release] [--epochs 8] [--preset cpu] [--data-dir var/data]
+        [--cluster-nodes 2 --rollout-workers 1,2 [--train-workers 2]]
 
 Starts a private redis-server and the three services (``python -m services.X``, fresh model store: a
 random-init version), then runs one explore-train run per PPO setting, every run starting from that
@@ -9,6 +10,10 @@ same version (``base_version``: the served random init, or ``--base-version`` of
 with the same seed (``--no-train``: the policies alone, against that fixed model), and prints per
 loop: interactions, exploration time (env + posteriors + policy, per interaction), training-job time,
 policy-update time, mean reward and validation F1. Figures, not assertions; the load average is printed with them.
+
+With ``--cluster-nodes N`` a local Ray cluster of N nodes is started first (services/stack/ray_cluster.py)
+and the services join it; ``--rollout-workers 1,2`` runs each setting once per count, side by side, and
+prints exploration's interactions/s with the ratio to the first count.
 """
 
 from __future__ import annotations
@@ -16,6 +21,7 @@ from __future__ import annotations
 import argparse
 import os
 import shutil
+import subprocess
 import sys
 import tempfile
 import time
@@ -27,8 +33,10 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 from services.common.auth import issue_token  # noqa: E402
 from services.common.clients.model import ModelClient  # noqa: E402
 from services.common.clients.orchestrator import OrchestratorClient  # noqa: E402
+from services.common.ray_runtime import ADDRESS_ENV, loopback_environment  # noqa: E402
 from services.common.schemas.runs import RunRequest, RunStatus  # noqa: E402
 from services.stack.local import LocalStack  # noqa: E402
+from services.stack.ray_cluster import read_state  # noqa: E402
 from services.stack.redis_server import free_port  # noqa: E402
 
 
@@ -67,6 +75,8 @@ def main() -> None:
     parser.add_argument("--max-train-scenes", type=int, default=None)
     parser.add_argument("--data-dir", default=os.environ.get("IFR_DATA_DIR", "var/data"))
     parser.add_argument("--train-workers", type=int, default=1, help="Ray Train workers a job")
+    parser.add_argument("--rollout-workers", default="1", help="comma-separated: one run per count")
+    parser.add_argument("--cluster-nodes", type=int, default=0, help="start a local Ray cluster of this many nodes")
     parser.add_argument("--no-train", action="store_true", help="explore + policy updates only, fixed model")
     parser.add_argument("--model-store", default=None, help="copy this model store in (default: a fresh one)")
     parser.add_argument("--base-version", default=None, help="the version every run starts from (default: served)")
@@ -80,6 +90,25 @@ def main() -> None:
         shutil.copytree(args.model_store, root / "models", ignore=shutil.ignore_patterns("cache"))
     if args.preset:
         base["IFR_MODEL_INIT_PRESET"] = args.preset
+    cluster = None
+    if args.cluster_nodes:
+        cluster = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "services.stack.ray_cluster",
+                "--nodes",
+                str(args.cluster_nodes),
+                "--state-dir",
+                str(root / "ray"),
+            ],
+            env={**os.environ, **loopback_environment()},
+        )
+        while (state := read_state(root / "ray")) is None:
+            assert cluster.poll() is None, "the Ray cluster did not start"
+            time.sleep(0.5)
+        base.update({ADDRESS_ENV: state["address"], **loopback_environment()})
+        print(f"Ray cluster of {args.cluster_nodes} nodes at {state['address']}", flush=True)
     stack = LocalStack(root, base_env=base)
     urls = stack.up(timeout=300)
     try:
@@ -90,9 +119,12 @@ def main() -> None:
         print(f"load average at start: {os.getloadavg()}; runs start from {served}", flush=True)
         results = []
         with OrchestratorClient(urls["orchestrator"], token) as client:
-            for setting in args.settings.split(","):
+            for setting, workers in [
+                (s, int(w)) for s in args.settings.split(",") for w in args.rollout_workers.split(",")
+            ]:
                 request = RunRequest(
-                    run_id=f"bench-{setting}",
+                    run_id=f"bench-{setting}-w{workers}",
+                    rollout_workers=workers,
                     room_types=[args.room_type],
                     loops=args.loops,
                     interactions_per_loop=args.interactions,
@@ -107,9 +139,22 @@ def main() -> None:
                 results.append(wait(client, request.run_id or ""))
         for status in results:
             report(status)
+        first = None
+        for status in results:
+            explored = sum(s.interactions for s in status.loops)
+            rate = explored / max(1e-9, sum(s.explore_s for s in status.loops))
+            first = first or rate
+            nodes = sorted({n[:8] for s in status.loops for n in s.rollout_nodes})
+            print(
+                f"{status.run_id}: explore {rate:.1f} interactions/s (x{rate / first:.2f}), "
+                f"nodes {nodes or 'in-process'}"
+            )
         print(f"\nload average at end: {os.getloadavg()}")
     finally:
         stack.down()
+        if cluster is not None:
+            cluster.terminate()
+            cluster.wait(timeout=60)
 
 
 if __name__ == "__main__":
