@@ -271,7 +271,8 @@ class ExploreTrainRun:
             await play_in_parallel(pool, resumed, next_scene, on_done, workers)
         finally:
             await asyncio.to_thread(pool.close)
-        await self.log(f"loop {status.loop}: {workers} rollout workers on {len(nodes)} node(s)")
+        lost = f"; {pool.replaced} lost actor(s) replaced, their scenes played again" if pool.replaced else ""
+        await self.log(f"loop {status.loop}: {workers} rollout workers on {len(nodes)} node(s){lost}")
         return sorted(nodes)
 
     def _replay_tags(self, ctx: RolloutContext) -> ReplayTags:

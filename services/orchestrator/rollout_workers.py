@@ -67,6 +67,7 @@ class RolloutPool:
             },
         )
         self.actors = [self.remote.remote(*self.args) for _ in range(workers)]
+        self.replaced = 0  # actors that died and were replaced
 
     async def play(self, worker: int, scene_id: str, scene_index: int, episode_id: str) -> Played:
         """Play on actor ``worker``; an actor that dies is replaced and the scene played again."""
@@ -78,6 +79,7 @@ class RolloutPool:
                 if attempt == ACTOR_RESTARTS:
                     raise
                 self.actors[worker] = self.remote.remote(*self.args)
+                self.replaced += 1
         raise AssertionError("unreachable")
 
     def close(self) -> None:

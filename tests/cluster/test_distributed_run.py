@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import signal
 import time
 from pathlib import Path
 
@@ -36,13 +38,32 @@ def replay_records(redis_url: str, stream: str) -> list[ReplayRecord]:
     return [ReplayRecord.model_validate_json(fields[b"record"]) for _, fields in entries]
 
 
+def kill_a_rollout_actor() -> bool:
+    """SIGKILL one rollout actor's process (Ray titles it ray::RolloutActor...)."""
+    for proc in Path("/proc").iterdir():
+        try:
+            if proc.name.isdigit() and b"ray::RolloutActor" in (proc / "cmdline").read_bytes():
+                os.kill(int(proc.name), signal.SIGKILL)
+                return True
+        except OSError:
+            continue
+    return False
+
+
 def test_a_run_explores_on_two_actors_and_trains_on_two_workers(cluster_stack, tokens, redis_url, ray_cluster):
+    """...and an actor killed mid-EXPLORE is replaced, its scene played again, replay still exact."""
     spec = dict(
-        room_types=["bathroom"], loops=1, interactions_per_loop=60, max_train_scenes=8, validation_scenes=2,
+        room_types=["bathroom"], loops=1, interactions_per_loop=120, max_train_scenes=12, validation_scenes=2,
         epochs=2, seed=0, rollout_workers=2, train_workers=2,
     )  # fmt: skip
     with OrchestratorClient(cluster_stack[2].url, tokens["evaluator"]) as client:
         client.start_run(RunRequest(run_id="wide", **spec))
+        deadline = time.monotonic() + 300
+        while not (
+            (s := client.run("wide")).phase == "EXPLORE" and s.interactions_spent > 0 and kill_a_rollout_actor()
+        ):
+            assert time.monotonic() < deadline and s.phase in {"BASELINE", "EXPLORE"}, s
+            time.sleep(0.1)
         deadline = time.monotonic() + 600
         while (status := client.run("wide")).status not in {"SUCCEEDED", "FAILED", "STOPPED"}:
             assert time.monotonic() < deadline, status
@@ -54,9 +75,9 @@ def test_a_run_explores_on_two_actors_and_trains_on_two_workers(cluster_stack, t
     cluster_nodes = {n["node_id"] for n in nodes(ray_cluster)}
     assert set(loop.rollout_nodes) == cluster_nodes and len(cluster_nodes) == 2  # both nodes played scenes
     records = replay_records(redis_url, status.replay_stream)
-    assert len(records) == status.interactions_total == loop.interactions == 60  # exactly the budget, once each
+    assert len(records) == status.interactions_total == loop.interactions == 120  # exactly the budget, once each
     assert len({r.record_id for r in records}) == len(records)
-    assert "2 rollout workers on 2 node(s)" in logs
+    assert "2 rollout workers on 2 node(s); 1 lost actor(s) replaced" in logs
 
 
 def test_workers_without_a_cluster_are_refused_at_submission(start_service, tmp_path, tokens, monkeypatch):
