@@ -4,6 +4,7 @@ codec on both directions, and the JSON error shape turned back into ``ApiError``
 from __future__ import annotations
 
 import json
+import time
 from dataclasses import dataclass, field
 from typing import Any, Generic, Self, TypeVar
 from urllib.parse import quote
@@ -89,6 +90,16 @@ def _as_error(response: httpx.Response) -> ApiError:
         return ApiError(response.status_code, "http_error", response.text[:200] or response.reason_phrase)
 
 
+def retry_after_s(response: httpx.Response) -> float | None:
+    """The seconds a 429's ``Retry-After`` asks for (delta-seconds form), else None."""
+    if response.status_code != 429:
+        return None
+    try:
+        return max(0.0, float(response.headers.get("retry-after", "")))
+    except ValueError:
+        return None
+
+
 class ServiceClient:
     """Synchronous client; ``binary=True`` asks for (and sends) the binary encoding."""
 
@@ -96,10 +107,13 @@ class ServiceClient:
 
     def __init__(
         self, base_url: str, token: str | None = None, *, timeout: float = 30.0,
-        transport: httpx.BaseTransport | None = None,
+        transport: httpx.BaseTransport | None = None, wait_on_429_s: float = 0.0,
     ) -> None:
+        """``wait_on_429_s``: a 429 with ``Retry-After`` is waited out and the call repeated, up to this many
+        seconds of waiting per call (0: the 429 is raised at once, for callers that must not stall)."""
         self.base_url = base_url.rstrip("/")
         self.token = token
+        self.wait_on_429_s = wait_on_429_s
         self._http = httpx.Client(base_url=self.base_url, timeout=timeout, limits=POOL_LIMITS, transport=transport)
 
     def request(
@@ -107,10 +121,16 @@ class ServiceClient:
         params: dict[str, Any] | None = None, binary: bool = False, binary_body: bool = False,
     ) -> Any:
         content, extra = _encode(body, binary_body)
-        response = self._http.request(
-            method, path, content=content, params=params, headers={**_headers(self.token, binary), **extra}
-        )
-        return decode_response(response)
+        waited = 0.0
+        while True:
+            response = self._http.request(
+                method, path, content=content, params=params, headers={**_headers(self.token, binary), **extra}
+            )
+            pause = retry_after_s(response)
+            if pause is None or waited + pause > self.wait_on_429_s:
+                return decode_response(response)
+            time.sleep(pause)
+            waited += pause
 
     def call(self, call: Call[Any]) -> Any:
         return call.parse(self.request(call.method, call.path, **call.kwargs(self.binary)))

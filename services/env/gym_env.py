@@ -402,6 +402,9 @@ def _budget_spec(budget: int | None, budget_fraction: float | None) -> tuple[int
     return budget, budget_fraction
 
 
+RATE_LIMIT_PATIENCE_S = 120.0  # per call: longer than any limit's window (a minute), so a step waits, not fails
+
+
 def make_env(
     *,
     data_dir: str | Path | None = None,
@@ -415,13 +418,13 @@ def make_env(
     in process on ``data_dir``; with ``model_url`` the model service is the belief provider (and the
     feature source: ``feature_dim`` defaults to 64 then). Other kwargs go to the flavour's constructor."""
     if model_url is not None:
-        provider = ModelBeliefProvider(
-            ModelClient(model_url, token), model_version=model_version, by_scene_id=env_url is not None
-        )
+        # a training loop outruns a participant token's inference limit: wait out its 429s, as asked
+        model = ModelClient(model_url, token, wait_on_429_s=RATE_LIMIT_PATIENCE_S)
+        provider = ModelBeliefProvider(model, model_version=model_version, by_scene_id=env_url is not None)
         kwargs.setdefault("belief_provider", provider)
         kwargs.setdefault("feature_dim", 64)
     if env_url is not None:
-        return InteractiveRelationEnv.remote(env_url, token, **kwargs)
+        return InteractiveRelationEnv.remote(EnvClient(env_url, token, wait_on_429_s=RATE_LIMIT_PATIENCE_S), **kwargs)
     return InteractiveRelationEnv.in_process(data_dir, **kwargs)
 
 

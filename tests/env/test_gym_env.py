@@ -219,3 +219,33 @@ def test_sb3_contribs_maskable_ppo_trains_on_it_and_never_takes_a_masked_action(
     agent = sb3_contrib.MaskablePPO("MultiInputPolicy", env, n_steps=32, batch_size=16, n_epochs=1, seed=0)
     agent.learn(total_timesteps=64)
     assert env.steps >= 64 and env.masked_taken == 0
+
+
+def test_the_registered_env_waits_out_a_participant_tokens_rate_limit(
+    start_service, tokens: dict, small_scene_ids: list[str]
+) -> None:
+    """With a participant token the model service's inference limit (here 60 a minute, a burst of 3)
+    answers 429 + Retry-After within a few steps; the registered env waits them out and keeps stepping
+    where it raised ApiError 429 before."""
+    env_service = start_service("env")
+    limited = {**TINY_SERVED, "IFR_MODEL_INFERENCE_PER_MINUTE": "60", "IFR_MODEL_INFERENCE_BURST": "3"}
+    model_service = start_service("model", extra_env=limited)
+    token = tokens["participant"]
+    with ModelClient(model_service.url, token) as model:  # the limit is real: a plain client hits it
+        with pytest.raises(ApiError) as refused:
+            for _ in range(10):
+                model.posterior(scene_id=small_scene_ids[0])
+        assert refused.value.status == 429
+    env = gymnasium.make(
+        ENV_ID, env_url=env_service.url, token=token, model_url=model_service.url, scene_ids=small_scene_ids,
+        max_objects=MAX_OBJECTS, budget=3, feature_dim=24,
+    )  # fmt: skip
+    steps = 0
+    env.reset(seed=0)
+    while steps < 8:  # each step asks for a posterior: several times the burst
+        _, _, terminated, truncated, _ = env.step(int(np.flatnonzero(env.unwrapped.action_masks())[0]))
+        steps += 1
+        if terminated or truncated:
+            env.reset()
+    env.close()
+    assert steps == 8
