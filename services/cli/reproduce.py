@@ -30,12 +30,16 @@ from services.reproduce.cells import CellStore
 from services.reproduce.config import PRESETS, ROOM_TYPES, ReproduceConfig
 from services.reproduce.methods import METHODS
 from services.reproduce.provenance import ProvenanceMismatch, RunContext, RunLog, code_version, new_run_id
-from services.reproduce.report import write_all
-from services.reproduce.schedule import Schedule
-from services.reproduce.training import MissingModelVersion, Trainer
 
 ALL_METHODS = ",".join(m.name for m in METHODS)
-REFUSALS = (ProvenanceMismatch, MissingModelVersion)
+
+
+def _refusals() -> tuple[type[Exception], ...]:
+    """What refuses a schedule. The schedule, its trainer (torch) and the report (matplotlib) are imported
+    when a reproduction runs, not by every `ifr` command (each one imports this module)."""
+    from services.reproduce.training import MissingModelVersion
+
+    return (ProvenanceMismatch, MissingModelVersion)
 
 
 class Refused(Exception):
@@ -115,6 +119,9 @@ def reproduce(
         )
     except ValueError as exc:
         raise typer.BadParameter(str(exc)) from None
+    from services.reproduce.report import write_all
+
+    refusals = _refusals()
     started = time.time()
     context = RunContext(
         run_id=new_run_id(started),
@@ -140,7 +147,7 @@ def reproduce(
         log.update(context.run_id, outcome="refused", reason=str(exc), finished_at=time.time())
         typer.echo(f"refused: {exc}", err=True)
         raise typer.Exit(2) from None
-    except REFUSALS as exc:  # raised while the schedule ran: what it played so far is saved
+    except refusals as exc:  # raised while the schedule ran: what it played so far is saved
         log.update(context.run_id, outcome="stopped", reason=str(exc), finished_at=time.time())
         typer.echo(f"stopped: {exc}", err=True)
         raise typer.Exit(2) from None
@@ -220,6 +227,9 @@ def _run_schedule(config: ReproduceConfig, context: RunContext, meta: dict[str, 
         typer.echo("no IFR_AUTH_SECRET (environment or var/stack.env): run `make up` first", err=True)
         raise typer.Exit(2)
     token = issue_token(secret, "reproduce", ["admin"], ttl_seconds=7 * 24 * 3600)
+    from services.reproduce.schedule import Schedule
+    from services.reproduce.training import Trainer
+
     urls = service_urls()
     with EnvClient(urls["env"], token, timeout=120) as env, ModelClient(urls["model"], token, timeout=300) as model:
         try:  # what the cells are played on, from env itself (its ready answer): one call at the start
@@ -243,7 +253,7 @@ def _run_schedule(config: ReproduceConfig, context: RunContext, meta: dict[str, 
         schedule = Schedule(config, env, model, trainer, context, progress=typer.echo)
         try:
             schedule.preflight()
-        except REFUSALS as exc:
+        except _refusals() as exc:
             raise Refused(str(exc)) from None
         schedule.run()
     meta["trainings"] = trainer.state.data
