@@ -1,4 +1,5 @@
-"""Shared fixtures: one cold cache per test session, with a handful of real scenes built in it."""
+"""Shared fixtures: one cold cache per test session, with a handful of real scenes built in it. (The
+run's shared cache, ``data_dir`` of tests/conftest.py, is the one the full benchmark is built in.)"""
 
 from __future__ import annotations
 
@@ -13,13 +14,13 @@ SAMPLE_IDS = ("kitchen-train-0000", "bathroom-test-0001", "bedroom-train-0002", 
 
 
 @pytest.fixture(scope="session")
-def data_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def cold_data_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return tmp_path_factory.mktemp("ifr-data")
 
 
 @pytest.fixture(scope="session")
-def store(data_dir: Path) -> BenchmarkStore:
-    return BenchmarkStore(data_dir)
+def store(cold_data_dir: Path) -> BenchmarkStore:
+    return BenchmarkStore(cold_data_dir)
 
 
 @pytest.fixture(scope="session")

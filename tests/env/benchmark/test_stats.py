@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import os
 from collections import Counter
+from functools import cache
+from pathlib import Path
 
 import pytest
 
@@ -12,6 +14,10 @@ from services.env.benchmark.stats import FIGURES, GROUPS, PAPER, SceneFigures, l
 from services.env.benchmark.store import BenchmarkStore, benchmark_definition
 
 TOLERANCE = 0.15
+# A scene's layout figures are a pure function of (room type, split, index): the tests below share the
+# ones they have in common (the reachability scan starts with the scenes the samples took) instead of
+# composing them again.
+_layout = cache(layout_figures)
 
 
 def _sample(per_group: int) -> list[SceneFigures]:
@@ -21,7 +27,7 @@ def _sample(per_group: int) -> list[SceneFigures]:
         key = "ood" if split == "ood" else rt
         if split == "ood" or (split == "train" and taken[key] < per_group):  # every OOD scene
             taken[key] += 1
-            out.append(layout_figures(rt, split, index))
+            out.append(_layout(rt, split, index))
     return out
 
 
@@ -45,7 +51,7 @@ def test_sample_statistics_match_the_paper() -> None:
 def test_every_relation_type_is_reachable() -> None:
     seen: Counter[str] = Counter()
     for rt, split, index in benchmark_definition():
-        fig = layout_figures(rt, split, index)
+        fig = _layout(rt, split, index)
         seen.update(ty for _, _, ty in fig.relations)
         if all(seen[r.name] >= 3 for r in GRAMMAR):
             break
@@ -62,11 +68,12 @@ def test_ood_holds_unseen_categories_and_variants() -> None:
 
 
 @pytest.mark.slow
-def test_full_benchmark_statistics(tmp_path_factory: pytest.TempPathFactory) -> None:
+def test_full_benchmark_statistics(data_dir: Path) -> None:
     """Builds the whole benchmark (about 2 min on 2 cores, reused from $IFR_DATA_DIR when set):
-    every figure, categories included, within 15 %."""
-    data_dir = os.environ.get("IFR_DATA_DIR") or tmp_path_factory.mktemp("full-benchmark")
-    store = BenchmarkStore(data_dir)
+    every figure, categories included, within 15 %. Built in the run's shared cache (tests/conftest.py),
+    so the services started by later tests find their scenes built, and this build skips the scenes
+    earlier tests built (the same code builds them on first use)."""
+    store = BenchmarkStore(os.environ.get("IFR_DATA_DIR") or data_dir)
     store.generate(workers=2)
     stats = summarise(store.figures(s.scene_id) for s in store.list_scenes())
     assert not _check(stats, categories=True)
