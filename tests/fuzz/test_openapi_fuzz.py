@@ -7,6 +7,8 @@ marked ``slow``. A 503 would only be honest while a dependency is down, and none
 
 from __future__ import annotations
 
+import hashlib
+import json
 from collections.abc import Iterator
 
 import pytest
@@ -29,19 +31,26 @@ TINY_MODEL = {
 }
 
 MODES = (GenerationMode.POSITIVE, GenerationMode.NEGATIVE)  # valid input, and input that breaks the schema
+# (document, method, path) of the operations whose negative pass drew no case at all (Unsatisfiable: no
+# parameter or body in them can break the schema, e.g. only plain string path parameters). That is the
+# document's doing, not the token's or the services' state, so once one role has searched (hundreds of
+# rejected draws, 1-3 s an operation: a third of the fuzzer's time) the other sends the same nothing
+# without searching again.
+NOTHING_TO_BREAK: set[tuple[str, str, str]] = set()
 
 pytestmark = pytest.mark.slow
 
 
 @pytest.fixture
 def services(start_service) -> Iterator[dict[str, str]]:  # noqa: ANN001
-    env = start_service("env")
-    model = start_service("model", extra_env=TINY_MODEL)
-    orchestrator = start_service("orchestrator")
-    evaluator = start_service("evaluator")
+    # started side by side, then waited for: one's imports run while another waits on its own
+    env = start_service("env", wait=False)
+    model = start_service("model", extra_env=TINY_MODEL, wait=False)
+    orchestrator = start_service("orchestrator", wait=False)
+    evaluator = start_service("evaluator", wait=False)
     handles = (env, model, orchestrator, evaluator)
     for handle in handles:
-        wait_ready(handle.url, timeout=60, pid=handle.pid, log_path=handle.log_path)
+        wait_ready(handle.url, timeout=120, pid=handle.pid, log_path=handle.log_path)
     assert {h.name for h in handles} == set(SERVICES)  # every service of the system is fuzzed
     yield {handle.name: handle.url for handle in handles}
 
@@ -52,7 +61,12 @@ def _fuzz(base_url: str, token: str, statuses: list[int]) -> list[str]:  # noqa:
     found: list[str] = []
     headers = {"authorization": f"Bearer {token}"}
     operations = [result.ok() for result in schema.get_all_operations()]
+    served = {k: v for k, v in schema.raw_schema.items() if k != "servers"}  # the same document on any port
+    document = hashlib.sha256(json.dumps(served, sort_keys=True).encode()).hexdigest()
     for operation, mode in [(op, mode) for op in operations for mode in MODES]:
+        key = (document, operation.method, operation.path)
+        if mode is GenerationMode.NEGATIVE and key in NOTHING_TO_BREAK:
+            continue
 
         @settings(
             max_examples=EXAMPLES,
@@ -72,6 +86,7 @@ def _fuzz(base_url: str, token: str, statuses: list[int]) -> list[str]:  # noqa:
             run()
         except Unsatisfiable:  # nothing to break in an operation without parameters or body
             assert mode is GenerationMode.NEGATIVE
+            NOTHING_TO_BREAK.add(key)
     return found
 
 
