@@ -4,15 +4,23 @@ env service (the budget is the env's), and the pickers on hand-made beliefs."""
 from __future__ import annotations
 
 import dataclasses
+import os
+from collections.abc import Iterator
+from pathlib import Path
 
 import numpy as np
 import pytest
+import redis as redis_sync
 
 from services.common.clients.env import EnvClient
 from services.reproduce.beliefs import ObservedOnly, observed_rows
 from services.reproduce.episode import play_scene
 from services.reproduce.methods import BY_NAME, METHODS, information_gain, pick
 from services.reproduce.truth import SceneTruth, scene_truth
+from services.stack.local import LocalStack
+from services.stack.processes import alive
+from services.stack.redis_server import RedisServer, free_port
+from tests.conftest import ServiceHandle
 
 RNG = np.random.default_rng(0)
 
@@ -34,10 +42,38 @@ class GivenBeliefs:
         return out
 
 
-@pytest.fixture
-def scene(start_service, tokens) -> tuple[EnvClient, SceneTruth]:  # noqa: ANN001
-    env = start_service("env")
-    client = EnvClient(env.url, tokens["evaluator"])
+@pytest.fixture(scope="module")
+def env_service(
+    redis_server: RedisServer, auth_secret: str, data_dir: Path, tmp_path_factory: pytest.TempPathFactory
+) -> Iterator[ServiceHandle]:
+    """One env service for the whole module (tests/conftest.py's start_service starts one per test): its
+    tests only read one scene and play episodes of their own on it, none stops it or needs Redis empty
+    but at the start. The environment is service_env's of tests/conftest.py, on a running, emptied Redis."""
+    if redis_server.pid is None or not alive(redis_server.pid):  # a test before may have stopped it
+        redis_server.start()
+    client = redis_sync.Redis.from_url(redis_server.url)
+    client.flushall()
+    client.close()
+    env = {k: v for k, v in os.environ.items() if not k.startswith("IFR_")}
+    env.update(
+        IFR_REDIS_URL=redis_server.url,
+        IFR_AUTH_SECRET=auth_secret,
+        IFR_DATA_DIR=str(data_dir),
+        IFR_ENV_PORT=str(free_port()),
+        IFR_LOG_LEVEL="INFO",
+        PYTHONUNBUFFERED="1",
+        OMP_NUM_THREADS="1",
+        OMP_WAIT_POLICY="PASSIVE",
+    )
+    handle = ServiceHandle("env", LocalStack(tmp_path_factory.mktemp("methods") / "stack", base_env=env), env)
+    handle.start()
+    yield handle
+    handle.stop()
+
+
+@pytest.fixture(scope="module")
+def scene(env_service: ServiceHandle, tokens) -> Iterator[tuple[EnvClient, SceneTruth]]:  # noqa: ANN001
+    client = EnvClient(env_service.url, tokens["evaluator"])
     page = client.list_scenes(split="test", room_type="bathroom", limit=500)
     smallest = min(page.items, key=lambda s: (s.num_objects, s.scene_id))
     yield client, scene_truth(client.ground_truth(smallest.scene_id))
