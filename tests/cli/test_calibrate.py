@@ -12,6 +12,7 @@ from services.cli import calibrate
 from services.common.clients.env import EnvClient
 from services.common.clients.model import ModelClient
 from services.common.schemas.models import CalibrationMap, CalibrationSet, CardUpdate, ValidationFigures
+from services.stack.processes import wait_ready
 
 TINY_2048 = {"IFR_MODEL_INIT_PRESET": "tiny", "IFR_MODEL_INIT_OVERRIDES": '{"n_points": 2048}'}
 
@@ -19,8 +20,10 @@ TINY_2048 = {"IFR_MODEL_INIT_PRESET": "tiny", "IFR_MODEL_INIT_OVERRIDES": '{"n_p
 @pytest.fixture
 def services(start_service, tokens) -> Iterator[tuple[EnvClient, ModelClient]]:  # noqa: ANN001
     """The real env and a model service serving a tiny 2048-point random init, with admin clients."""
-    env_service = start_service("env")
-    model_service = start_service("model", extra_env=TINY_2048)
+    env_service = start_service("env", wait=False)  # side by side, then waited for
+    model_service = start_service("model", extra_env=TINY_2048, wait=False)
+    for handle in (env_service, model_service):
+        wait_ready(handle.url, timeout=120, pid=handle.pid, log_path=handle.log_path)
     with EnvClient(env_service.url, tokens["admin"]) as env, ModelClient(model_service.url, tokens["admin"]) as model:
         yield env, model
 

@@ -18,6 +18,7 @@ import pytest
 
 from services.reproduce.cells import CellStore
 from services.reproduce.report import OUTPUT_FILES
+from services.stack.processes import wait_ready
 
 ENV_POINTS = 2048
 TINY_SERVED = {"IFR_MODEL_INIT_PRESET": "tiny", "IFR_MODEL_INIT_OVERRIDES": f'{{"n_points": {ENV_POINTS}}}'}
@@ -43,8 +44,10 @@ TINY_SCHEDULE = [
 
 @pytest.fixture
 def stack(start_service, service_env) -> dict[str, str]:  # noqa: ANN001
-    env = start_service("env")
-    model = start_service("model", extra_env=TINY_SERVED)
+    env = start_service("env", wait=False)  # side by side, then waited for
+    model = start_service("model", extra_env=TINY_SERVED, wait=False)
+    for handle in (env, model):
+        wait_ready(handle.url, timeout=120, pid=handle.pid, log_path=handle.log_path)
     return {**service_env, "IFR_ENV_URL": env.url, "IFR_MODEL_URL": model.url, "IFR_ORCH_URL": "http://127.0.0.1:9"}
 
 
