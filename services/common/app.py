@@ -12,6 +12,7 @@ from typing import Any
 
 from fastapi import APIRouter, FastAPI, Request, Response
 from pydantic import BaseModel
+from starlette.types import ASGIApp
 
 from services.common.codec import BINARY_MEDIA_TYPE
 from services.common.docs import install_offline_docs
@@ -69,10 +70,12 @@ def create_service_app(
     ready_checks: dict[str, ReadyCheck] | None = None,
     lifespan: ServiceLifespan | None = None,
     ready_info: Callable[[FastAPI], dict[str, Any]] | None = None,
+    inner_middleware: Sequence[Callable[[ASGIApp], ASGIApp]] = (),
 ) -> FastAPI:
     """Build a service app. ``app.state`` gets ``settings``, ``auth_secret`` and ``redis`` (opened in
     the lifespan); ``ready_checks`` run in addition to the Redis check; ``ready_info`` adds facts to
-    a ready answer (e.g. the loaded model version)."""
+    a ready answer (e.g. the loaded model version); ``inner_middleware`` (ASGI classes taking the app)
+    run inside the request context and the body limit, next to the routes (a service's fast lane)."""
     configure_logging(service, settings.log_level, settings.log_file)
     checks: dict[str, ReadyCheck] = {"redis": check_redis, **(ready_checks or {})}
 
@@ -102,6 +105,8 @@ def create_service_app(
     app.state.auth_secret = settings.auth_secret.get_secret_value()
     app.state.service = service
     install_error_handlers(app)
+    for middleware in inner_middleware:
+        app.add_middleware(middleware)
     app.add_middleware(BodyLimitMiddleware, max_bytes=settings.max_body_bytes)
     app.add_middleware(RequestContextMiddleware, service=service)
     app.include_router(_ops_router(service, version, checks, ready_info))
@@ -138,7 +143,9 @@ def binary_answers_under_their_status(spec: dict[str, Any]) -> None:
 
 
 def _ops_router(
-    service: str, version: str, checks: dict[str, ReadyCheck],
+    service: str,
+    version: str,
+    checks: dict[str, ReadyCheck],
     ready_info: Callable[[FastAPI], dict[str, Any]] | None,
 ) -> APIRouter:
     router = APIRouter(tags=["operations"])

@@ -14,6 +14,7 @@ Scopes, each implying the ones below it:
 from __future__ import annotations
 
 import base64
+import functools
 import hashlib
 import hmac
 import json
@@ -95,6 +96,16 @@ def issue_token(secret: str, subject: str, scopes: list[str], ttl_seconds: float
 
 def verify_token(secret: str, token: str) -> Principal:
     """The token's principal, or ApiError 401 saying what is wrong with it."""
+    principal = _verified(secret, token)
+    if principal.expires_at is not None and principal.expires_at < time.time():
+        raise ApiError(401, "token_expired", "access token has expired")
+    return principal
+
+
+@functools.lru_cache(maxsize=4096)
+def _verified(secret: str, token: str) -> Principal:
+    """A token's signature checked and its claims read, once per token: a client sends the same token
+    on every request (the expiry is checked on each; a token that fails is never cached)."""
     parts = token.split(".")
     # a token is base64url text: anything else (a non-ASCII byte in a header) is malformed, and
     # must not reach hmac.compare_digest, which refuses non-ASCII str
@@ -105,7 +116,7 @@ def verify_token(secret: str, token: str) -> Principal:
         raise ApiError(401, "invalid_token", "access token signature does not verify")
     try:
         claims = json.loads(_unb64(payload))
-        principal = Principal(
+        return Principal(
             subject=str(claims["sub"]),
             scopes=frozenset(claims["scp"]),
             token_id=str(claims["jti"]),
@@ -113,13 +124,14 @@ def verify_token(secret: str, token: str) -> Principal:
         )
     except (ValueError, KeyError, TypeError):
         raise ApiError(401, "invalid_token", "access token claims are unreadable") from None
-    if principal.expires_at is not None and principal.expires_at < time.time():
-        raise ApiError(401, "token_expired", "access token has expired")
-    return principal
 
 
 def bearer_token(request: Request) -> str | None:
-    header = request.headers.get("authorization")
+    return parse_bearer(request.headers.get("authorization"))
+
+
+def parse_bearer(header: str | None) -> str | None:
+    """The token of an ``Authorization`` header's value; None without one, 401 for another scheme."""
     if not header:
         return None
     kind, _, value = header.partition(" ")
@@ -133,17 +145,22 @@ def require(scope: Scope):  # noqa: ANN201 - returns a FastAPI dependency
     token, 403 with a valid token that lacks the scope. The secret is ``app.state.auth_secret``."""
 
     async def dependency(request: Request) -> Principal:
-        token = bearer_token(request)
-        if token is None:
-            raise ApiError(401, "missing_token", "this endpoint needs 'Authorization: Bearer <token>'")
-        principal = verify_token(request.app.state.auth_secret, token)
-        if await REVOKED.contains(request.app.state.redis, principal.token_id):
-            raise ApiError(401, "token_revoked", "access token has been revoked")
-        if not principal.has(scope):
-            raise ApiError(403, "insufficient_scope", f"this endpoint needs the '{scope}' scope")
-        return principal
+        return await authorise(request.app.state, bearer_token(request), scope)
 
     return dependency
+
+
+async def authorise(state: Any, token: str | None, scope: Scope) -> Principal:
+    """The principal of ``token`` if it holds ``scope`` (ApiError 401 / 403 otherwise); ``state`` is
+    the app's (its ``auth_secret`` and ``redis``)."""
+    if token is None:
+        raise ApiError(401, "missing_token", "this endpoint needs 'Authorization: Bearer <token>'")
+    principal = verify_token(state.auth_secret, token)
+    if await REVOKED.contains(state.redis, principal.token_id):
+        raise ApiError(401, "token_revoked", "access token has been revoked")
+    if not principal.has(scope):
+        raise ApiError(403, "insufficient_scope", f"this endpoint needs the '{scope}' scope")
+    return principal
 
 
 class RevokedTokens:

@@ -83,6 +83,10 @@ _DEFAULT_CODES = {
 }
 
 
+REDIS_OUTAGES = (RedisConnectionError, RedisTimeoutError, RedisClusterUnreachableError, ClusterDownError)
+"""Redis errors that mean an outage (no node answers, a slot's master is down), not a bug: a 503."""
+
+
 def error_response(
     status: int,
     code: str,
@@ -135,7 +139,7 @@ def allowed_methods(request: Request) -> list[str]:
 def install_error_handlers(app: FastAPI) -> None:
     @app.exception_handler(ApiError)
     async def _api_error(_: Request, exc: ApiError) -> JSONResponse:
-        return error_response(exc.status, exc.code, exc.message, exc.details, headers=exc.headers)
+        return api_error_response(exc)
 
     @app.exception_handler(RequestValidationError)
     async def _invalid(_: Request, exc: RequestValidationError) -> JSONResponse:
@@ -155,21 +159,29 @@ def install_error_handlers(app: FastAPI) -> None:
             message = f"{request.method} is not allowed here; use {headers['Allow']}"
         return error_response(exc.status_code, code, message, headers=headers)
 
-    @app.exception_handler(RedisConnectionError)
-    @app.exception_handler(RedisTimeoutError)
-    @app.exception_handler(RedisClusterUnreachableError)  # a cluster: no node answers
-    @app.exception_handler(ClusterDownError)  # a cluster: a slot's master is down
-    async def _redis_down(_: Request, exc: Exception) -> JSONResponse:
-        # an outage of a dependency, not a bug: one line in the log, and a 503 the client may retry
-        log.warning("redis unavailable: %s: %s", exc.__class__.__name__, exc)
-        return error_response(
-            503,
-            "redis_unavailable",
-            "the service's Redis does not answer; retry later",
-            headers={"Retry-After": str(RETRY_AFTER_S)},
-        )
+    for outage in REDIS_OUTAGES:
+        app.add_exception_handler(outage, _redis_down)
 
     @app.exception_handler(Exception)
     async def _unhandled(_: Request, exc: Exception) -> JSONResponse:
         log.exception("unhandled error: %s", exc)
         return error_response(500, "internal_error", "internal error; quote the request id when reporting it")
+
+
+def api_error_response(exc: ApiError) -> JSONResponse:
+    return error_response(exc.status, exc.code, exc.message, exc.details, headers=exc.headers)
+
+
+def redis_down_response(exc: Exception) -> JSONResponse:
+    """An outage of a dependency, not a bug: one line in the log, and a 503 the client may retry."""
+    log.warning("redis unavailable: %s: %s", exc.__class__.__name__, exc)
+    return error_response(
+        503,
+        "redis_unavailable",
+        "the service's Redis does not answer; retry later",
+        headers={"Retry-After": str(RETRY_AFTER_S)},
+    )
+
+
+async def _redis_down(_: Request, exc: Exception) -> JSONResponse:
+    return redis_down_response(exc)

@@ -213,6 +213,10 @@ class EpisodeStore:
         self._remember(facts)
         return facts
 
+    def cached_facts(self, episode_id: str) -> EpisodeFacts | None:
+        """The episode's fixed facts if this process has them, without asking Redis."""
+        return self._facts.get(episode_id)
+
     async def facts(self, episode_id: str) -> EpisodeFacts | None:
         """The episode's fixed facts: from the process cache, else one HGETALL."""
         cached = self._facts.get(episode_id)

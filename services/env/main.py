@@ -21,6 +21,7 @@ from services.common.redis_client import rename_untagged_keys_at_start
 from services.common.replay import untagged_stream_name
 from services.common.schemas.benchmark import BenchmarkInfo
 from services.env.api import episodes, replay, scenes
+from services.env.api.fast_lane import InteractionLane
 from services.env.benchmark.store import BENCHMARK_VERSION, BenchmarkStore
 from services.env.config import EnvSettings
 from services.env.episodes import EpisodeStore
@@ -82,4 +83,5 @@ def create_app(settings: EnvSettings | None = None) -> FastAPI:
         ready_checks={"benchmark": _benchmark_ready},
         lifespan=lifespan,
         ready_info=_ready_info,
+        inner_middleware=[InteractionLane],
     )

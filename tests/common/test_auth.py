@@ -29,6 +29,17 @@ def test_expired_token_is_refused() -> None:
     assert err.value.code == "token_expired"
 
 
+def test_a_token_verified_before_is_refused_once_it_expires() -> None:
+    import time
+
+    token = issue_token(SECRET, "alice", ["participant"], ttl_seconds=0.2)
+    assert verify_token(SECRET, token).subject == "alice"  # its signature is checked once, then remembered
+    time.sleep(0.25)
+    with pytest.raises(ApiError) as err:
+        verify_token(SECRET, token)
+    assert err.value.code == "token_expired"
+
+
 def test_unknown_scope_cannot_be_issued() -> None:
     with pytest.raises(ValueError):
         issue_token(SECRET, "alice", ["root"])

@@ -7,7 +7,8 @@ evaluators and admins reach every episode (``auth.may_access``).
 The interaction route is the hot path: one EVALSHA (two when the episode names a replay stream: the
 record is appended on the stream's slot, ``services/env/episodes.py``), no response-model serialisation
 (the body is assembled from the scene's cached row JSON), the scene and the episode facts from process
-caches.
+caches. A well-formed request on a cached episode is answered by ``fast_lane.InteractionLane`` before
+FastAPI routes it, with this module's functions; this route answers every other.
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ from services.env.api.deps import EpisodesDep, ScenesDep, SettingsDep, load_scen
 from services.env.episodes import EpisodeFacts, EpisodeState, EpisodeStore, Outcome, not_found
 
 router = APIRouter(prefix="/v1/episodes", tags=["episodes"])
+INTERACTION_PATH = "/v1/episodes/{episode_id}/interactions"  # also served by fast_lane.InteractionLane
 
 
 def _errors(*codes: int) -> dict[int | str, dict]:
@@ -86,7 +88,7 @@ async def create_episode(
 
 
 @router.post(
-    "/{episode_id}/interactions",
+    INTERACTION_PATH.removeprefix(router.prefix),
     response_model=InteractionResult,
     summary="Act on one object: which objects changed state, the budget left, truncated",
     responses=_errors(404, 409),
@@ -109,10 +111,10 @@ async def interact(
     loaded = await load_scene(scenes, facts.scene_id, principal)
     changed_json, changed_ids = loaded.row(object_id)
     outcome = await episodes.interact(facts, object_id, changed_json, changed_ids)
-    return Response(_result_json(episode_id, object_id, outcome), media_type="application/json")
+    return Response(result_json(episode_id, object_id, outcome), media_type="application/json")
 
 
-def _result_json(episode_id: str, object_id: int, outcome: Outcome) -> str:
+def result_json(episode_id: str, object_id: int, outcome: Outcome) -> str:
     """``InteractionResult`` as JSON text, by hand: ids are UUIDs and ints, ``changed`` is already JSON."""
     flag = {True: "true", False: "false"}
     return (
