@@ -11,6 +11,7 @@ import hashlib
 import threading
 from collections import OrderedDict
 from collections.abc import Callable
+from concurrent.futures import Future
 from typing import Any
 
 import numpy as np
@@ -147,12 +148,14 @@ class Predictor:
     def _small(self, fn: Callable[..., np.ndarray], *args: Any) -> np.ndarray:
         """Run a small network call on the single-threaded worker: a few ms of tiny ops gain nothing
         from intra-op threads and, on a busy machine, lose tens of ms to their barriers."""
+        return self._submit_small(fn, *args).result()
 
+    def _submit_small(self, fn: Callable[..., np.ndarray], *args: Any) -> Future[np.ndarray]:
         def run() -> np.ndarray:
             with torch.inference_mode():
                 return fn(*args)
 
-        return self.small_worker.pool.submit(run).result()
+        return self.small_worker.pool.submit(run)
 
     def binary_prior(self, feats: np.ndarray) -> np.ndarray:
         """feats [N, F] -> R^b float32 [N, N], entry (i, j): does acting on i change j."""
@@ -171,6 +174,17 @@ class Predictor:
         Returns R^(t) float32 [N, N] whose observed rows equal the observations exactly.
         """
         return self._small(self._posterior, feats, centres, scales, rb, observed, edges or self.config)
+
+    def submit_posterior(
+        self, feats, centres, scales, rb, observed: dict[int, np.ndarray], edges: NetConfig | None = None
+    ) -> Future[np.ndarray]:
+        """``posterior`` on the single-threaded worker, not waited for: an event loop awaits it with
+        ``asyncio.wrap_future`` instead of holding a thread of its own while it runs."""
+        return self._submit_small(self._posterior, feats, centres, scales, rb, observed, edges or self.config)
+
+    def submit_scene_prior(self, feats, centres, scales, rb, edges: NetConfig | None = None) -> Future[np.ndarray]:
+        """``scene_prior`` on the single-threaded worker, not waited for."""
+        return self._submit_small(self._scene_prior, feats, centres, scales, rb, edges or self.config)
 
     def _binary_prior(self, feats: np.ndarray) -> np.ndarray:
         f = self._feats(feats)
@@ -194,16 +208,31 @@ class Predictor:
     ) -> np.ndarray:
         f, c, s, r = self._scene(feats, centres, scales, rb)
         n = f.shape[0]
-        mask = torch.zeros(n, dtype=torch.bool)
-        rows = torch.zeros(n, n)
-        for i, row in observed.items():
-            if not 0 <= int(i) < n:
-                raise ValueError(f"observed: object index {i} out of range for {n} objects")
-            e = _array(f"observed[{i}]", np.asarray(row, dtype=np.float32), (n,))
-            if not bool(((e == 0) | (e == 1)).all()):
-                raise ValueError(f"observed[{i}]: entries must be 0 or 1")
-            mask[int(i)] = True
-            rows[int(i)] = e
+        mask, rows = _observed_tensors(observed, n)
         edges = write_observed_rows(edges_from_config(r, c, edge_config), mask, rows)
         out = torch.sigmoid(self.bundle.sr(f[None], c[None], s[None], edges[None]))[0]
         return write_observed_rows(out, mask, rows).numpy()
+
+
+def _observed_tensors(observed: dict[int, np.ndarray], n: int) -> tuple[Tensor, Tensor]:
+    """Observed rows {i: e_i [N] 0/1} -> (row mask [N] bool, rows [N, N]), checked in one pass each
+    (a session posts one row per step, so a late step carries dozens of them)."""
+    mask = torch.zeros(n, dtype=torch.bool)
+    rows = torch.zeros(n, n)
+    if not observed:
+        return mask, rows
+    index = [int(i) for i in observed]
+    bad = [i for i in index if not 0 <= i < n]
+    if bad:
+        raise ValueError(f"observed: object index {bad[0]} out of range for {n} objects")
+    values = [np.asarray(row, dtype=np.float32) for row in observed.values()]
+    for i, e in zip(index, values, strict=True):
+        if e.shape != (n,):
+            raise ValueError(f"observed[{i}]: expected shape ({n},), got {e.shape}")
+    stacked = np.stack(values)
+    if not bool(((stacked == 0) | (stacked == 1)).all()):
+        first = index[int(np.flatnonzero(((stacked != 0) & (stacked != 1)).any(axis=1))[0])]
+        raise ValueError(f"observed[{first}]: entries must be 0 or 1")
+    mask[index] = True
+    rows[index] = torch.from_numpy(stacked)
+    return mask, rows

@@ -159,10 +159,10 @@ class ModelServing:
         self.routes: dict[str, LoadedModel] = {}  # room type -> its specialist
         self._loaded: OrderedDict[str, LoadedModel] = OrderedDict()
         self._load_lock = threading.Lock()
-        # Fixed native threads for torch: the encoder's heavy passes on their own (so a posterior never
-        # queues behind one), graphs on another; each warmed up where it will run.
+        # Fixed native threads for torch: the encoder's heavy passes on their own, warmed up where they
+        # will run; graphs (priors, posteriors) run on each predictor's single-threaded worker, so a
+        # posterior never queues behind an encode.
         self._encoders = ThreadPoolExecutor(concurrency, thread_name_prefix="ifr-encode")
-        self._graphs = ThreadPoolExecutor(1, thread_name_prefix="ifr-graph")
 
     def load_blocking(self, version: str) -> LoadedModel:
         """The version from memory or from the store (UnknownVersion if the store lacks it)."""
@@ -171,8 +171,7 @@ class ModelServing:
             if model is None:
                 bundle = self.store.load(version)
                 predictor = Predictor(bundle, threads=self.threads)
-                for pool in (self._encoders, self._graphs):
-                    pool.submit(warm_up, predictor).result()
+                self._encoders.submit(warm_up, predictor).result()
                 card = self.store.meta(version).card or {}
                 calibration = card.get("calibration") or {}
                 model = LoadedModel(
@@ -275,15 +274,8 @@ class ModelServing:
     ) -> np.ndarray:
         """R^s, calibrated by the version's prior map unless ``raw``."""
         config = edge_config(model.config, edge_init)
-        prior = await asyncio.get_running_loop().run_in_executor(
-            self._graphs,
-            model.predictor.scene_prior,
-            scene.feats,
-            scene.centres,
-            scene.scales,
-            scene.binary_prior,
-            config,
-        )
+        args = (scene.feats, scene.centres, scene.scales, scene.binary_prior)
+        prior = await asyncio.wrap_future(model.predictor.submit_scene_prior(*args, config))
         return prior if raw else model.prior_map.apply(prior)
 
     async def posterior(
@@ -297,17 +289,13 @@ class ModelServing:
     ) -> np.ndarray:
         """The posterior given ``observed`` (the prior, with none), calibrated unless ``raw``: with no
         row observed yet it is the prior, and takes the prior's map."""
+        if not observed:
+            return await self.scene_prior(model, scene, edge_init, raw=raw)
         config = edge_config(model.config, edge_init)
-
-        def run() -> np.ndarray:
-            args = (scene.feats, scene.centres, scene.scales, scene.binary_prior)
-            if not observed:
-                prior = model.predictor.scene_prior(*args, config)
-                return prior if raw else model.prior_map.apply(prior)
-            posterior = model.predictor.posterior(*args, observed, config)
-            return posterior if raw else model.posterior_map.apply(posterior)
-
-        return await asyncio.get_running_loop().run_in_executor(self._graphs, run)
+        args = (scene.feats, scene.centres, scene.scales, scene.binary_prior)
+        # awaited on the predictor's own worker: no thread of this service waits while it runs
+        posterior = await asyncio.wrap_future(model.predictor.submit_posterior(*args, observed, config))
+        return posterior if raw else model.posterior_map.apply(posterior)
 
     def forget(self, version: str) -> None:
         """Drop ``version`` from memory (its card changed): the next use loads it again, and a served
@@ -322,4 +310,3 @@ class ModelServing:
 
     def close(self) -> None:
         self._encoders.shutdown(wait=False, cancel_futures=True)
-        self._graphs.shutdown(wait=False, cancel_futures=True)

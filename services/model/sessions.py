@@ -5,8 +5,11 @@ A session stores what inference needs without the clouds (features, R^b, centres
 current belief and the observed rows, under an idle TTL; so it survives a restart of the service
 and keeps answering with the model version it started with. The rule is ``adaptation.decide``.
 
-Keys: ``ifr:model:session:{<id>}`` (hash: ``meta`` JSON, ``arrays`` codec bytes) and the lock that
-serialises its updates, ``ifr:model:session:{<id>}:lock``; one hash tag, so one slot on a cluster.
+Keys: ``ifr:model:session:{<id>}`` (hash: ``meta`` JSON; ``scene``, codec bytes of what never changes
+after creation: features, R^b, centres, scales; ``belief``, codec bytes, rewritten with ``meta`` on each
+observation) and the lock that serialises its updates, ``ifr:model:session:{<id>}:lock``; one hash
+tag, so one slot on a cluster. A session stored before the split (one ``arrays`` field holding all
+five) is read as it is and rewritten in the new layout on its next observation.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ import uuid
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
+from redis.typing import EncodableT, FieldT
 
 from services.common.adaptation import Rule, decide, final_graph, write_observations
 from services.common.auth import Principal, may_access
@@ -27,7 +31,7 @@ from services.common.redis_client import RedisClient
 from services.common.schemas.models import Observation, SessionState
 from services.model.serving import EncodedScene, LoadedModel, ModelServing
 
-_ARRAYS = ("feats", "binary_prior", "centres", "scales", "belief")
+_LEGACY = "arrays"  # the field of the layout before the split (module docstring)
 
 
 def session_key(session_id: str) -> str:
@@ -68,6 +72,11 @@ class Session:
     record: SessionRecord
     scene: EncodedScene
     belief: np.ndarray
+    legacy: bool = False  # stored in the layout before the split: the next save writes it whole
+
+
+def _bytes(blob: bytes | str) -> bytes:
+    return blob if isinstance(blob, bytes) else blob.encode()
 
 
 def observation_problem(obs: Observation, n: int, where: str) -> ApiError | None:
@@ -88,32 +97,43 @@ class SessionStore:
         self.serving = serving
         self.ttl_s = ttl_s
 
-    async def _save(self, session: Session) -> None:
-        arrays = {
-            "feats": session.scene.feats,
-            "binary_prior": session.scene.binary_prior,
-            "centres": session.scene.centres,
-            "scales": session.scene.scales,
-            "belief": session.belief,
+    async def _save(self, session: Session, *, scene: bool = True) -> None:
+        """Write the session; ``scene=False`` writes only what an observation changes (meta, belief)."""
+        fields: dict[FieldT, EncodableT] = {
+            "meta": json.dumps(asdict(session.record)),
+            "belief": pack({"belief": session.belief}),
         }
+        if scene:
+            encoded = session.scene
+            arrays = {"feats": encoded.feats, "binary_prior": encoded.binary_prior}
+            fields["scene"] = pack({**arrays, "centres": encoded.centres, "scales": encoded.scales})
         key = session_key(session.record.session_id)
         async with self.redis.pipeline(transaction=True) as pipe:
-            pipe.hset(key, mapping={"meta": json.dumps(asdict(session.record)), "arrays": pack(arrays)})
+            pipe.hset(key, mapping=fields)
+            if scene:
+                pipe.hdel(key, _LEGACY)
             pipe.expire(key, self.ttl_s)
             await pipe.execute()
 
-    async def _load(self, session_id: str, principal: Principal) -> Session:
+    async def _load(self, session_id: str, principal: Principal, *, touch: bool = True) -> Session:
+        """The session (404 if gone or another's); ``touch`` refreshes its idle TTL (a caller that
+        saves it next need not)."""
         key = session_key(session_id)
-        meta, blob = await self.redis.hmget(key, ["meta", "arrays"])
-        if meta is None or blob is None:
+        meta, scene_blob, belief_blob, legacy = await self.redis.hmget(key, ["meta", "scene", "belief", _LEGACY])
+        if scene_blob is not None and belief_blob is not None:
+            blobs = [scene_blob, belief_blob]
+        else:
+            blobs = [legacy] if legacy is not None else []
+        if meta is None or not blobs:
             raise ApiError(404, "unknown_session", f"no session {session_id!r} (it may have expired)")
         record = SessionRecord(**json.loads(meta))
         if not may_access(principal, record.owner):
             raise ApiError(404, "unknown_session", f"no session {session_id!r} (it may have expired)")
-        arrays = unpack(blob if isinstance(blob, bytes) else blob.encode())
+        arrays = {name: value for blob in blobs for name, value in unpack(_bytes(blob)).items()}
         scene = EncodedScene(arrays["feats"], arrays["binary_prior"], arrays["centres"], arrays["scales"])
-        await self.redis.expire(key, self.ttl_s)
-        return Session(record, scene, arrays["belief"])
+        if touch:
+            await self.redis.expire(key, self.ttl_s)
+        return Session(record, scene, arrays["belief"], legacy=len(blobs) == 1)
 
     async def create(
         self,
@@ -161,7 +181,7 @@ class SessionStore:
         # one update at a time per session: two robots' posts must not drop each other's row
         lock = self.redis.lock(lock_key(session_id), timeout=30, blocking_timeout=30)
         async with lock:
-            session = await self._load(session_id, principal)
+            session = await self._load(session_id, principal, touch=False)  # the save below refreshes it
             record, n = session.record, session.scene.num_objects
             problem = observation_problem(obs, n, "observation")
             if problem is not None:
@@ -176,7 +196,7 @@ class SessionStore:
             observed = record.observed_rows(n)
             posterior = await self.serving.posterior(model, session.scene, observed)
             session.belief = write_observations(posterior, observed)
-            await self._save(session)
+            await self._save(session, scene=session.legacy)
             return self.state(session)
 
     def state(self, session: Session) -> SessionState:

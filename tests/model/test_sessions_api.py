@@ -90,6 +90,33 @@ def test_sessions_belong_to_their_owner(client, tokens) -> None:
     assert client.get(path, headers=bearer(tokens["participant"])).status_code == 404
 
 
+def test_a_session_stored_before_the_layout_split_is_served_and_rewritten(client, tokens, model_settings) -> None:
+    """Sessions outlive a restart, so an upgrade meets sessions in the layout before the scene and the
+    belief were split (one ``arrays`` field of all five arrays): they answer as before, and their next
+    observation writes the new layout."""
+    import redis as redis_sync
+
+    from services.model.sessions import session_key
+
+    token = tokens["participant"]
+    state = start(client, token, make_scene(6, seed=5), budget_fraction=1.0)
+    key = session_key(state["session_id"])
+    with redis_sync.Redis.from_url(model_settings.redis_url.get_secret_value()) as redis:
+        fields = redis.hgetall(key)
+        assert set(fields) == {b"meta", b"scene", b"belief"}
+        old = {**unpack(fields[b"scene"]), **unpack(fields[b"belief"])}
+        redis.hset(key, "arrays", pack(old))
+        redis.hdel(key, "scene", "belief")
+        read = unpack(client.get(f"/v1/sessions/{state['session_id']}", headers={**bearer(token), **BINARY}).content)
+        np.testing.assert_array_equal(read["belief"], state["belief"])
+        answer = observe(client, token, state["session_id"], read["next_object"], [0])
+        assert answer.status_code == 200, answer.text
+        assert set(redis.hgetall(key)) == {b"meta", b"scene", b"belief"}
+        np.testing.assert_array_equal(unpack(redis.hget(key, "scene"))["feats"], old["feats"])
+    again = unpack(client.get(f"/v1/sessions/{state['session_id']}", headers={**bearer(token), **BINARY}).content)
+    assert again["steps"] == 1 and again["touched"] == [read["next_object"]]
+
+
 def test_sessions_expire_after_their_idle_ttl(model_settings, tokens) -> None:
     from services.model.main import create_app
     from tests.model._api_data import wait_ready
