@@ -91,15 +91,22 @@ def add_reliability(a: dict[str, list] | None, b: dict[str, list]) -> dict[str, 
     return {k: [x + y for x, y in zip(a[k], b[k], strict=True)] for k in a}
 
 
-def expected_calibration_error(bins: dict[str, list]) -> float:
-    """ECE = sum_b (n_b / n) |mean belief_b - frequency_b|: how far a stated probability is from how
-    often it comes true (NaN without entries)."""
-    count = np.asarray(bins["count"], dtype=np.float64)
+def expected_calibration_error(bins: dict[str, list], floor: float = 0.0) -> float:
+    """ECE = sum_b (n_b / n) |mean belief_b - frequency_b| over the bins at or above ``floor`` (a bin
+    edge, e.g. ``services.common.calibration.ECE_FLOOR``): how far a stated probability is from how
+    often it comes true (NaN without entries). Over all entries of a sparse graph the bin [0, 0.1)
+    holds nearly all of them and the figure says little; over beliefs >= 0.1 it says how far a
+    belief that could decide an edge is from the truth."""
+    first = int(round(floor * CALIBRATION_BINS))
+    if abs(first - floor * CALIBRATION_BINS) > 1e-9:
+        raise ValueError(f"floor {floor} is not a bin edge of {CALIBRATION_BINS} bins")
+    count = np.asarray(bins["count"], dtype=np.float64)[first:]
     total = count.sum()
     if total == 0:
         return float("nan")
     nonzero = count > 0
-    gap = np.abs(np.asarray(bins["confidence"])[nonzero] - np.asarray(bins["positives"])[nonzero])
+    confidence, positives = np.asarray(bins["confidence"])[first:], np.asarray(bins["positives"])[first:]
+    gap = np.abs(confidence[nonzero] - positives[nonzero])
     return float(gap.sum() / total)
 
 

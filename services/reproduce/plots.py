@@ -98,7 +98,7 @@ def reliability(rows: list[dict], room: str, path: Path) -> Path:
             keep = count > 0
             conf = np.asarray(bins["confidence"])[keep] / count[keep]
             freq = np.asarray(bins["positives"])[keep] / count[keep]
-            ax.plot(conf, freq, marker="o", ms=3, label=f"{row['method']} (ECE {row[f'ece_{which}']:.3f})")
+            ax.plot(conf, freq, marker="o", ms=3, label=f"{row['method']} (ECE>=0.1 {row[f'ece_{which}']:.3f})")
         ax.set_title(f"{room}: {which}")
         ax.set_xlabel("belief r_ij (bin mean)")
         ax.set_ylabel("frequency of a true relation")

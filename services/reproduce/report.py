@@ -271,17 +271,29 @@ def write_edges(out: Path, rows: list[dict], head: str, meta: dict) -> None:
 def write_calibration(out: Path, rows: list[dict], effect: list[dict], head: str, meta: dict) -> None:
     write_json(out / "calibration.json", {"provenance": meta, "rows": rows, "temperature_effect": effect})
     body = [
-        [r["method"], r["room_type"], r["scenes"], r["temperature"] or "", r["ece_prior"], r["ece_posterior"]]
+        [
+            r["method"],
+            r["room_type"],
+            r["scenes"],
+            r["temperature"] or "",
+            r["ece_prior"],
+            r["ece_posterior"],
+            r["ece_prior_all"],
+            r["ece_posterior_all"],
+        ]
         for r in rows
     ]
     text = (
         "# Calibration of the beliefs (20% budget)\n\n"
         + head
-        + "Expected calibration error over 10 bins: prior over every entry, posterior over the rows not observed. "
+        + "Expected calibration error over 10 bins, over the beliefs >= 0.1 (the bins from 0.1 up: a belief "
+        "that could decide an edge) and over every entry (nearly all of them in the bin [0, 0.1) of a sparse "
+        "graph, so it says little): prior over every entry, posterior over the rows not observed. "
         "Ours-Final+T: temperature fitted on the scene priors of a validation slice (the first 20% of the test "
         "scenes by id), evaluated on the rest. Reliability diagrams: `reliability_<room>.png`.\n\n"
     )
-    text += markdown_table(["method", "room", "scenes", "T", "ECE prior", "ECE posterior"], body)
+    headers = ["method", "room", "scenes", "T", "ECE>=0.1 prior", "ECE>=0.1 posterior", "ECE all prior"]
+    text += markdown_table([*headers, "ECE all posterior"], body)
     text += "\n## What temperature scaling does to the table (held-out test scenes)\n\n"
     text += markdown_table(
         [

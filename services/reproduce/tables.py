@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from services.common.calibration import ECE_FLOOR
 from services.reproduce import metrics
 from services.reproduce.cells import CellRecord
 from services.reproduce.config import EDGE_VARIANTS
@@ -203,11 +204,15 @@ def edge_rows(records: list[CellRecord], resamples: int) -> list[dict[str, Any]]
     return rows
 
 
-def _ece(scenes: list, which: str) -> tuple[float, dict[str, list] | None]:
+def _bins(scenes: list, which: str) -> dict[str, list] | None:
     bins = None
     for s in scenes:
         bins = metrics.add_reliability(bins, s.reliability[which])
-    return (metrics.expected_calibration_error(bins) if bins else float("nan")), bins
+    return bins
+
+
+def _ece(bins: dict[str, list] | None, floor: float = 0.0) -> float:
+    return metrics.expected_calibration_error(bins, floor) if bins else float("nan")
 
 
 def calibration_rows(records: list[CellRecord], resamples: int) -> list[dict[str, Any]]:
@@ -231,16 +236,17 @@ def calibration_rows(records: list[CellRecord], resamples: int) -> list[dict[str
             groups[("held_out", OURS.name + " (held-out scenes)", calibrated.test_set)] = [restricted]
     for (_table, method, room), cells in sorted(groups.items(), key=lambda kv: (kv[0][2], _rank(kv[0][1]))):
         scenes = [s for c in cells for s in c.scenes]
-        ece_prior, bins_prior = _ece(scenes, "prior")
-        ece_post, bins_post = _ece(scenes, "posterior")
+        bins_prior, bins_post = _bins(scenes, "prior"), _bins(scenes, "posterior")
         rows.append(
             {
                 "method": method,
                 "room_type": room,
                 "scenes": len(scenes),
                 "temperature": cells[0].temperature,
-                "ece_prior": round(ece_prior, 4),
-                "ece_posterior": round(ece_post, 4),
+                "ece_prior": round(_ece(bins_prior, ECE_FLOOR), 4),
+                "ece_posterior": round(_ece(bins_post, ECE_FLOOR), 4),
+                "ece_prior_all": round(_ece(bins_prior), 4),
+                "ece_posterior_all": round(_ece(bins_post), 4),
                 "bins_prior": bins_prior,
                 "bins_posterior": bins_post,
             }

@@ -76,6 +76,21 @@ def test_expected_calibration_error_by_hand() -> None:
     assert metrics.expected_calibration_error(bins) == pytest.approx((2 * 0.05 + 2 * 0.45) / 4)
     both = metrics.add_reliability(bins, bins)
     assert both["count"][0] == 4 and metrics.expected_calibration_error(both) == pytest.approx(0.25)
+    # over beliefs >= 0.1 only bin 9 is left: the near-certain-no entries no longer dilute its gap
+    assert metrics.expected_calibration_error(bins, floor=0.1) == pytest.approx(0.45)
+
+
+def test_the_floored_ece_from_bins_is_the_ece_over_the_entries_above_the_floor() -> None:
+    from services.common.calibration import ece
+
+    rng = np.random.default_rng(0)
+    belief = rng.beta(0.3, 2.0, size=(40, 40))
+    truth = rng.uniform(size=belief.shape) < belief * 0.7
+    bins = metrics.reliability_counts(belief, truth)
+    assert metrics.expected_calibration_error(bins, floor=0.1) == pytest.approx(ece(belief, truth, floor=0.1))
+    assert metrics.expected_calibration_error(bins) == pytest.approx(ece(belief, truth))
+    with pytest.raises(ValueError, match="bin edge"):
+        metrics.expected_calibration_error(bins, floor=0.15)
 
 
 def test_temperature_recovers_an_overconfident_belief() -> None:
