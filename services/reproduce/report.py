@@ -9,7 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from services.reproduce import bar, plots, tables
+from services.reproduce import bar, paper, plots, tables
 from services.reproduce.cells import CellRecord
 from services.reproduce.methods import METHODS, OURS
 from services.reproduce.provenance import UNKNOWN, RunLog, run_ids, summary
@@ -30,6 +30,8 @@ OUTPUT_FILES = (
     "edge_ablation.json",
     "calibration.md",
     "calibration.json",
+    "paper.md",
+    "paper.json",
     "reproduce.json",
     "f1_vs_interactions.png",
     "touched_categories.png",
@@ -327,6 +329,54 @@ def write_calibration(out: Path, rows: list[dict], effect: list[dict], head: str
     (out / "calibration.md").write_text(text)
 
 
+def write_paper(out: Path, main_rows: list[dict], scores: bar.Scores, head: str, meta: dict) -> None:
+    rows, checks = paper.side_by_side(main_rows), paper.claim_checks(scores)
+    sentences = paper.claim_sentences(checks)
+    write_json(out / "paper.json", {"provenance": meta, "rows": rows, "claims": checks, "sentences": sentences})
+
+    def ours(r: dict) -> str:
+        if r["f1"] is None:
+            return "not played"
+        return f"{r['f1']:.3f} [{r['ci_f1'][0]:.3f}, {r['ci_f1'][1]:.3f}] ({r['mcc']:.3f})"
+
+    body = [
+        [
+            r["room_type"],
+            r["budget"],
+            f"**{r['method']}**" if r["method"] == OURS.name else r["method"],
+            f"{r['paper_f1']:.3f} ({r['paper_mcc']:.3f})",
+            ours(r),
+            "" if r["f1_minus_paper"] is None else f"{r['f1_minus_paper']:+.3f}",
+            ",".join(str(s) for s in r["seeds"]),
+        ]
+        for r in rows
+    ]
+
+    def margin(c: dict) -> list[str]:
+        return (
+            ["", ""]
+            if c["verdict"] == "missing"
+            else [f"{c['margin']:+.3f}", f"[{c['ci'][0]:+.3f}, {c['ci'][1]:+.3f}]"]
+        )
+
+    claims = [[c["claim"], c["room_type"], c["budget"], c["verdict"], *margin(c)] for c in checks]
+    text = (
+        "# The paper's table beside ours\n\n"
+        + head
+        + "The paper's Table 1 (F1, MCC) beside ours: F1 [95% interval over test scenes] (MCC), ours minus the "
+        "paper's F1, the training seeds of our row. Then each claim of the paper's results section, checked per "
+        "room type and budget with the paired 95% bootstrap interval of the F1 margin over the scenes both "
+        "methods played: holds (interval above 0), does not hold (below 0), within noise (spans 0); where the two "
+        "rows have different seeds, each scene's score is first averaged over the seeds of its row.\n\n"
+        "## The claims\n\n" + "".join(f"- {s}\n" for s in sentences) + "\n## Cell by cell\n\n"
+    )
+    headers = ["room", "budget", "method", "paper F1 (MCC)", "ours F1 [95%] (MCC)", "ours - paper", "seeds"]
+    text += markdown_table(headers, body)
+    text += "\n## Every claim in every cell\n\n"
+    text += markdown_table(["claim", "room", "budget", "verdict", "F1 margin", "paired 95%"], claims)
+    (out / "paper.md").write_text(text)
+
+
 def write_all(out: Path, records: list[CellRecord], meta: dict[str, Any], resamples: int) -> list[Path]:
     """Every table and plot from the finished cells; returns the files written."""
     out.mkdir(parents=True, exist_ok=True)
@@ -337,7 +387,9 @@ def write_all(out: Path, records: list[CellRecord], meta: dict[str, Any], resamp
     head = provenance(meta, run_ids(r.provenance for r in records))
     main = tables.main_rows(records, resamples)
     write_main(out, main, head, meta)
-    write_summary(out, main, tables.main_scores(records), head, meta)
+    scores = tables.main_scores(records)
+    write_summary(out, main, scores, head, meta)
+    write_paper(out, main, scores, head, meta)
     write_seeds(out, tables.seed_rows(records), head, meta)
     write_breakdown(out, tables.breakdown_rows(records), head, meta)
     write_transfer(out, tables.transfer_rows(records, resamples), head, meta)
