@@ -91,6 +91,9 @@ def reproduce(
     ),
     transfer: bool = typer.Option(True, "--transfer/--no-transfer"),
     edge_ablation: bool = typer.Option(True, "--edge-ablation/--no-edge-ablation"),
+    budget_rule: bool = typer.Option(
+        False, "--budget-rule", help="also play Random under the paper's release's budget rule (budget_rule.md)"
+    ),
     calibration: bool = typer.Option(True, "--calibration/--no-calibration"),
     bootstrap: int = typer.Option(2000, help="bootstrap resamples of the 95% intervals"),
     report_only: bool = typer.Option(False, "--report-only", help="only rewrite tables and plots from saved cells"),
@@ -114,6 +117,7 @@ def reproduce(
             versions=_versions(version or []),
             transfer=transfer,
             edge_ablation=edge_ablation,
+            budget_rule=budget_rule,
             calibration=calibration,
             bootstrap_resamples=bootstrap,
         )

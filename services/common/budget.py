@@ -10,6 +10,12 @@ DEFAULT_BUDGET_FRACTION = 0.1
 paper's usual budget), for env episodes, robot sessions, the gym env and ``ifr demo`` alike."""
 
 
+def release_budget(num_objects: int, fraction: float) -> int:
+    """The paper's release's budget for a fraction: ``int((N + 1) * p) + 1``, capped at N (docs/reference.md,
+    Budget rule). Not this system's rule: only the evaluation's comparison of the two rules plays it."""
+    return min(num_objects, int((num_objects + 1) * fraction) + 1)
+
+
 def interaction_budget(num_objects: int, *, count: int | None = None, fraction: float | None = None) -> int:
     """How many interactions an episode on a scene of ``num_objects`` objects may spend.
 

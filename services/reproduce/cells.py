@@ -23,7 +23,7 @@ from pydantic import BaseModel, ValidationError
 from services.reproduce.episode import SceneResult
 from services.reproduce.provenance import CellProvenance
 
-TABLES = ("main", "transfer", "edges", "calibrated")
+TABLES = ("main", "transfer", "edges", "calibrated", "budget_rule")
 
 
 @dataclass(frozen=True)

@@ -54,6 +54,7 @@ class ReproduceConfig:
     versions: dict[str, str] = field(default_factory=dict)
     transfer: bool = True
     edge_ablation: bool = True
+    budget_rule: bool = False  # also play Random under the paper's release's budget rule (schedule.py)
     calibration: bool = True
     validation_fraction: float = 0.2
     bootstrap_resamples: int = 2000

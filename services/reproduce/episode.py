@@ -12,6 +12,7 @@ from typing import Literal
 import numpy as np
 from pydantic import BaseModel, Field
 
+from services.common.budget import release_budget
 from services.common.clients.env import EnvClient
 from services.common.clients.episode import Observed, SyncEpisodeSession, play_sync
 from services.common.scoring import score_graph
@@ -81,7 +82,9 @@ def play_scene(
     keep_edges: bool = False,
 ) -> SceneResult:
     fraction = 1.0 if mode == "stop" else float(mode)
-    with SyncEpisodeSession.open(env, truth.scene_id, budget_fraction=fraction) as session:
+    count = release_budget(truth.num_objects, fraction) if method.budget_rule == "release" else None
+    opened = SyncEpisodeSession.open(env, truth.scene_id, budget=count, budget_fraction=None if count else fraction)
+    with opened as session:
         prior = _decision_view(method, beliefs.prior(truth.scene_id, truth.num_objects))
         belief = [prior]
         steps = [_step(method, prior, truth, 0)]

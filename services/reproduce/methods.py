@@ -32,6 +32,7 @@ class Method:
     tau: the final graph is belief > tau. temperature: decisions read sigmoid(logit(r) / T).
     stops: has the uncertainty-stop mode (a picker that can tell when it is confident).
     paper: one of the paper's methods, so part of its claim (bar.py); False for ours beyond it.
+    budget_rule: how a fraction becomes a number of interactions (``services.common.budget``).
     """
 
     name: str
@@ -44,6 +45,7 @@ class Method:
     stops: bool = True
     note: str = ""
     paper: bool = True
+    budget_rule: str = "floor"  # "floor": this system's budget; "release": the paper's release's (episode.py)
 
 
 OURS = Method("Ours-Final", "uncertainty", "posterior", "final", note="paper's uncertainty rule")

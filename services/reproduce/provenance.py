@@ -76,7 +76,10 @@ def code_version(root: Path | None = None) -> CodeVersion:
 def method_config(method: Method) -> dict[str, Any]:
     """The fields of a method that change what its cells mean (not its note)."""
     data = dataclasses.asdict(method)
-    return {k: data[k] for k in METHOD_FIELDS}
+    config = {k: data[k] for k in METHOD_FIELDS}
+    if method.budget_rule != "floor":  # recorded only where set: cells saved before it meant "floor"
+        config["budget_rule"] = method.budget_rule
+    return config
 
 
 class CellProvenance(BaseModel):

@@ -32,6 +32,8 @@ OUTPUT_FILES = (
     "calibration.json",
     "paper.md",
     "paper.json",
+    "budget_rule.md",
+    "budget_rule.json",
     "reproduce.json",
     "f1_vs_interactions.png",
     "touched_categories.png",
@@ -377,6 +379,41 @@ def write_paper(out: Path, main_rows: list[dict], scores: bar.Scores, head: str,
     (out / "paper.md").write_text(text)
 
 
+def write_budget_rule(out: Path, rows: list[dict], head: str, meta: dict) -> None:
+    write_json(out / "budget_rule.json", {"provenance": meta, "rows": rows})
+    by = {(r["rule"], r["room_type"], r["budget"]): r for r in rows}
+
+    def cell(rule: str, room: str, budget: str) -> str:
+        r = by.get((rule, room, budget))
+        return (
+            ""
+            if r is None
+            else f"{r['f1']:.3f} [{r['ci_f1'][0]:.3f}, {r['ci_f1'][1]:.3f}] ({r['mean_interactions']:.1f})"
+        )
+
+    body = [
+        [
+            room,
+            budget,
+            f"{paper.PAPER['Random'][budget][room][2]:.3f}",
+            cell("floor", room, budget),
+            cell("release", room, budget),
+        ]
+        for room in paper.ROOMS
+        for budget in bar.BUDGETS
+        if any((rule, room, budget) in by for rule in ("floor", "release"))
+    ]
+    text = (
+        "# Random under the two budget rules\n\n"
+        + head
+        + "F1 [95% interval over test scenes] (mean interactions) of Random, seed 0: under this system's rule, "
+        "`max(1, floor(p N))` (the main table's Random), and under the paper's release's, `int((N + 1) p) + 1` "
+        "(docs/reference.md, Budget rule), beside the paper's Random.\n\n"
+    )
+    headers = ["room", "budget", "paper", "floor(p N) (ours)", "int((N + 1) p) + 1 (release)"]
+    (out / "budget_rule.md").write_text(text + markdown_table(headers, body))
+
+
 def write_all(out: Path, records: list[CellRecord], meta: dict[str, Any], resamples: int) -> list[Path]:
     """Every table and plot from the finished cells; returns the files written."""
     out.mkdir(parents=True, exist_ok=True)
@@ -390,6 +427,7 @@ def write_all(out: Path, records: list[CellRecord], meta: dict[str, Any], resamp
     scores = tables.main_scores(records)
     write_summary(out, main, scores, head, meta)
     write_paper(out, main, scores, head, meta)
+    write_budget_rule(out, tables.budget_rule_rows(records, resamples), head, meta)
     write_seeds(out, tables.seed_rows(records), head, meta)
     write_breakdown(out, tables.breakdown_rows(records), head, meta)
     write_transfer(out, tables.transfer_rows(records, resamples), head, meta)

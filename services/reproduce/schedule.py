@@ -36,6 +36,7 @@ from services.reproduce.training import MissingModelVersion, Trainer
 from services.reproduce.truth import SceneTruth, scene_truth
 
 TRANSFER_BUDGET = EDGE_BUDGET = "0.2"
+RELEASE_RANDOM = "Random (release's budget rule)"
 
 
 @dataclass
@@ -266,6 +267,14 @@ class Schedule:
                 method = dataclasses.replace(OURS, name=f"Edges: {label}", edge_init=edge_init)
                 yield Cell("edges", method.name, room, room, 0, EDGE_BUDGET), method, self.test_scenes(room), False
 
+    def budget_rule_cells(self) -> Iterator[tuple[Cell, Method, list[str], bool]]:
+        """Random under the paper's release's budget rule, beside the main table's Random (this
+        system's rule): which rule the paper's Random figures fit."""
+        method = dataclasses.replace(BY_NAME["Random"], name=RELEASE_RANDOM, budget_rule="release")
+        for room in self.config.room_types:
+            for budget in [b for b in self.config.budgets if b != "stop"]:
+                yield Cell("budget_rule", method.name, room, room, 0, budget), method, self.test_scenes(room), False
+
     def calibrated_cells(self) -> Iterator[tuple[Cell, Method, list[str], bool]]:
         for room in self.config.room_types:
             validation, held_out = self.validation_split(room)
@@ -298,6 +307,8 @@ class Schedule:
             out += list(self.transfer_cells())
         if self.config.edge_ablation and OURS.name in self.config.methods:
             out += list(self.edge_cells())
+        if self.config.budget_rule and "Random" in self.config.methods:
+            out += list(self.budget_rule_cells())
         return out
 
     def run(self) -> list[CellRecord]:

@@ -204,6 +204,28 @@ def edge_rows(records: list[CellRecord], resamples: int) -> list[dict[str, Any]]
     return rows
 
 
+def budget_rule_rows(records: list[CellRecord], resamples: int) -> list[dict[str, Any]]:
+    """Random under this system's budget rule (the main table's) and under the paper's release's, per
+    room type and budget: F1 with its interval and the mean number of interactions each rule allowed."""
+    rules = {"floor": [r for r in records if r.table == "main" and r.method == "Random"]}
+    rules["release"] = [r for r in records if r.table == "budget_rule"]
+    rows = []
+    for rule, cells in rules.items():
+        for (room, budget), group in sorted(_group(cells, "test_set", "budget").items()):
+            if budget == "stop":
+                continue
+            summary = summarise(group, resamples)
+            rows.append(
+                {
+                    "rule": rule,
+                    "room_type": room,
+                    "budget": BUDGET_LABELS[budget],
+                    **{k: summary[k] for k in ("f1", "ci_f1", "mcc", "scenes", "seeds", "mean_interactions")},
+                }
+            )
+    return rows
+
+
 def _bins(scenes: list, which: str) -> dict[str, list] | None:
     bins = None
     for s in scenes:

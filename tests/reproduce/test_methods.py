@@ -97,6 +97,16 @@ def test_random_at_20_percent_knows_exactly_the_rows_it_touched(scene) -> None: 
     assert result.final.precision == (1.0 if found else 0.0)
 
 
+def test_random_under_the_release_budget_rule_spends_int_n_plus_1_p_plus_1(scene) -> None:  # noqa: ANN001
+    env, truth = scene
+    release = dataclasses.replace(BY_NAME["Random"], budget_rule="release")
+    for mode in ("0.1", "0.2"):
+        result = play_scene(release, ObservedOnly(), env, truth, mode, RNG)  # type: ignore[arg-type]
+        n, p = truth.num_objects, float(mode)
+        assert result.budget == min(n, int((n + 1) * p) + 1) == len(result.touched)
+        assert result.budget > max(1, int(p * n))  # the release always allows more than this system's rule
+
+
 def test_prior_only_with_a_perfect_prior_is_perfect_without_touching(scene) -> None:  # noqa: ANN001
     env, truth = scene
     result = play_scene(BY_NAME["Ours-PriorOnly"], GivenBeliefs(truth.adjacency), env, truth, "0.2", RNG)
