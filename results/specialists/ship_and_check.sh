@@ -2,8 +2,9 @@
 # After a specialist's run: export it from the training worktree's store (the code that trained it),
 # then, on a stack of main's code, fit its calibration and the default's on training-split validation
 # scenes, check the served models on 20 test scenes per room type, and carry the fitted cards into the
-# shipped models. Usage: [TREE=/work/train2] [CALIBRATE_DEFAULT=0] ship_and_check.sh ROOM [ROOM...]
-# (TREE: the worktree that trained them; ran for bathroom with /work/train, for bedroom with /work/train2)
+# shipped models. Usage: [TREE=/work/train2] [DATA=<benchmark cache>] [CALIBRATE_DEFAULT=0] ship_and_check.sh ROOM [ROOM...]
+# (TREE: the worktree that trained them; ran for bathroom with /work/train, for bedroom with /work/train2,
+# for living_room with TREE=/work/train3 DATA=/work/train3/var/data CALIBRATE_DEFAULT=0)
 set -eu
 TREE=${TREE:-/work/train}
 PY=/work/main/.venv/bin/python
@@ -17,7 +18,7 @@ for room in "$@"; do
     --notes "the $room specialist, its run's best-validating loop version (as the promotion gate keeps): validation F1 at 20% by loop $(python3 -c "import json;d=json.load(open('$TREE/var/spec-$room-s0.json'));print(' / '.join(f\"{s['validation_f1']:.3f}\" for s in d['loops']))") on 10 held-out $room training scenes (baseline $(python3 -c "import json;d=json.load(open('$TREE/var/spec-$room-s0.json'));print(f\"{d['baseline_f1']:.3f}\")"))" | tail -3)
 done
 cd /work/main
-export IFR_VAR_DIR=/work/serve/var IFR_DATA_DIR=/work/train/var/data IFR_MODEL_SHIPPED_DIR=/work/main/services/model/shipped
+export IFR_VAR_DIR=/work/serve/var IFR_DATA_DIR=${DATA:-/work/train/var/data} IFR_MODEL_SHIPPED_DIR=/work/main/services/model/shipped
 export IFR_ENV_PORT=28001 IFR_MODEL_PORT=28002 IFR_ORCH_PORT=28003 IFR_EVALUATOR_PORT=28004 IFR_REDIS_PORT=26390
 export IFR_ENV_URL=http://127.0.0.1:28001 IFR_MODEL_URL=http://127.0.0.1:28002 IFR_ORCH_URL=http://127.0.0.1:28003 IFR_EVALUATOR_URL=http://127.0.0.1:28004
 export IFR_MODEL_INFERENCE_PER_MINUTE=100000 IFR_MODEL_INFERENCE_BURST=1000
