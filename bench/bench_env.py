@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 import httpx
+import numpy as np
 from fastapi import FastAPI, Response
 from pydantic import BaseModel
 
@@ -100,10 +101,25 @@ async def _load(port: int, per_connection: list[list[bytes]]) -> dict[str, float
     }
 
 
-def _episodes(url: str, token: str, scene_id: str, count: int, budget: int) -> list[str]:
+def _episodes(
+    url: str, token: str, scene_id: str, count: int, budget: int, replay_stream: str | None = None
+) -> list[str]:
     with httpx.Client(base_url=url, headers={"authorization": f"Bearer {token}"}, timeout=30) as client:
-        body = {"scene_id": scene_id, "budget": budget}
+        body: dict[str, Any] = {"scene_id": scene_id, "budget": budget}
+        if replay_stream is not None:
+            body["replay_stream"] = replay_stream
         return [client.post("/v1/episodes", json=body).json()["episode_id"] for _ in range(count)]
+
+
+def _redis_calls(url: str) -> np.ndarray:
+    """(scripts sent, commands run) so far, from INFO commandstats: every interaction's work is a script
+    (EVALSHA, one round trip), and commandstats also counts the calls a script makes inside."""
+    import redis
+
+    with redis.Redis.from_url(url) as client:
+        stats = client.info("commandstats")
+    scripts = sum(int(s["calls"]) for name, s in stats.items() if name in ("cmdstat_evalsha", "cmdstat_eval"))
+    return np.array([scripts, sum(int(s["calls"]) for s in stats.values())])
 
 
 def _interaction_requests(episode_ids: list[str], num_objects: int, token: str, connections: int) -> list[list[bytes]]:
@@ -251,7 +267,15 @@ async def _measure(
     scene = _scene_timing(env_url, token, scene_id)
     per_episode = n
     episodes = _episodes(env_url, token, scene_id, max(1, args.requests // per_episode), per_episode)
+    calls_before = _redis_calls(env["IFR_REDIS_URL"])
     env_load = await _load(env_port, _interaction_requests(episodes, n, token, args.connections))
+    commands = {"plain": (_redis_calls(env["IFR_REDIS_URL"]) - calls_before) / env_load["n"]}
+    evaluator = issue_token(env["IFR_AUTH_SECRET"], "bench", ["evaluator"])
+    recorded = _episodes(env_url, evaluator, scene_id, 5, per_episode, replay_stream="bench")
+    calls_before = _redis_calls(env["IFR_REDIS_URL"])
+    replayed = await _load(env_port, _interaction_requests(recorded, n, evaluator, 5))
+    commands["replay"] = (_redis_calls(env["IFR_REDIS_URL"]) - calls_before) / replayed["n"]
+    env_load["commands"] = commands
     total = int(env_load["n"])
     ceiling_reqs = [_request("/constant", b'{"object_id":1}', token)] * (total // args.connections)
     ceiling_load = await _load(ceiling_port, [ceiling_reqs] * args.connections)
@@ -276,6 +300,11 @@ def _report(
             f"ratio env/ceiling {env_load['rps'] / ceiling_load['rps']:.2f}"
         ),
         "client-observed p50 under load (ms)": f"env {env_load['p50_ms']:.2f}   ceiling {ceiling_load['p50_ms']:.2f}",
+        "Redis per interaction: scripts sent (commands run inside and out)": (
+            "{:.2f} ({:.2f}); with a replay stream {:.2f} ({:.2f})".format(
+                *env_load["commands"]["plain"], *env_load["commands"]["replay"]
+            )
+        ),
         "requests / non-200": (
             f"env {env_load['n']:.0f}/{env_load['failures']:.0f}   "
             f"ceiling {ceiling_load['n']:.0f}/{ceiling_load['failures']:.0f}"
