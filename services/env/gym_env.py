@@ -69,12 +69,14 @@ BeliefProvider = Callable[[BeliefInput], np.ndarray]
 class ModelBeliefProvider:
     """Beliefs from the model service: the posterior given the rows revealed so far (the prior before
     any), and the encoder's per-object features, one call each. ``by_scene_id``: the model service
-    fetches the scene from the env service (remote flavour); else the clouds go inline."""
+    fetches the scene from the env service (remote flavour); else the clouds go inline. The features
+    call answers the scene's prior too, which is the first step's belief: that step makes no call."""
 
     def __init__(self, client: ModelClient, *, model_version: str | None = None, by_scene_id: bool = True) -> None:
         self.client = client
         self.model_version = model_version
         self.by_scene_id = by_scene_id
+        self._prior: tuple[SceneView, np.ndarray] | None = None  # the scene its features were asked for
 
     def _scene(self, scene: SceneView) -> dict[str, Any]:
         if self.by_scene_id:
@@ -82,6 +84,8 @@ class ModelBeliefProvider:
         return {"scene": {"points": scene.points, "centres": scene.centres, "scales": scene.scales}}
 
     def __call__(self, query: BeliefInput) -> np.ndarray:
+        if self._prior is not None and self._prior[0] is query.scene and not query.interacted.any():
+            return self._prior[1]
         observed = {
             int(i): [int(j) for j in np.flatnonzero(query.observed[i])] for i in np.flatnonzero(query.interacted)
         }
@@ -90,6 +94,7 @@ class ModelBeliefProvider:
 
     def features(self, scene: SceneView) -> np.ndarray:
         answer = self.client.prior(**self._scene(scene), model_version=self.model_version, return_features=True)
+        self._prior = (scene, np.asarray(answer.scene_prior, dtype=np.float32))
         return np.asarray(answer.features, dtype=np.float32)
 
 

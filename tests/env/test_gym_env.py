@@ -188,10 +188,16 @@ def test_the_model_service_is_the_belief_provider_and_gives_features(
         np.testing.assert_allclose(obs["features"][:n, :16], feats, rtol=1e-6)
         assert not obs["features"][:, 16:].any() and not obs["features"][n:].any()
         prior = model.posterior(scene_id=info["scene_id"]).posterior
+        asked: list[object] = []
+        posterior = model.posterior
+        model.posterior = lambda **kw: asked.append(kw) or posterior(**kw)  # type: ignore[method-assign]
         obs, reward, *_ = env.step(0)
         row = np.zeros(n, dtype=bool)
         row[np.flatnonzero(obs["observed"][0, :n])] = True
         assert reward == pytest.approx(exploration_reward(prior[0], row), abs=1e-6)
+        assert asked == []  # the first step's belief is the prior the reset's features call answered
+        env.step(1)
+        assert len(asked) == 1 and asked[0]["observed"] == {0: [int(j) for j in np.flatnonzero(row)]}
         env.close()
 
 
