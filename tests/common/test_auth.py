@@ -29,12 +29,16 @@ def test_expired_token_is_refused() -> None:
     assert err.value.code == "token_expired"
 
 
-def test_a_token_verified_before_is_refused_once_it_expires() -> None:
+def test_a_token_verified_before_is_refused_once_it_expires(monkeypatch: pytest.MonkeyPatch) -> None:
     import time
+    from types import SimpleNamespace
 
-    token = issue_token(SECRET, "alice", ["participant"], ttl_seconds=0.2)
+    from services.common import auth
+
+    token = issue_token(SECRET, "alice", ["participant"], ttl_seconds=60)
     assert verify_token(SECRET, token).subject == "alice"  # its signature is checked once, then remembered
-    time.sleep(0.25)
+    later = time.time() + 120  # the clock auth reads, moved past the expiry (whole seconds in the claim)
+    monkeypatch.setattr(auth, "time", SimpleNamespace(time=lambda: later, monotonic=time.monotonic))
     with pytest.raises(ApiError) as err:
         verify_token(SECRET, token)
     assert err.value.code == "token_expired"
