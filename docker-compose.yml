@@ -73,10 +73,11 @@ services:
       <<: *service-env
       IFR_MODEL_HOST: 0.0.0.0
       IFR_MODEL_PORT: "8002"
-    # replicas: `docker compose up --scale model=N` (N <= 4): sessions and jobs live in Redis and versions in
-    # the shared models volume, so any replica answers any request; the other services reach them all as
-    # model:8002 (Docker's DNS answers with every replica), the host on a port each of 8002-8005
-    ports: ["${IFR_BIND_ADDRESS:-127.0.0.1}:8002-8005:8002"]
+    # replicas: IFR_MODEL_HOST_PORTS=8002-8005 docker compose up --scale model=N (N <= 4): sessions and jobs
+    # live in Redis and versions in the shared models volume, so any replica answers any request; the other
+    # services reach them all as model:8002 (Docker's DNS answers with every replica), the host on a port
+    # each of the range. One replica (the default) is published on 8002 exactly, as a robot stack expects.
+    ports: ["${IFR_BIND_ADDRESS:-127.0.0.1}:${IFR_MODEL_HOST_PORTS:-8002}:8002"]
     volumes:
       - models:/data/models
     depends_on:

@@ -45,7 +45,7 @@ class Method:
     stops: bool = True
     note: str = ""
     paper: bool = True
-    budget_rule: str = "floor"  # "floor": this system's budget; "release": the paper's release's (episode.py)
+    budget_rule: Literal["floor", "release"] = "floor"  # this system's budget, or the paper's release's
 
 
 OURS = Method("Ours-Final", "uncertainty", "posterior", "final", note="paper's uncertainty rule")
