@@ -1,5 +1,6 @@
 """Shared fixtures: one cold cache per test session, with a handful of real scenes built in it. (The
-run's shared cache, ``data_dir`` of tests/conftest.py, is the one the full benchmark is built in.)"""
+run's shared cache, ``data_dir`` of tests/conftest.py, is the one services started by tests build their
+scenes in, on first use.)"""
 
 from __future__ import annotations
 

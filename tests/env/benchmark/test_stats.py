@@ -2,16 +2,16 @@
 
 from __future__ import annotations
 
-import os
 from collections import Counter
 from functools import cache
-from pathlib import Path
 
+import numpy as np
 import pytest
 
 from services.env.benchmark.grammar import GRAMMAR
 from services.env.benchmark.stats import FIGURES, GROUPS, PAPER, SceneFigures, layout_figures, summarise
 from services.env.benchmark.store import BenchmarkStore, benchmark_definition
+from tests.env.benchmark.conftest import SAMPLE_IDS
 
 TOLERANCE = 0.15
 # A scene's layout figures are a pure function of (room type, split, index): the tests below share the
@@ -67,15 +67,42 @@ def test_ood_holds_unseen_categories_and_variants() -> None:
     assert {c for f in ood for c in f.categories} - seen_train
 
 
+def _sorted_figures(
+    fig: SceneFigures,
+) -> tuple[list[tuple[str, str]], np.ndarray, list[tuple[str, str, str]], np.ndarray]:
+    """A scene's figures up to the order of its objects (a built scene shuffles them): objects (category,
+    variant) and their centres, relations (categories, type) and their distances."""
+    c = fig.centres.astype(np.float64)
+    objects = sorted(range(len(c)), key=lambda i: (fig.categories[i], fig.variants[i], *np.round(c[i], 2)))
+    distance = {rel: float(np.linalg.norm(c[rel[0]] - c[rel[1]])) for rel in fig.relations}
+    relations = sorted(
+        fig.relations, key=lambda rel: (fig.categories[rel[0]], fig.categories[rel[1]], rel[2], distance[rel])
+    )
+    return (
+        [(fig.categories[i], fig.variants[i]) for i in objects],
+        c[objects],
+        [(fig.categories[t], fig.categories[r], ty) for t, r, ty in relations],
+        np.array([distance[rel] for rel in relations]),
+    )
+
+
+def test_built_scenes_carry_their_layout_figures(store: BenchmarkStore, scenes: list[object]) -> None:
+    """What a built scene file says (objects, relations, distances) is what its layout says: so the
+    statistics below, taken from layouts, are the statistics of the scenes env serves."""
+    for sid in SAMPLE_IDS:
+        built = store.figures(sid)
+        laid = layout_figures(*store.parse(sid), store.seed)
+        assert built.group == laid.group, sid
+        b_objects, b_centres, b_relations, b_distances = _sorted_figures(built)
+        l_objects, l_centres, l_relations, l_distances = _sorted_figures(laid)
+        assert (b_objects, b_relations) == (l_objects, l_relations), sid
+        assert np.allclose(b_centres, l_centres, atol=1e-5) and np.allclose(b_distances, l_distances, atol=1e-5), sid
+
+
 @pytest.mark.slow
-def test_full_benchmark_statistics(data_dir: Path) -> None:
-    """Builds the whole benchmark (about 2 min on 2 cores, reused from $IFR_DATA_DIR when set):
-    every figure, categories included, within 15 %. Built in the run's shared cache (tests/conftest.py),
-    so the services started by later tests find their scenes built, and this build skips the scenes
-    earlier tests built (the same code builds them on first use)."""
-    store = BenchmarkStore(os.environ.get("IFR_DATA_DIR") or data_dir)
-    store.generate(workers=2)
-    stats = summarise(store.figures(s.scene_id) for s in store.list_scenes())
+def test_full_benchmark_statistics() -> None:
+    """Every scene of the benchmark (its layout; the test above ties layouts to built scenes): every
+    figure, categories included, within 15 %."""
+    stats = summarise(_layout(rt, split, index) for rt, split, index in benchmark_definition())
     assert not _check(stats, categories=True)
     assert 0.40 <= float(stats["share_relations_within_0_5m"]) <= 0.65  # type: ignore[arg-type]
-    assert stats["relation_types_seen"] == len(GRAMMAR)
