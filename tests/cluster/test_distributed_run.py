@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import time
@@ -9,7 +10,9 @@ from pathlib import Path
 
 import pytest
 import redis
+from typer.testing import CliRunner
 
+from services.cli.main import app as cli
 from services.common.clients.orchestrator import OrchestratorClient
 from services.common.errors import ApiError
 from services.common.ray_runtime import ADDRESS_ENV, loopback_environment, nodes
@@ -78,6 +81,19 @@ def test_a_run_explores_on_two_actors_and_trains_on_two_workers(cluster_stack, t
     assert len(records) == status.interactions_total == loop.interactions == 120  # exactly the budget, once each
     assert len({r.record_id for r in records}) == len(records)
     assert "2 rollout workers on 2 node(s); 1 lost actor(s) replaced" in logs
+
+    # `ifr status` shows the services ready and the cluster's nodes, the ones that ran the work
+    urls = {
+        "IFR_ENV_URL": cluster_stack[0].url,
+        "IFR_MODEL_URL": cluster_stack[1].url,
+        "IFR_ORCH_URL": cluster_stack[2].url,
+    }
+    shown = CliRunner().invoke(cli, ["status", "--json"], env={ADDRESS_ENV: ray_cluster, **urls})
+    cluster = json.loads(shown.output)["cluster"]
+    assert cluster["configured"] and cluster["address"] == ray_cluster and cluster["reason"] is None
+    assert {n["node_id"] for n in cluster["nodes"]} == set(loop.rollout_nodes)
+    table = CliRunner().invoke(cli, ["status"], env={ADDRESS_ENV: ray_cluster, **urls}).output
+    assert "2 node(s), used by the services" in table and all(n[:12] in table for n in cluster_nodes)
 
 
 def test_workers_without_a_cluster_are_refused_at_submission(start_service, tmp_path, tokens, monkeypatch):
