@@ -7,9 +7,14 @@ and keeps answering with the model version it started with. The rule is ``adapta
 
 Keys: ``ifr:model:session:{<id>}`` (hash: ``meta`` JSON; ``scene``, codec bytes of what never changes
 after creation: features, R^b, centres, scales; ``belief``, codec bytes, rewritten with ``meta`` on each
-observation) and the lock that serialises its updates, ``ifr:model:session:{<id>}:lock``; one hash
-tag, so one slot on a cluster. A session stored before the split (one ``arrays`` field holding all
-five) is read as it is and rewritten in the new layout on its next observation.
+observation); one hash tag, so one slot on a cluster. A session stored before the split (one ``arrays``
+field holding all five) is read as it is and rewritten in the new layout on its next observation.
+
+Updates are optimistic: an observation reads the session, computes the posterior, and writes only if
+``meta`` is still what it read (a compare-and-set in one script, ``_SAVE_IF``); otherwise another
+update landed first, and this one starts again from what that one wrote. Two round trips to Redis
+per observation (read, write), where a lock took four; and a replica keeps the scenes of the sessions
+it served (they never change), so its reads fetch only ``meta`` and ``belief``.
 """
 
 from __future__ import annotations
@@ -17,6 +22,7 @@ from __future__ import annotations
 import json
 import time
 import uuid
+from collections import OrderedDict
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -32,15 +38,24 @@ from services.common.schemas.models import Observation, SessionState
 from services.model.serving import EncodedScene, LoadedModel, ModelServing
 
 _LEGACY = "arrays"  # the field of the layout before the split (module docstring)
+_SCENES_KEPT = 512  # sessions whose scene a replica keeps decoded (~60 kB each at 70 objects)
+_ATTEMPTS = 50  # optimistic rounds before an observation gives up (each round lost means one landed)
+
+# KEYS[1] the session; ARGV: the meta read, the TTL, whether to drop the legacy field, field/value pairs.
+# -> 1 written, 0 meta changed since it was read (another update landed), -1 the session is gone.
+_SAVE_IF = """
+local meta = redis.call('HGET', KEYS[1], 'meta')
+if not meta then return -1 end
+if meta ~= ARGV[1] then return 0 end
+redis.call('HSET', KEYS[1], unpack(ARGV, 4))
+if ARGV[3] == '1' then redis.call('HDEL', KEYS[1], 'arrays') end
+redis.call('EXPIRE', KEYS[1], ARGV[2])
+return 1
+"""
 
 
 def session_key(session_id: str) -> str:
-    """The session's hash; its lock is ``<this>:lock``, under the same hash tag (one slot)."""
     return f"ifr:model:session:{{{session_id}}}"
-
-
-def lock_key(session_id: str) -> str:
-    return session_key(session_id) + ":lock"
 
 
 @dataclass
@@ -73,6 +88,7 @@ class Session:
     scene: EncodedScene
     belief: np.ndarray
     legacy: bool = False  # stored in the layout before the split: the next save writes it whole
+    stored_meta: bytes = b""  # ``meta`` as read: an update writes only if it is still this
 
 
 def _bytes(blob: bytes | str) -> bytes:
@@ -96,9 +112,17 @@ class SessionStore:
         self.redis = redis
         self.serving = serving
         self.ttl_s = ttl_s
+        self._scenes: OrderedDict[str, EncodedScene] = OrderedDict()  # session id -> its scene, LRU
 
-    async def _save(self, session: Session, *, scene: bool = True) -> None:
-        """Write the session; ``scene=False`` writes only what an observation changes (meta, belief)."""
+    def _keep_scene(self, session_id: str, scene: EncodedScene) -> None:
+        self._scenes[session_id] = scene
+        self._scenes.move_to_end(session_id)
+        while len(self._scenes) > _SCENES_KEPT:
+            self._scenes.popitem(last=False)
+
+    @staticmethod
+    def _fields(session: Session, *, scene: bool) -> dict[FieldT, EncodableT]:
+        """What a save writes; ``scene=False``: only what an observation changes (meta, belief)."""
         fields: dict[FieldT, EncodableT] = {
             "meta": json.dumps(asdict(session.record)),
             "belief": pack({"belief": session.belief}),
@@ -107,33 +131,62 @@ class SessionStore:
             encoded = session.scene
             arrays = {"feats": encoded.feats, "binary_prior": encoded.binary_prior}
             fields["scene"] = pack({**arrays, "centres": encoded.centres, "scales": encoded.scales})
+        return fields
+
+    async def _save_new(self, session: Session) -> None:
         key = session_key(session.record.session_id)
         async with self.redis.pipeline(transaction=True) as pipe:
-            pipe.hset(key, mapping=fields)
-            if scene:
-                pipe.hdel(key, _LEGACY)
+            pipe.hset(key, mapping=self._fields(session, scene=True))
             pipe.expire(key, self.ttl_s)
             await pipe.execute()
+        self._keep_scene(session.record.session_id, session.scene)
+
+    async def _save_if_unchanged(self, session: Session) -> bool:
+        """Write what an observation changed if nobody else wrote since ``session`` was read (False:
+        somebody did); a session in the layout before the split is written whole."""
+        pairs = [x for kv in self._fields(session, scene=session.legacy).items() for x in kv]
+        key = session_key(session.record.session_id)
+        args = [session.stored_meta, self.ttl_s, "1" if session.legacy else "0", *pairs]
+        written = await self.redis.eval(_SAVE_IF, 1, key, *args)  # type: ignore[misc]
+        if written == -1:
+            raise ApiError(404, "unknown_session", f"no session {session.record.session_id!r} (it may have expired)")
+        return bool(written == 1)
 
     async def _load(self, session_id: str, principal: Principal, *, touch: bool = True) -> Session:
         """The session (404 if gone or another's); ``touch`` refreshes its idle TTL (a caller that
         saves it next need not)."""
         key = session_key(session_id)
-        meta, scene_blob, belief_blob, legacy = await self.redis.hmget(key, ["meta", "scene", "belief", _LEGACY])
-        if scene_blob is not None and belief_blob is not None:
-            blobs = [scene_blob, belief_blob]
+        kept = self._scenes.get(session_id)
+        if kept is not None:  # its scene never changes: read only what observations change
+            meta, belief_blob = await self.redis.hmget(key, ["meta", "belief"])
+            if belief_blob is None and meta is not None:  # rewritten in the old layout elsewhere: read it all
+                self._scenes.pop(session_id, None)
+                return await self._load(session_id, principal, touch=touch)
+            blobs = [belief_blob] if belief_blob is not None else []
         else:
-            blobs = [legacy] if legacy is not None else []
+            meta, scene_blob, belief_blob, legacy = await self.redis.hmget(key, ["meta", "scene", "belief", _LEGACY])
+            if scene_blob is not None and belief_blob is not None:
+                blobs = [scene_blob, belief_blob]
+            else:
+                blobs = [legacy] if legacy is not None else []
         if meta is None or not blobs:
+            self._scenes.pop(session_id, None)
             raise ApiError(404, "unknown_session", f"no session {session_id!r} (it may have expired)")
         record = SessionRecord(**json.loads(meta))
         if not may_access(principal, record.owner):
             raise ApiError(404, "unknown_session", f"no session {session_id!r} (it may have expired)")
         arrays = {name: value for blob in blobs for name, value in unpack(_bytes(blob)).items()}
-        scene = EncodedScene(arrays["feats"], arrays["binary_prior"], arrays["centres"], arrays["scales"])
+        scene = kept if kept is not None else self._scene_of(arrays)
+        is_legacy = kept is None and len(blobs) == 1
+        if not is_legacy:
+            self._keep_scene(session_id, scene)
         if touch:
             await self.redis.expire(key, self.ttl_s)
-        return Session(record, scene, arrays["belief"], legacy=len(blobs) == 1)
+        return Session(record, scene, arrays["belief"], legacy=is_legacy, stored_meta=_bytes(meta))
+
+    @staticmethod
+    def _scene_of(arrays: dict[str, np.ndarray]) -> EncodedScene:
+        return EncodedScene(arrays["feats"], arrays["binary_prior"], arrays["centres"], arrays["scales"])
 
     async def create(
         self,
@@ -166,7 +219,7 @@ class SessionStore:
             rule=rule,
         )
         session = Session(record, scene, np.asarray(prior, dtype=np.float32))
-        await self._save(session)
+        await self._save_new(session)
         return self.state(session)
 
     async def get(self, session_id: str, principal: Principal) -> SessionState:
@@ -175,12 +228,13 @@ class SessionStore:
     async def delete(self, session_id: str, principal: Principal) -> None:
         await self._load(session_id, principal)
         await self.redis.delete(session_key(session_id))
+        self._scenes.pop(session_id, None)
 
     async def observe(self, session_id: str, principal: Principal, obs: Observation) -> SessionState:
-        """Write the observed row, rerun SR-Posterior-Net with the session's own version, decide."""
-        # one update at a time per session: two robots' posts must not drop each other's row
-        lock = self.redis.lock(lock_key(session_id), timeout=30, blocking_timeout=30)
-        async with lock:
+        """Write the observed row, rerun SR-Posterior-Net with the session's own version, decide.
+        Two robots' posts to one session never drop each other's row: the one that finds the session
+        changed under it starts again from what the other wrote (module docstring)."""
+        for _ in range(_ATTEMPTS):
             session = await self._load(session_id, principal, touch=False)  # the save below refreshes it
             record, n = session.record, session.scene.num_objects
             problem = observation_problem(obs, n, "observation")
@@ -196,8 +250,9 @@ class SessionStore:
             observed = record.observed_rows(n)
             posterior = await self.serving.posterior(model, session.scene, observed)
             session.belief = write_observations(posterior, observed)
-            await self._save(session, scene=session.legacy)
-            return self.state(session)
+            if await self._save_if_unchanged(session):
+                return self.state(session)
+        raise ApiError(409, "concurrent_updates", f"session {session_id!r} kept changing under this observation; retry")
 
     def state(self, session: Session) -> SessionState:
         record = session.record

@@ -17,7 +17,7 @@ from services.common.replay import cursor_key, stream_key, untagged_stream_name
 from services.env.episodes import EpisodeFacts, episode_key, obs_key
 from services.evaluator import queue, records
 from services.model.jobs.records import ACTIVE, INDEX, job_key, untagged_job_key
-from services.model.sessions import lock_key, session_key
+from services.model.sessions import session_key
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -58,9 +58,8 @@ def test_an_episode_and_its_replay_cursor() -> None:
     assert len(slots(*(episode_key(str(uuid.uuid4())) for _ in range(200)))) > 150
 
 
-def test_a_session_and_its_lock() -> None:
-    session_id = str(uuid.uuid4())
-    assert len(slots(session_key(session_id), lock_key(session_id))) == 1
+def test_sessions_spread_over_the_cluster() -> None:
+    # a session is one hash (its updates are a compare-and-set on it, no lock key): slots follow the id
     assert len(slots(*(session_key(str(uuid.uuid4())) for _ in range(200)))) > 150
 
 

@@ -36,7 +36,6 @@ from services.evaluator.records import SubmissionStore, TaskResult, board_key, u
 from services.model.config import ModelSettings
 from services.model.jobs.records import JobRecords, job_key
 from services.model.main import create_app as create_model_app
-from services.model.sessions import lock_key, session_key
 from tests.model._api_data import bearer, make_scene, wait_ready
 from tests.redis_cluster import cluster_unsupported
 
@@ -217,7 +216,6 @@ def test_model_session_round_trip_on_a_cluster(
         assert read["belief"][first, (first + 1) % 6] == 1.0
         assert client.delete(f"/v1/sessions/{session_id}", headers=bearer(token)).status_code == 204
         assert client.get(f"/v1/sessions/{session_id}", headers=binary).status_code == 404
-    assert _slot(session_key(session_id)) == _slot(lock_key(session_id))
 
 
 def test_job_and_submission_scripts_on_a_cluster(redis_cluster_url: str) -> None:

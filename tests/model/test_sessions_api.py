@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -78,6 +79,25 @@ def test_repeat_observation_is_a_conflict(client, tokens) -> None:
     assert observe(client, token, state["session_id"], 1, [2]).status_code == 200
     again = observe(client, token, state["session_id"], 1, [])
     assert again.status_code == 409 and again.json()["error"]["code"] == "already_observed"
+
+
+def test_concurrent_observations_of_one_session_all_land(client, tokens) -> None:
+    """Eight posts at once to one session (two robots' arms, say): each lands once, none drops
+    another's row (an update that finds the session changed under it starts again from there). An
+    evaluator's token: a participant's may have only two requests in flight."""
+    token = tokens["evaluator"]
+    state = start(client, token, make_scene(10, seed=7), budget_fraction=1.0)
+    rows = {i: [(i + 1) % 10] for i in range(8)}
+    with ThreadPoolExecutor(8) as pool:
+        answers = list(pool.map(lambda i: observe(client, token, state["session_id"], i, rows[i]), rows))
+    assert [a.status_code for a in answers] == [200] * 8, [a.text for a in answers if a.status_code != 200]
+    assert sorted(unpack(a.content)["steps"] for a in answers) == list(range(1, 9))  # one after another
+    final = unpack(client.get(f"/v1/sessions/{state['session_id']}", headers={**bearer(token), **BINARY}).content)
+    assert sorted(final["touched"]) == list(rows) and final["steps"] == 8
+    for i, changed in rows.items():
+        expected = np.zeros(10, dtype=np.float32)
+        expected[changed] = 1.0
+        np.testing.assert_array_equal(final["belief"][i], expected)
 
 
 def test_sessions_belong_to_their_owner(client, tokens) -> None:
