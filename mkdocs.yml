@@ -37,6 +37,7 @@ nav:
   - Training: training.md
   - Results: results.md
   - Remote evaluation: remote-evaluation.md
+  - Websocket protocols: protocols.md
   - Speed: speed.md
   - Past one machine: scale-out.md
   - Reference: reference.md

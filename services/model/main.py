@@ -20,7 +20,7 @@ from services.common.app import ReadyCheck, ServiceLifespan, create_service_app
 from services.common.redis_client import rename_untagged_keys_at_start
 from services.common.tasks import cancel_and_wait
 from services.model import shipped
-from services.model.api import jobs, models, priors, sessions
+from services.model.api import jobs, models, priors, session_socket, sessions
 from services.model.api.limits import InferenceLimits
 from services.model.config import ModelSettings
 from services.model.jobs.records import JobRecords, untagged_job_key
@@ -160,7 +160,7 @@ def create_app(settings: ModelSettings | None = None) -> FastAPI:
         description="BR-Prior-Net and SR-Net: scene priors, posteriors, robot sessions, training jobs, "
         "model versions. Arrays travel as JSON typed arrays or, faster, as safetensors "
         "(Accept / Content-Type application/x-safetensors).",
-        routers=[priors.router, sessions.router, jobs.router, models.router],
+        routers=[priors.router, sessions.router, session_socket.router, jobs.router, models.router],
         ready_checks=checks,
         lifespan=_lifespan(settings),
         ready_info=_ready_info,

@@ -4,12 +4,15 @@ from __future__ import annotations
 
 from fastapi import APIRouter, Request, Response
 
-from services.common.auth import ParticipantDep
+from services.common.auth import ParticipantDep, Principal
 from services.common.errors import ErrorResponse
 from services.common.negotiation import BINARY_RESPONSE_DOC, body_doc, parse_body, respond
 from services.common.schemas.models import Observation, SessionCreate, SessionState
 from services.model.api.deps import EnvScenesDep, ServingDep, SessionsDep, SettingsDep, encoded_scene, served_model
 from services.model.api.limits import InferenceDep
+from services.model.scene_source import EnvScenes
+from services.model.serving import ModelServing
+from services.model.sessions import SessionStore
 
 router = APIRouter(prefix="/v1/sessions", tags=["sessions"])
 _ERRORS: dict[int | str, dict] = {code: {"model": ErrorResponse} for code in (401, 404, 409, 413, 422, 429, 503)}
@@ -33,10 +36,24 @@ async def create_session(
     settings: SettingsDep,
 ) -> Response:
     body = await parse_body(request, SessionCreate)
+    state = await start_session(body, principal, serving, env, sessions, settings.max_objects)
+    return respond(request, state, status_code=201)
+
+
+async def start_session(
+    body: SessionCreate,
+    principal: Principal,
+    serving: ModelServing,
+    env: EnvScenes,
+    sessions: SessionStore,
+    max_objects: int,
+) -> SessionState:
+    """A new session on the model that answers ``body``'s scene: its prior and first decision (the REST
+    route's and the websocket's)."""
     model, route = await served_model(body, serving, env)
-    scene, _ = await encoded_scene(body, model, serving, env, settings.max_objects)
+    scene, _ = await encoded_scene(body, model, serving, env, max_objects)
     prior = await serving.scene_prior(model, scene)
-    state = await sessions.create(
+    return await sessions.create(
         principal,
         model,
         scene,
@@ -47,7 +64,6 @@ async def create_session(
         stop_threshold=body.stop_threshold,
         tau=body.tau,
     )
-    return respond(request, state, status_code=201)
 
 
 @router.post(

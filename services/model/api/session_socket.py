@@ -1,0 +1,162 @@
+"""Robot sessions over a websocket (``/v1/sessions/ws``): the REST session routes' behaviour in openpi's
+shape, for robot stacks that speak websocket + msgpack-numpy (docs/protocols.md).
+
+A connection is one session. On connect the server sends its metadata (what a client needs: the
+protocol, the frame encoding, the models it serves, the clouds it takes); then each binary frame the
+client sends is one request and gets one answer, in order:
+- the first: ``SessionCreate``'s fields (a new session; its state answers, as ``POST /v1/sessions``),
+  or ``{"session_id": ...}`` to carry on with a session made earlier (after a reconnect, or over REST);
+- then each: ``Observation``'s fields (as ``POST /v1/sessions/{id}/observations``).
+Every answer is the ``SessionState`` or ``{"error": {status, code, message, details}}``, both with
+``server_timing`` (``infer_ms``: this request inside the server; ``prev_total_ms``: the previous one,
+receive to send). A request error leaves the connection open; a token that is missing, invalid or
+revoked closes it (1008) after its error frame.
+
+Inference never runs on the event loop (the encoder and the nets have their own workers), so one
+replica serves many connections at once; a participant's token meets the same per-token limits as over
+REST, per request (each frame takes one unit of the rate and holds one of the in-flight slots).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+from fastapi import APIRouter, WebSocket, WebSocketDisconnect
+from pydantic import ValidationError
+
+from services.common.auth import Principal, authorise, parse_bearer
+from services.common.errors import REDIS_OUTAGES, ApiError
+from services.common.msgpack_numpy import FrameError, packb, plain, unpackb
+from services.common.schemas.models import Observation, SessionCreate, SessionState
+from services.model.api.limits import InferenceLimits
+from services.model.api.sessions import start_session
+
+router = APIRouter()
+PROTOCOL = "ifr-session-websocket"
+PROTOCOL_VERSION = "1.0"
+_POLICY_VIOLATION = 1008  # RFC 6455: the close code for "refused by policy" (here: the token)
+
+
+def _error(status: int, code: str, message: str, details: list[Any] | None = None) -> dict[str, Any]:
+    return {"error": {"status": status, "code": code, "message": message, "details": details or []}}
+
+
+def _api_error(exc: ApiError) -> dict[str, Any]:
+    frame = _error(exc.status, exc.code, exc.message, [d.model_dump() for d in exc.details])
+    retry = getattr(exc, "retry_after_s", None)
+    if retry is not None:
+        frame["error"]["retry_after_s"] = float(retry)
+    return frame
+
+
+def _validation_error(exc: ValidationError) -> dict[str, Any]:
+    details = [
+        {"field": ".".join(str(p) for p in e.get("loc", ())) or "request", "message": e.get("msg", "")}
+        for e in exc.errors(include_url=False)
+    ]
+    first = details[0]
+    return _error(422, "validation_error", f"{first['field']}: {first['message']}", details)
+
+
+def metadata(websocket: WebSocket) -> dict[str, Any]:
+    state = websocket.app.state
+    serving = getattr(state, "serving", None)
+    current = getattr(serving, "current", None)
+    return {
+        "protocol": PROTOCOL,
+        "protocol_version": PROTOCOL_VERSION,
+        "encoding": "msgpack-numpy (openpi's form: arrays as {__ndarray__, data, dtype, shape})",
+        "service": "model",
+        "ready": current is not None,
+        "model_version": current.version if current is not None else None,
+        "trained": bool(current.trained) if current is not None else None,
+        "routes": {room: m.version for room, m in (serving.routes if serving is not None else {}).items()},
+        "n_points": int(current.config.n_points) if current is not None else None,
+        "max_objects": int(state.settings.max_objects),
+        "requests": {
+            "first": "SessionCreate's fields, or {session_id} to carry on with an existing session",
+            "then": "Observation's fields: {object_id, changed}",
+        },
+        "answers": "SessionState, or {error: {status, code, message, details}}; both with server_timing",
+    }
+
+
+async def _answer(websocket: WebSocket, principal: Principal, document: Any, session_id: str | None) -> SessionState:
+    """One request -> the session's state (ApiError / ValidationError for a bad one)."""
+    state = websocket.app.state
+    if not isinstance(document, dict):
+        raise ApiError(422, "validation_error", "a request frame must be a map")
+    document = plain(document)
+    if session_id is None:
+        if set(document) == {"session_id"}:
+            return await state.sessions.get(str(document["session_id"]), principal)
+        body = SessionCreate.model_validate(document)
+        return await start_session(body, principal, state.serving, state.env_scenes, state.sessions,
+                                   state.settings.max_objects)  # fmt: skip
+    return await state.sessions.observe(session_id, principal, Observation.model_validate(document))
+
+
+async def _limited(websocket: WebSocket, principal: Principal, document: Any, session_id: str | None) -> SessionState:
+    """``_answer`` within the token's inference limits (participants only, as over REST)."""
+    if principal.has("evaluator"):
+        return await _answer(websocket, principal, document, session_id)
+    limits: InferenceLimits = websocket.app.state.inference_limits
+    limits.rate.take(principal.subject)
+    async with limits.in_flight.hold(principal.subject):
+        return await _answer(websocket, principal, document, session_id)
+
+
+def _token(header: str | None) -> str | None:
+    """``Bearer <token>``, or openpi's client form ``Api-Key <token>`` (its ``api_key`` argument)."""
+    if header and header.lower().startswith("api-key "):
+        return header[len("api-key ") :].strip() or None
+    return parse_bearer(header)
+
+
+@router.websocket("/v1/sessions/ws")
+async def session_socket(websocket: WebSocket) -> None:
+    await websocket.accept()
+    try:
+        principal = await authorise(websocket.app.state, _token(websocket.headers.get("authorization")), "participant")
+    except ApiError as exc:
+        await websocket.send_bytes(packb(_api_error(exc)))
+        await websocket.close(code=_POLICY_VIOLATION, reason=exc.code)
+        return
+    except REDIS_OUTAGES:
+        await websocket.send_bytes(packb(_error(503, "redis_unavailable", "the service's Redis does not answer")))
+        await websocket.close(code=1011, reason="redis_unavailable")
+        return
+    await websocket.send_bytes(packb(metadata(websocket)))
+    session_id: str | None = None
+    prev_total_ms: float | None = None
+    try:
+        while True:
+            message = await websocket.receive()
+            if message["type"] == "websocket.disconnect":
+                return
+            started = time.perf_counter()
+            frame: dict[str, Any]
+            if message.get("bytes") is None:
+                frame = _error(415, "unsupported_frame", "send binary msgpack-numpy frames, not text")
+            else:
+                try:
+                    state = await _limited(websocket, principal, unpackb(message["bytes"]), session_id)
+                    session_id = state.session_id
+                    frame = state.model_dump(mode="python")
+                except FrameError as exc:
+                    frame = _error(422, "invalid_frame", str(exc))
+                except RecursionError:
+                    frame = _error(422, "invalid_frame", "frame is nested too deeply")
+                except ValidationError as exc:
+                    frame = _validation_error(exc)
+                except ApiError as exc:
+                    frame = _api_error(exc)
+                except REDIS_OUTAGES:
+                    frame = _error(503, "redis_unavailable", "the service's Redis does not answer; retry later")
+            infer_ms = (time.perf_counter() - started) * 1e3
+            frame["server_timing"] = {"infer_ms": infer_ms, "prev_total_ms": prev_total_ms}
+            await websocket.send_bytes(packb(frame))
+            prev_total_ms = (time.perf_counter() - started) * 1e3
+    except WebSocketDisconnect:
+        return
