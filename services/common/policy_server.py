@@ -1,8 +1,10 @@
-"""A policy server: the protocol's two routes around any object with ``act`` and ``predict``.
+"""A policy server: the protocol's two routes around any object with ``act`` and ``predict``, and the
+same two over a websocket (``/v1/ws``, docs/protocols.md).
 
 ``protocol_app(policy)`` is a complete server (request ids, the system's JSON error shape, JSON or
-binary bodies); its OpenAPI document is the protocol itself, which the evaluator service publishes at
-``/v1/protocol/openapi.json``. ``run(app, port)`` serves it with uvicorn.
+binary bodies; msgpack-numpy frames on the websocket); its OpenAPI document is the REST protocol itself,
+which the evaluator service publishes at ``/v1/protocol/openapi.json``. ``run(app, port)`` serves it
+with uvicorn.
 """
 
 from __future__ import annotations
@@ -10,15 +12,19 @@ from __future__ import annotations
 import argparse
 from typing import Any, Protocol
 
-from fastapi import FastAPI, Request
+from fastapi import FastAPI, Request, WebSocket
 
 from services.common.errors import install_error_handlers
 from services.common.http_client import SERVER_KEEP_ALIVE_S
 from services.common.middleware import RequestContextMiddleware
+from services.common.msgpack_numpy import packb
 from services.common.negotiation import body_doc, parse_body, register_body_schemas
 from services.common.schemas.policy import EpisodeEnd, PolicyAction, PolicyInfo, PolicyObservation, PolicyPrediction
+from services.common.socket_frames import answer_frames, error_frame
 
 PROTOCOL_VERSION = "1.0"
+SOCKET_PATH = "/v1/ws"
+SOCKET_PROTOCOL = "ifr-policy-websocket"
 DESCRIPTION = """What a policy server must answer to be evaluated (remote evaluation, `policy_server` mode).
 
 The evaluator plays each task of the phase as one episode: `POST /v1/act` with the scene's objects at
@@ -30,7 +36,13 @@ stopped, `POST /v1/predict` asks for the predicted graph as `[trigger, responder
 Bodies are JSON (arrays as `{datatype, shape, data}`), or `application/x-safetensors` when the submission
 asked for `encoding: binary`. Each call must be answered within the per-call timeout; a malformed answer
 (bad JSON, schema, status, a redirect, an unknown or repeated object) is a failed step: it uses one action
-of the budget, reveals nothing, and its reason comes back in the next observation's `last_error`."""
+of the budget, reveals nothing, and its reason comes back in the next observation's `last_error`.
+
+The same protocol over a websocket: a submission whose `policy_url` is `ws://host:port/v1/ws` is played
+over one connection. On connect the server sends its metadata (`protocol: ifr-policy-websocket`,
+`protocol_version`, `name`, `description`); then each msgpack-numpy frame the evaluator sends,
+`{type: act, ...observation}` or `{type: predict, ...episode end}`, gets one frame back: the action or the
+prediction (with `server_timing`, which the evaluator ignores)."""
 
 
 class Policy(Protocol):
@@ -79,6 +91,23 @@ def protocol_app(policy: Policy | None = None) -> FastAPI:
     async def info() -> PolicyInfo:
         p = _policy()
         return PolicyInfo(name=p.name, description=p.description)
+
+    @app.websocket(SOCKET_PATH)
+    async def socket(websocket: WebSocket) -> None:
+        p = _policy()
+        await websocket.accept()
+        meta = {"protocol": SOCKET_PROTOCOL, "protocol_version": PROTOCOL_VERSION, "name": p.name}
+        await websocket.send_bytes(packb({**meta, "description": p.description}))
+
+        async def handle(document: dict[str, Any]) -> dict[str, Any]:
+            kind = document.pop("type", None)
+            if kind == "act":
+                return (await p.act(PolicyObservation.model_validate(document))).model_dump(mode="python")
+            if kind == "predict":
+                return (await p.predict(EpisodeEnd.model_validate(document))).model_dump(mode="python")
+            return error_frame(422, "validation_error", "type: must be 'act' or 'predict'")
+
+        await answer_frames(websocket, handle)
 
     @app.get("/healthz", summary="Optional: liveness")
     async def healthz() -> dict[str, str]:

@@ -28,18 +28,25 @@ class AddressRefused(ValueError):
 
 @dataclass(frozen=True)
 class Target:
-    """A checked URL: connect to ``address`` (an IP), send ``host_header``, prefix paths with ``path``."""
+    """A checked URL: connect to ``address`` (an IP), send ``host_header``, prefix paths with ``path``
+    (``ws``: the websocket's own path)."""
 
     url: str
     address: str
     port: int
     host_header: str
     path: str
+    scheme: str = "http"  # or "ws": the policy-server protocol over a websocket
 
     @property
     def base_url(self) -> str:
         host = f"[{self.address}]" if ":" in self.address else self.address
         return f"http://{host}:{self.port}{self.path}"
+
+    @property
+    def socket_uri(self) -> str:
+        """The websocket's URI as the server sees it (its Host); the connection goes to ``address``."""
+        return f"ws://{self.host_header}{self.path or '/'}"
 
 
 async def system_resolver(host: str, port: int) -> list[str]:
@@ -94,8 +101,8 @@ class AllowedAddresses:
             port = parts.port
         except ValueError as exc:
             raise AddressRefused(f"not a URL: {exc}") from None
-        if parts.scheme != "http":
-            raise AddressRefused("policy servers are reached over http (on loopback or the private network)")
+        if parts.scheme not in ("http", "ws"):
+            raise AddressRefused("policy servers are reached over http or ws (on loopback or the private network)")
         if parts.username is not None or parts.password is not None:
             raise AddressRefused("the URL must not carry credentials")
         if parts.query or parts.fragment:
@@ -124,7 +131,7 @@ class AllowedAddresses:
         host_header = host if port == 80 else f"{host}:{port}"
         if ":" in host:
             host_header = f"[{host}]" if port == 80 else f"[{host}]:{port}"
-        target = Target(url, str(checked[0]), port, host_header, parts.path.rstrip("/"))
+        target = Target(url, str(checked[0]), port, host_header, parts.path.rstrip("/"), parts.scheme)
         try:  # what the evaluation's HTTP client will be given: refused now, not when it is first called
             httpx.URL(target.base_url)
         except httpx.InvalidURL as exc:

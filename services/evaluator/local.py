@@ -10,7 +10,7 @@ from services.common.clients.env import AsyncEnvClient
 from services.common.schemas.submissions import RoomScores
 from services.evaluator.addresses import AllowedAddresses
 from services.evaluator.phases import PhaseConfig, phase_tasks
-from services.evaluator.policy_client import PolicyClient
+from services.evaluator.policy_client import policy_client
 from services.evaluator.results import overall, room_scores
 from services.evaluator.worker import Truths
 
@@ -27,7 +27,7 @@ async def evaluate_locally(
 ) -> tuple[list[RoomScores], dict[str, float], list[str]]:
     """(per room type and budget, the leaderboard's columns, the failed steps' reasons)."""
     target = await allowed.check(policy_url)
-    policy = PolicyClient(target, call_timeout_s, encoding)
+    policy = policy_client(target, call_timeout_s, encoding)
     truths = Truths(env)
     results, errors = [], []
     try:

@@ -23,7 +23,7 @@ from services.common.schemas.policy import EpisodeEnd, PolicyObservation, Policy
 from services.common.schemas.scenes import SceneView
 from services.common.schemas.submissions import Task
 from services.common.scoring import score_graph
-from services.evaluator.policy_client import Malformed, PolicyClient
+from services.evaluator.policy_client import Malformed, PolicyCalls
 from services.evaluator.records import TaskResult
 
 
@@ -75,7 +75,7 @@ def inline_scene(view: SceneView) -> InlineScene:
 
 async def play_task(
     task: Task,
-    policy: PolicyClient,
+    policy: PolicyCalls,
     env: AsyncEnvClient,
     scene: InlineScene,
     truth: np.ndarray,
@@ -112,7 +112,7 @@ class _PolicyPicker:
     (``0 <= id < n``) or one already acted on is a ``Failed`` step (one action of the budget, nothing
     revealed; env would answer a repeat for free, and a bad id with a 422 that looks like the system failing)."""
 
-    def __init__(self, policy: PolicyClient, n: int, scene: InlineScene, time_left: Callable[[], float]) -> None:
+    def __init__(self, policy: PolicyCalls, n: int, scene: InlineScene, time_left: Callable[[], float]) -> None:
         self.policy = policy
         self.n = n
         self.scene: InlineScene | None = scene  # sent once, with step 0

@@ -20,7 +20,7 @@ from __future__ import annotations
 import asyncio
 import json
 from dataclasses import dataclass
-from typing import TypeVar
+from typing import Protocol, TypeVar
 
 import httpx
 from pydantic import BaseModel, ValidationError
@@ -47,10 +47,33 @@ class Malformed:
     reason: str
 
 
-def _validation_reason(exc: ValidationError) -> str:
+def validation_reason(exc: ValidationError) -> str:
     first = exc.errors(include_url=False)[0]
     where = ".".join(str(p) for p in first.get("loc", ())) or "answer"
     return f"answer does not match the protocol: {where}: {first.get('msg', '')}"[:300]
+
+
+class PolicyCalls(Protocol):
+    """What an evaluation asks of a policy server, over HTTP (``PolicyClient``) or a websocket
+    (``services.evaluator.policy_socket.SocketPolicyClient``)."""
+
+    async def act(
+        self, observation: PolicyObservation, deadline_s: float | None = None
+    ) -> PolicyAction | Malformed: ...
+
+    async def predict(self, end: EpisodeEnd, deadline_s: float | None = None) -> PolicyPrediction | Malformed: ...
+
+    async def aclose(self) -> None: ...
+
+
+def policy_client(target: Target, call_timeout_s: float, encoding: str = "json") -> PolicyCalls:
+    """The client of ``target``'s protocol: a websocket for ``ws://`` URLs (msgpack-numpy frames, whatever
+    ``encoding`` says), HTTP otherwise."""
+    if target.scheme == "ws":
+        from services.evaluator.policy_socket import SocketPolicyClient
+
+        return SocketPolicyClient(target, call_timeout_s)
+    return PolicyClient(target, call_timeout_s, encoding)
 
 
 class PolicyClient:
@@ -100,7 +123,7 @@ class PolicyClient:
             return answer.model_validate(json.loads(raw))
         except (ValueError, RecursionError) as exc:
             if isinstance(exc, ValidationError):
-                return Malformed(f"{path}: {_validation_reason(exc)}")
+                return Malformed(f"{path}: {validation_reason(exc)}")
             return Malformed(f"{path}: answer is not JSON")
 
     async def _send(self, path: str, content: bytes, media: str) -> tuple[int, bytes | None]:

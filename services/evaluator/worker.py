@@ -28,7 +28,7 @@ from services.common.schemas.submissions import Failure, StepError, Submission, 
 from services.evaluator.addresses import AddressRefused, AllowedAddresses
 from services.evaluator.phases import PhaseConfig
 from services.evaluator.play import Played, inline_scene, play_task
-from services.evaluator.policy_client import PolicyClient, PolicyTimeout, PolicyUnreachable
+from services.evaluator.policy_client import PolicyCalls, PolicyTimeout, PolicyUnreachable, policy_client
 from services.evaluator.queue import Delivery, EvaluationQueue
 from services.evaluator.records import SubmissionStore, TaskResult, is_terminal
 from services.evaluator.results import room_scores
@@ -80,7 +80,7 @@ class Truths:
             self._scene[scene_id] = inline_scene(await self.env.get_scene(scene_id))
         return self._scene[scene_id]
 
-    async def play(self, task: Task, policy: PolicyClient, *, worker: str, time_left: Callable[[], float]) -> Played:
+    async def play(self, task: Task, policy: PolicyCalls, *, worker: str, time_left: Callable[[], float]) -> Played:
         """One task through the policy server, scored: what a submission's worker and ``ifr evaluate`` run."""
         truth, scene = await self.truth(task.scene_id), await self.scene(task.scene_id)
         return await play_task(task, policy, self.env, scene, truth, worker=worker, time_left=time_left)
@@ -171,7 +171,7 @@ class EvaluationWorker:
             target = await self.allowed.check(submission.policy_url or "")
         except AddressRefused as exc:
             raise SubmissionFailed("policy_error", f"policy_url refused: {exc}") from None
-        policy = PolicyClient(target, self.settings.call_timeout_s, submission.encoding)
+        policy = policy_client(target, self.settings.call_timeout_s, submission.encoding)
         try:
             for task in tasks:
                 if task.task in done:
@@ -184,7 +184,7 @@ class EvaluationWorker:
         submission.results = room_scores(done[t.task] for t in tasks)
         await self._end(submission, None)
 
-    async def _play_with_retries(self, submission: Submission, task: Task, policy: PolicyClient) -> TaskResult:
+    async def _play_with_retries(self, submission: Submission, task: Task, policy: PolicyCalls) -> TaskResult:
         for attempt in range(INFRA_RETRIES + 1):
             started = time.monotonic()
             base = submission.evaluation_s

@@ -42,7 +42,10 @@ class SubmissionCreate(StrictModel):
     mode: Mode
     name: str = Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9 ._+-]{0,63}$", description="method name on the leaderboard")
     policy_url: str | None = Field(
-        None, max_length=512, description="policy_server mode: base URL of the policy server (http, an allowed address)"
+        None,
+        max_length=512,
+        description="policy_server mode: the policy server's base URL (http://), or its websocket "
+        "(ws://host:port/v1/ws); an allowed address",
     )
     encoding: Encoding = Field(default="json", description="how the evaluator sends observations to the policy server")
     submission_id: str | None = Field(

@@ -19,16 +19,15 @@ REST, per request (each frame takes one unit of the rate and holds one of the in
 
 from __future__ import annotations
 
-import time
 from typing import Any
 
-from fastapi import APIRouter, WebSocket, WebSocketDisconnect
-from pydantic import ValidationError
+from fastapi import APIRouter, WebSocket
 
 from services.common.auth import Principal, authorise, parse_bearer
 from services.common.errors import REDIS_OUTAGES, ApiError
-from services.common.msgpack_numpy import FrameError, packb, plain, unpackb
+from services.common.msgpack_numpy import packb
 from services.common.schemas.models import Observation, SessionCreate, SessionState
+from services.common.socket_frames import answer_frames, api_error_frame, error_frame
 from services.model.api.limits import InferenceLimits
 from services.model.api.sessions import start_session
 
@@ -36,27 +35,6 @@ router = APIRouter()
 PROTOCOL = "ifr-session-websocket"
 PROTOCOL_VERSION = "1.0"
 _POLICY_VIOLATION = 1008  # RFC 6455: the close code for "refused by policy" (here: the token)
-
-
-def _error(status: int, code: str, message: str, details: list[Any] | None = None) -> dict[str, Any]:
-    return {"error": {"status": status, "code": code, "message": message, "details": details or []}}
-
-
-def _api_error(exc: ApiError) -> dict[str, Any]:
-    frame = _error(exc.status, exc.code, exc.message, [d.model_dump() for d in exc.details])
-    retry = getattr(exc, "retry_after_s", None)
-    if retry is not None:
-        frame["error"]["retry_after_s"] = float(retry)
-    return frame
-
-
-def _validation_error(exc: ValidationError) -> dict[str, Any]:
-    details = [
-        {"field": ".".join(str(p) for p in e.get("loc", ())) or "request", "message": e.get("msg", "")}
-        for e in exc.errors(include_url=False)
-    ]
-    first = details[0]
-    return _error(422, "validation_error", f"{first['field']}: {first['message']}", details)
 
 
 def metadata(websocket: WebSocket) -> dict[str, Any]:
@@ -82,12 +60,11 @@ def metadata(websocket: WebSocket) -> dict[str, Any]:
     }
 
 
-async def _answer(websocket: WebSocket, principal: Principal, document: Any, session_id: str | None) -> SessionState:
+async def _answer(
+    websocket: WebSocket, principal: Principal, document: dict[str, Any], session_id: str | None
+) -> SessionState:
     """One request -> the session's state (ApiError / ValidationError for a bad one)."""
     state = websocket.app.state
-    if not isinstance(document, dict):
-        raise ApiError(422, "validation_error", "a request frame must be a map")
-    document = plain(document)
     if session_id is None:
         if set(document) == {"session_id"}:
             return await state.sessions.get(str(document["session_id"]), principal)
@@ -97,7 +74,9 @@ async def _answer(websocket: WebSocket, principal: Principal, document: Any, ses
     return await state.sessions.observe(session_id, principal, Observation.model_validate(document))
 
 
-async def _limited(websocket: WebSocket, principal: Principal, document: Any, session_id: str | None) -> SessionState:
+async def _limited(
+    websocket: WebSocket, principal: Principal, document: dict[str, Any], session_id: str | None
+) -> SessionState:
     """``_answer`` within the token's inference limits (participants only, as over REST)."""
     if principal.has("evaluator"):
         return await _answer(websocket, principal, document, session_id)
@@ -120,43 +99,20 @@ async def session_socket(websocket: WebSocket) -> None:
     try:
         principal = await authorise(websocket.app.state, _token(websocket.headers.get("authorization")), "participant")
     except ApiError as exc:
-        await websocket.send_bytes(packb(_api_error(exc)))
+        await websocket.send_bytes(packb(api_error_frame(exc)))
         await websocket.close(code=_POLICY_VIOLATION, reason=exc.code)
         return
     except REDIS_OUTAGES:
-        await websocket.send_bytes(packb(_error(503, "redis_unavailable", "the service's Redis does not answer")))
+        await websocket.send_bytes(packb(error_frame(503, "redis_unavailable", "the service's Redis does not answer")))
         await websocket.close(code=1011, reason="redis_unavailable")
         return
     await websocket.send_bytes(packb(metadata(websocket)))
     session_id: str | None = None
-    prev_total_ms: float | None = None
-    try:
-        while True:
-            message = await websocket.receive()
-            if message["type"] == "websocket.disconnect":
-                return
-            started = time.perf_counter()
-            frame: dict[str, Any]
-            if message.get("bytes") is None:
-                frame = _error(415, "unsupported_frame", "send binary msgpack-numpy frames, not text")
-            else:
-                try:
-                    state = await _limited(websocket, principal, unpackb(message["bytes"]), session_id)
-                    session_id = state.session_id
-                    frame = state.model_dump(mode="python")
-                except FrameError as exc:
-                    frame = _error(422, "invalid_frame", str(exc))
-                except RecursionError:
-                    frame = _error(422, "invalid_frame", "frame is nested too deeply")
-                except ValidationError as exc:
-                    frame = _validation_error(exc)
-                except ApiError as exc:
-                    frame = _api_error(exc)
-                except REDIS_OUTAGES:
-                    frame = _error(503, "redis_unavailable", "the service's Redis does not answer; retry later")
-            infer_ms = (time.perf_counter() - started) * 1e3
-            frame["server_timing"] = {"infer_ms": infer_ms, "prev_total_ms": prev_total_ms}
-            await websocket.send_bytes(packb(frame))
-            prev_total_ms = (time.perf_counter() - started) * 1e3
-    except WebSocketDisconnect:
-        return
+
+    async def handle(document: dict[str, Any]) -> dict[str, Any]:
+        nonlocal session_id
+        state = await _limited(websocket, principal, document, session_id)
+        session_id = state.session_id
+        return state.model_dump(mode="python")
+
+    await answer_frames(websocket, handle)
