@@ -27,11 +27,14 @@ SOCKET_PATH = "/v1/ws"
 SOCKET_PROTOCOL = "ifr-policy-websocket"
 DESCRIPTION = """What a policy server must answer to be evaluated (remote evaluation, `policy_server` mode).
 
-The evaluator plays each task of the phase as one episode: `POST /v1/act` with the scene's objects at
-step 0 (per object a unit point cloud FP32 [2048, 3], a centre and a scale: `scene`), then after each
-action the row it revealed (`revealed`: the ids of the objects whose state changed); the server answers
-the object to act on next or `stop`. When the budget is spent, everything is touched or the policy
-stopped, `POST /v1/predict` asks for the predicted graph as `[trigger, responder]` pairs.
+Before a submission is accepted (and charged to the quota) the evaluator makes a handshake: `GET
+/healthz` must answer 2xx and `GET /v1/info` `{name, description}`; a server that does not is refused
+with `policy_handshake_failed`. The evaluator then plays each task of the phase as one episode: `POST
+/v1/act` with the scene's objects at step 0 (per object a unit point cloud FP32 [2048, 3], a centre and
+a scale: `scene`), then after each action the row it revealed (`revealed`: the ids of the objects whose
+state changed); the server answers the object to act on next or `stop`. When the budget is spent,
+everything is touched or the policy stopped, `POST /v1/predict` asks for the predicted graph as
+`[trigger, responder]` pairs.
 
 Bodies are JSON (arrays as `{datatype, shape, data}`), or `application/x-safetensors` when the submission
 asked for `encoding: binary`. Each call must be answered within the per-call timeout; a malformed answer
@@ -87,7 +90,7 @@ def protocol_app(policy: Policy | None = None) -> FastAPI:
     async def predict(request: Request) -> PolicyPrediction:
         return await _policy().predict(await parse_body(request, EpisodeEnd))
 
-    @app.get("/v1/info", response_model=PolicyInfo, summary="Optional: what this policy is")
+    @app.get("/v1/info", response_model=PolicyInfo, summary="The handshake: what this policy is")
     async def info() -> PolicyInfo:
         p = _policy()
         return PolicyInfo(name=p.name, description=p.description)
@@ -109,7 +112,7 @@ def protocol_app(policy: Policy | None = None) -> FastAPI:
 
         await answer_frames(websocket, handle)
 
-    @app.get("/healthz", summary="Optional: liveness")
+    @app.get("/healthz", summary="The handshake: liveness")
     async def healthz() -> dict[str, str]:
         return {"status": "alive"}
 

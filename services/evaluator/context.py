@@ -21,6 +21,7 @@ class SubmissionsContext:
     env: AsyncEnvClient
     truths: Truths
     client_deadline_s: float
+    call_timeout_s: float = 10.0  # the handshake's, as each call's of an evaluation
 
     def protocol_spec(self) -> dict[str, Any]:
         return protocol_spec()

@@ -20,14 +20,14 @@ from __future__ import annotations
 import asyncio
 import json
 from dataclasses import dataclass
-from typing import Protocol, TypeVar
+from typing import Any, Protocol, TypeVar
 
 import httpx
 from pydantic import BaseModel, ValidationError
 
 from services.common.codec import BINARY_MEDIA_TYPE, pack
 from services.common.http_client import POOL_LIMITS
-from services.common.schemas.policy import EpisodeEnd, PolicyAction, PolicyObservation, PolicyPrediction
+from services.common.schemas.policy import EpisodeEnd, PolicyAction, PolicyInfo, PolicyObservation, PolicyPrediction
 from services.evaluator.addresses import Target
 
 M = TypeVar("M", bound=BaseModel)
@@ -74,6 +74,31 @@ def policy_client(target: Target, call_timeout_s: float, encoding: str = "json")
 
         return SocketPolicyClient(target, call_timeout_s)
     return PolicyClient(target, call_timeout_s, encoding)
+
+
+async def handshake(target: Target, timeout_s: float) -> dict[str, Any]:
+    """Before a submission is accepted (and its quota charged): the policy server's metadata, or
+    PolicyUnreachable / PolicyTimeout saying why there is none. Over HTTP its ``GET /healthz`` must
+    answer 2xx and ``GET /v1/info`` a ``PolicyInfo``; over a websocket it must send its metadata frame."""
+    if target.scheme == "ws":
+        from services.evaluator.policy_socket import SocketPolicyClient
+
+        socket = SocketPolicyClient(target, timeout_s)
+        try:
+            return await asyncio.wait_for(socket.open(), timeout_s)
+        except TimeoutError:
+            raise PolicyTimeout(f"the policy websocket sent no metadata within {timeout_s:g} s") from None
+        finally:
+            await socket.aclose()
+    client = PolicyClient(target, timeout_s)
+    try:
+        return await asyncio.wait_for(client.info(), timeout_s)
+    except TimeoutError:
+        raise PolicyTimeout(
+            f"the policy server's /healthz and /v1/info did not answer within {timeout_s:g} s"
+        ) from None
+    finally:
+        await client.aclose()
 
 
 class PolicyClient:
@@ -125,6 +150,20 @@ class PolicyClient:
             if isinstance(exc, ValidationError):
                 return Malformed(f"{path}: {validation_reason(exc)}")
             return Malformed(f"{path}: answer is not JSON")
+
+    async def info(self) -> dict[str, Any]:
+        """``GET /healthz`` (2xx) and ``GET /v1/info`` (a ``PolicyInfo``): the handshake's metadata."""
+        for path in ("/healthz", "/v1/info"):
+            try:
+                response = await self._http.get(path, headers={"accept": "application/json"})
+            except httpx.HTTPError as exc:
+                raise PolicyUnreachable(f"policy server unreachable at {path}: {exc.__class__.__name__}") from None
+            if not 200 <= response.status_code < 300:
+                raise PolicyUnreachable(f"policy server answered {path} with HTTP {response.status_code}")
+        try:
+            return PolicyInfo.model_validate(response.json()).model_dump()
+        except (ValueError, ValidationError) as exc:
+            raise PolicyUnreachable(f"policy server's /v1/info is not the protocol's: {exc}"[:300]) from None
 
     async def _send(self, path: str, content: bytes, media: str) -> tuple[int, bytes | None]:
         async with self._http.stream(

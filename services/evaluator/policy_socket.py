@@ -51,6 +51,12 @@ class SocketPolicyClient:
     async def predict(self, end: EpisodeEnd, deadline_s: float | None = None) -> PolicyPrediction | Malformed:
         return await self._call("predict", end, PolicyPrediction, deadline_s)
 
+    async def open(self) -> dict[str, Any]:
+        """Connect (if not connected): the server's metadata frame (the handshake)."""
+        if self._ws is None:
+            self._ws = await self._connect()
+        return self.metadata or {}
+
     async def _connect(self) -> ClientConnection:
         try:
             ws = await _NoRedirects(

@@ -42,6 +42,7 @@ def context(settings: EvaluatorSettings, redis: RedisClient, env: AsyncEnvClient
         env=env,
         truths=Truths(env),
         client_deadline_s=settings.client_deadline_s,
+        call_timeout_s=settings.policy_call_timeout_s,
     )
 
 

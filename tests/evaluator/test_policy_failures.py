@@ -7,6 +7,9 @@ from __future__ import annotations
 import threading
 from http.server import BaseHTTPRequestHandler, HTTPServer
 
+import pytest
+
+from services.common.errors import ApiError
 from services.common.schemas.submissions import SubmissionCreate
 from tests.evaluator.conftest import CALL_TIMEOUT_S, MAX_FAILED_STEPS, TASKS, wait_ended
 
@@ -47,14 +50,38 @@ def test_an_unknown_object_is_one_failed_step_and_the_rest_is_scored(eval_stack,
     assert done.tasks_done == TASKS and done.results
 
 
-def test_a_policy_server_that_is_not_there_fails_with_policy_error(eval_stack, start_policy) -> None:
+def test_a_policy_server_that_is_not_there_is_refused_before_the_quota_is_charged(eval_stack, start_policy) -> None:
     gone = start_policy("services.policies.random")
     from services.stack.processes import stop
 
     stop(gone.pid)
-    done = _evaluate(eval_stack, gone.url)
-    assert done.status == "failed" and done.failure.category == "policy_error"
-    assert "unreachable" in done.failure.message
+    client = eval_stack.client(eval_stack.token("nobody-home"))
+    for url in (gone.url, gone.url.replace("http://", "ws://") + "/v1/ws"):
+        with pytest.raises(ApiError) as refused:
+            client.submit(SubmissionCreate(phase="test", mode="policy_server", name="gone", policy_url=url))
+        error = refused.value
+        assert error.status == 422 and error.code == "policy_handshake_failed", error
+        assert "unreachable" in error.message and "nothing was charged" in error.message
+    assert client.submissions().items == []  # no record, no quota slot: the test phase's quota is untouched
+
+
+def test_a_policy_server_without_the_handshake_routes_is_refused(eval_stack, start_policy) -> None:
+    """A server that answers /v1/act but not /healthz and /v1/info (an HTTP server of some other API)."""
+
+    class OtherApi(_Witness):
+        hits: list[str] = []  # noqa: RUF012 - its own list, not the redirect test's witness
+
+    witness = HTTPServer(("127.0.0.1", 0), OtherApi)
+    threading.Thread(target=witness.serve_forever, daemon=True).start()
+    try:
+        url = f"http://127.0.0.1:{witness.server_address[1]}"
+        with pytest.raises(ApiError) as refused:
+            eval_stack.client(eval_stack.token()).submit(
+                SubmissionCreate(phase="dev", mode="policy_server", name="other", policy_url=url)
+            )
+    finally:
+        witness.shutdown()
+    assert refused.value.code == "policy_handshake_failed" and "/v1/info" in refused.value.message
 
 
 class _Witness(BaseHTTPRequestHandler):

@@ -42,6 +42,7 @@ def test_websocket_policies_are_evaluated_and_ranked(eval_stack, random_policy, 
         done = wait_ended(client, submission_id, timeout=240)
         assert done.status == "finished", done.failure
         assert done.tasks_done == TASKS and done.step_errors_total == 0
+        assert done.policy_info is not None and done.policy_info["name"] in {"random", "reference"}  # the handshake
         scores[kind] = client.leaderboard_entry(submission_id).scores
     assert scores["random-ws"] == scores["random-http"]  # the same policy over either protocol
     assert scores["reference-ws"]["f1@0.2"] > scores["random-ws"]["f1@0.2"] + 0.15

@@ -7,7 +7,7 @@ the daily quota back)."""
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Literal
 
 from pydantic import BaseModel, Field, model_validator
 
@@ -101,6 +101,9 @@ class Submission(BaseModel):
     phase: PhaseName
     mode: Mode
     policy_url: str | None = None
+    policy_info: dict[str, Any] | None = Field(
+        default=None, description="policy_server mode: the metadata the policy server gave at the handshake"
+    )
     encoding: Encoding = "json"
     status: SubmissionState
     failure: Failure | None = None

@@ -1,8 +1,10 @@
 """``/v1/phases``, ``/v1/submissions``: remote evaluation of submitted policies (EvalAI's vocabulary).
 
 - ``policy_server`` mode: the body names the policy server's URL (an allowed address, checked here and
-  again when the evaluation starts); the record and its queue entry are written before the 202; the
-  evaluation workers play it (services/evaluator/worker.py).
+  again when the evaluation starts); the server must pass a handshake first (``policy_client.handshake``:
+  its metadata), so a policy that can never be played is refused before the quota is charged; the
+  record and its queue entry are written before the 202; the evaluation workers play it
+  (services/evaluator/worker.py).
 - ``client`` mode: the answer (201) lists the tasks; per task the client opens the episode
   (``.../tasks/{k}/episode``), interacts with the env service using its own token, and posts the graph
   (``.../tasks/{k}/prediction``).
@@ -35,6 +37,7 @@ from services.evaluator import client_mode
 from services.evaluator.addresses import AddressRefused
 from services.evaluator.context import SubmissionsContext
 from services.evaluator.phases import phase_tasks
+from services.evaluator.policy_client import PolicyTimeout, PolicyUnreachable, handshake
 from services.evaluator.records import QuotaExceeded, new_submission_id, utc_day
 
 router = APIRouter(prefix="/v1", tags=["submissions"])
@@ -102,11 +105,17 @@ async def create_submission(
     phase = ctx.phases[body.phase]
     if not phase.available:
         raise ApiError(409, "phase_unavailable", f"the {body.phase} phase is not configured on this server")
+    policy_info = None
     if body.policy_url is not None:
         try:
-            await ctx.allowed.check(body.policy_url)
+            target = await ctx.allowed.check(body.policy_url)
         except AddressRefused as exc:
             raise ApiError.for_field(422, "policy_url_not_allowed", "policy_url", str(exc)) from None
+        try:  # before anything is charged to the quota: the server answers, and says what it is
+            policy_info = await handshake(target, ctx.call_timeout_s)
+        except (PolicyUnreachable, PolicyTimeout) as exc:
+            message = f"the handshake failed: {exc}; nothing was charged to your quota"
+            raise ApiError.for_field(422, "policy_handshake_failed", "policy_url", message) from None
     now = time.time()
     tasks = await phase_tasks(phase, ctx.env)
     submission = Submission(
@@ -116,6 +125,7 @@ async def create_submission(
         phase=body.phase,
         mode=body.mode,
         policy_url=body.policy_url,
+        policy_info=policy_info,
         encoding=body.encoding,
         status="submitted",
         created_at=now,
