@@ -69,9 +69,11 @@ def _report(submission: Submission, as_json: bool) -> None:
         typer.echo(submission.model_dump_json(indent=2))
         return
     failure = f" ({submission.failure.category}: {submission.failure.message})" if submission.failure else ""
+    queued = f", {submission.queue_ahead} ahead in the queue" if submission.queue_ahead is not None else ""
+    cancelling = ", cancel requested (it ends at its next task)" if submission.cancel_requested else ""
     typer.echo(
         f"{submission.submission_id} [{submission.phase}, {submission.mode}] {submission.name}: "
-        f"{submission.status}{failure}; tasks {submission.tasks_done}/{submission.tasks_total}"
+        f"{submission.status}{failure}{queued}{cancelling}; tasks {submission.tasks_done}/{submission.tasks_total}"
     )
     for error in submission.step_errors[:5]:
         typer.echo(f"  failed step (task {error.task}, step {error.step}): {error.reason}")
@@ -108,9 +110,18 @@ def submit(
         try:
             submission = client.submit(request)
             typer.echo(f"submission {submission.submission_id}: {submission.status}", err=True)
+            said = None
             while wait and submission.status not in TERMINAL_SUBMISSION_STATES:
                 time.sleep(1.0)
                 submission = client.submission(submission.submission_id)
+                state = (submission.status, submission.queue_ahead, submission.tasks_done)
+                if state != said:  # what changed: queued and behind how many, then progress
+                    said = state
+                    ahead = f", {submission.queue_ahead} ahead" if submission.queue_ahead is not None else ""
+                    typer.echo(
+                        f"  {submission.status}{ahead}; tasks {submission.tasks_done}/{submission.tasks_total}",
+                        err=True,
+                    )
         except ApiError as exc:
             raise _fail(exc) from None
     _report(submission, as_json)
@@ -138,6 +149,21 @@ def submissions(
     for s in page.items:
         failure = f" {s.failure.category}" if s.failure else ""
         typer.echo(f"{s.submission_id}  {s.phase:<4} {s.mode:<13} {s.status:<9}{failure}  {s.name}")
+
+
+def cancel(
+    submission_id: str = typer.Argument(..., help="your submission"),
+    token: str | None = typer.Option(None, help=TOKEN_HELP),
+    as_json: bool = typer.Option(False, "--json"),
+) -> None:
+    """Cancel your submission: a queued one ends at once and gives its quota slot back; a running one ends
+    at its next task and keeps the slot (it has seen hidden scenes)."""
+    with _evaluator(_token(token)) as client:
+        try:
+            submission = client.cancel(submission_id)
+        except ApiError as exc:
+            raise _fail(exc) from None
+    _report(submission, as_json)
 
 
 def board_table(board: Leaderboard, columns: list[str]) -> str:

@@ -15,7 +15,7 @@ from services.common.errors import ApiError
 from services.common.schemas.episodes import Episode
 from services.common.schemas.submissions import Failure, PredictionAccepted, Submission, Task
 from services.evaluator.play import graph_from_edges, score_task
-from services.evaluator.records import SubmissionStore
+from services.evaluator.records import SubmissionStore, is_terminal
 from services.evaluator.results import room_scores
 
 
@@ -28,7 +28,7 @@ def _task(submission: Submission, task: int) -> Task:
 
 
 async def _check_open(store: SubmissionStore, submission: Submission) -> None:
-    if submission.status in {"finished", "failed"}:
+    if is_terminal(submission):
         raise ApiError(409, "submission_ended", f"submission {submission.submission_id} is {submission.status}")
     if submission.deadline_at is not None and time.time() > submission.deadline_at:
         submission.status = "failed"

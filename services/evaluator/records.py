@@ -27,7 +27,7 @@ from pydantic import BaseModel
 
 from services.common.redis_client import RedisClient
 from services.common.schemas.submissions import TERMINAL_SUBMISSION_STATES, Submission
-from services.evaluator.queue import KEYS, STREAM
+from services.evaluator.queue import GROUP, KEYS, STREAM
 
 _PREFIX = KEYS
 ALL = KEYS + "all"
@@ -56,12 +56,23 @@ _SAVE = """
 local current = redis.call('GET', KEYS[1])
 if not current then return 0 end
 local status = cjson.decode(current)['status']
-if status == 'finished' or status == 'failed' then return 0 end
+if status == 'finished' or status == 'failed' or status == 'cancelled' then return 0 end
 redis.call('SET', KEYS[1], ARGV[1])
 if ARGV[2] == 'finished' then redis.call('ZADD', KEYS[2], ARGV[4], ARGV[5]) end
 if ARGV[2] == 'failed' and ARGV[3] == 'infra_error' then redis.call('SREM', KEYS[3], ARGV[5]) end
 return 1
 """
+
+
+# KEYS: record, quota set. ARGV: the record as read, the record to write, id, give the quota slot back (1/0).
+# A compare-and-set: written only if nobody wrote the record since it was read.
+_SWAP = """
+if redis.call('GET', KEYS[1]) ~= ARGV[1] then return 0 end
+redis.call('SET', KEYS[1], ARGV[2])
+if ARGV[4] == '1' then redis.call('SREM', KEYS[2], ARGV[3]) end
+return 1
+"""
+CANCEL_TTL_S = 3 * 86400
 
 
 class TaskResult(BaseModel):
@@ -109,6 +120,14 @@ def _key(submission_id: str, *parts: str) -> str:
     return _PREFIX + ":".join([submission_id, *parts])
 
 
+def _text(value: Any) -> str:
+    return value.decode() if isinstance(value, bytes) else str(value)
+
+
+def cancel_key(submission_id: str) -> str:
+    return _key(submission_id, "cancel")
+
+
 def tasks_key(submission_id: str) -> str:
     return _key(submission_id, "tasks")
 
@@ -126,6 +145,49 @@ class SubmissionStore:
         self.redis = redis
         self._create = redis.register_script(_CREATE)
         self._save = redis.register_script(_SAVE)
+        self._swap = redis.register_script(_SWAP)
+
+    async def cancel(self, submission_id: str, now: float) -> str:
+        """Its owner's cancel: ``cancelled`` (it had not started: it ends now and its quota slot is given
+        back; or a client-mode one that had: it ends now, the slot kept, the hidden scenes having been
+        seen), ``requested`` (a policy server's evaluation is running: its worker ends it at the next task,
+        the slot kept), ``ended`` (it had already ended), ``missing``."""
+        for _ in range(20):  # a compare-and-set on the record: a worker's write in between means read again
+            raw = await self.redis.get(_key(submission_id))
+            if raw is None:
+                return "missing"
+            submission = Submission.model_validate_json(raw)
+            if is_terminal(submission):
+                return "ended"
+            if submission.status == "running" and submission.mode == "policy_server":
+                await self.redis.set(cancel_key(submission_id), "1", ex=CANCEL_TTL_S)
+                return "requested"
+            not_started = submission.status == "submitted"
+            ended = submission.model_copy(update={"status": "cancelled", "finished_at": now})
+            keys = [_key(submission_id), quota_key(submission.phase, submission.owner, submission.quota_day)]
+            args = [raw, ended.model_dump_json(), submission_id, "1" if not_started else "0"]
+            if await self._swap(keys=keys, args=args):
+                return "cancelled"
+        raise RuntimeError(f"submission {submission_id} kept changing while being cancelled")
+
+    async def cancel_requested(self, submission_id: str) -> bool:
+        return bool(await self.redis.exists(cancel_key(submission_id)))
+
+    async def queue_ahead(self, submission_id: str) -> int | None:
+        """How many evaluations come before this queued submission's: those running (pending entries of
+        the workers' group), then the queued ones before its entry; None if it is not queued."""
+        groups: Any = await self.redis.xinfo_groups(STREAM)
+        group = next((g for g in groups if _text(g.get("name")) == GROUP), None)
+        last = _text(group.get("last-delivered-id")) if group else "0-0"
+        running = int(group.get("pending", 0)) if group else 0
+        waiting: Any = await self.redis.xrange(STREAM, min=f"({last}", max="+", count=10_000)
+        ids = [_text(fields[b"submission"]) for _, fields in waiting]
+        if submission_id not in ids:
+            return None
+        before = ids[: ids.index(submission_id)]
+        records = await self.redis.mget([_key(i) for i in before]) if before else []
+        queued = sum(1 for r in records if r and Submission.model_validate_json(r).status == "submitted")
+        return running + queued
 
     async def create(self, submission: Submission, daily_quota: int | None, enqueue: bool) -> tuple[Submission, bool]:
         """(record, created). An existing id returns its record (not counted again); a full quota raises

@@ -44,6 +44,10 @@ class SubmissionFailed(Exception):
         self.category = category
 
 
+class SubmissionCancelled(Exception):
+    """Its owner cancelled it while it ran: it ends between two tasks."""
+
+
 def _infra(exc: BaseException) -> bool:
     return isinstance(exc, httpx.HTTPError) or (isinstance(exc, ApiError) and exc.status >= 500)
 
@@ -158,6 +162,8 @@ class EvaluationWorker:
             await self._play_all(submission)
         except SubmissionFailed as exc:
             await self._end(submission, Failure(category=exc.category, message=str(exc)))  # type: ignore[arg-type]
+        except SubmissionCancelled:
+            await self._end(submission, None, status="cancelled")
         except asyncio.CancelledError:
             raise  # shutting down: the entry stays pending and another worker resumes it
         except Exception as exc:  # noqa: BLE001 - our side failed: the quota is given back
@@ -176,6 +182,8 @@ class EvaluationWorker:
             for task in tasks:
                 if task.task in done:
                     continue
+                if await self.store.cancel_requested(submission.submission_id):
+                    raise SubmissionCancelled
                 done[task.task] = await self._play_with_retries(submission, task, policy)
                 submission.tasks_done = len(done)
                 await self.store.save(submission)
@@ -227,10 +235,10 @@ class EvaluationWorker:
                 f"first: {submission.step_errors[0].reason}",
             )
 
-    async def _end(self, submission: Submission, failure: Failure | None) -> None:
-        submission.status = "failed" if failure else "finished"
+    async def _end(self, submission: Submission, failure: Failure | None, status: str | None = None) -> None:
+        submission.status = status or ("failed" if failure else "finished")  # type: ignore[assignment]
         submission.failure = failure
         submission.finished_at = time.time()
         await self.store.save(submission)
-        outcome = f"failed ({failure.category}: {failure.message})" if failure else "finished"
+        outcome = f"failed ({failure.category}: {failure.message})" if failure else submission.status
         log.info("submission %s %s", submission.submission_id, outcome)

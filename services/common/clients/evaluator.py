@@ -33,6 +33,10 @@ class _Calls:
         return Call("GET", f"/v1/submissions/{segment(submission_id)}", Submission)
 
     @staticmethod
+    def cancel(submission_id: str) -> Call[Submission]:
+        return Call("POST", f"/v1/submissions/{segment(submission_id)}/cancel", Submission)
+
+    @staticmethod
     def submissions(limit: int, page_token: str | None) -> Call[SubmissionPage]:
         params: dict[str, Any] = {"limit": limit, **({"page_token": page_token} if page_token else {})}
         return Call("GET", "/v1/submissions", SubmissionPage, params=params)
@@ -67,6 +71,9 @@ class EvaluatorClient(ServiceClient):
 
     def submission(self, submission_id: str) -> Submission:
         return self.call(_Calls.submission(submission_id))
+
+    def cancel(self, submission_id: str) -> Submission:
+        return self.call(_Calls.cancel(submission_id))
 
     def submissions(self, limit: int = 50, page_token: str | None = None) -> SubmissionPage:
         return self.call(_Calls.submissions(limit, page_token))

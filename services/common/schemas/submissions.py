@@ -16,9 +16,9 @@ from services.common.schemas.strict import StrictModel, fields_error
 
 PhaseName = Literal["dev", "test"]
 Mode = Literal["policy_server", "client"]
-SubmissionState = Literal["submitted", "running", "finished", "failed"]
+SubmissionState = Literal["submitted", "running", "finished", "failed", "cancelled"]
 FailureCategory = Literal["timeout", "policy_error", "infra_error"]
-TERMINAL_SUBMISSION_STATES: frozenset[str] = frozenset({"finished", "failed"})
+TERMINAL_SUBMISSION_STATES: frozenset[str] = frozenset({"finished", "failed", "cancelled"})
 Encoding = Literal["json", "binary"]
 
 
@@ -119,6 +119,13 @@ class Submission(BaseModel):
     step_errors: list[StepError] = Field(default_factory=list, description="malformed answers (first 50)")
     step_errors_total: int = 0
     quota_day: str = Field(description="UTC day (YYYYMMDD) whose quota the submission counts in")
+    queue_ahead: int | None = Field(
+        default=None,
+        description="while queued: evaluations before it (those running, then those queued earlier); read, not stored",
+    )
+    cancel_requested: bool = Field(
+        default=False, description="its owner cancelled it while it ran: it ends at the next task"
+    )
 
 
 class SubmissionPage(BaseModel):

@@ -166,12 +166,41 @@ async def list_submissions(
         items, token = await ctx.store.page(owner, limit, page_token)
     except ValueError as exc:
         raise ApiError.for_field(422, "validation_error", "page_token", str(exc)) from None
-    return SubmissionPage(items=[public(s) for s in items], next_page_token=token)
+    return SubmissionPage(items=[public(await _with_queue(ctx, s)) for s in items], next_page_token=token)
+
+
+async def _with_queue(ctx: SubmissionsContext, submission: Submission) -> Submission:
+    """``queue_ahead`` while it waits for a worker, ``cancel_requested`` while a cancel is pending."""
+    if submission.mode != "policy_server" or submission.status not in ("submitted", "running"):
+        return submission
+    if submission.status == "submitted":
+        return submission.model_copy(update={"queue_ahead": await ctx.store.queue_ahead(submission.submission_id)})
+    return submission.model_copy(
+        update={"cancel_requested": await ctx.store.cancel_requested(submission.submission_id)}
+    )
 
 
 @router.get("/submissions/{submission_id}", response_model=Submission, summary="A submission", responses=_ERRORS)
 async def get_submission(submission_id: str, principal: ParticipantDep, ctx: ContextDep) -> Submission:
-    return public(await _owned(ctx, principal, submission_id))
+    return public(await _with_queue(ctx, await _owned(ctx, principal, submission_id)))
+
+
+@router.post(
+    "/submissions/{submission_id}/cancel",
+    response_model=Submission,
+    summary="Cancel your submission: a queued one ends at once with its quota slot given back; a running one "
+    "ends at its next task (the slot kept: it has seen hidden scenes)",
+    responses=_ERRORS,
+)
+async def cancel_submission(submission_id: str, principal: ParticipantDep, ctx: ContextDep) -> Submission:
+    await _owned(ctx, principal, submission_id)
+    outcome = await ctx.store.cancel(submission_id, time.time())
+    if outcome == "missing":
+        raise ApiError(404, "submission_not_found", f"no submission {submission_id!r}")
+    submission = await _owned(ctx, principal, submission_id)
+    if outcome == "ended" and submission.status != "cancelled":
+        raise ApiError(409, "submission_ended", f"submission {submission_id} has already ended: {submission.status}")
+    return public(await _with_queue(ctx, submission))
 
 
 @router.post(
