@@ -29,6 +29,9 @@ class EvaluatorSettings(ServiceSettings):
     room_types: str = Field("kitchen,bathroom,bedroom,living_room", description="room types of both phases")
     dev_scenes: int = Field(5, ge=1, le=90, description="dev phase: public test-split scenes per room type")
     test_scenes: int = Field(20, ge=1, le=90, description="test phase: hidden scenes per room type")
+    final_scenes: int = Field(
+        20, ge=0, le=89, description="final phase: hidden scenes per room type after the test phase's (0: none)"
+    )
     budgets: str = Field("0.1,0.2", description="budget fractions every scene is played at")
     dev_quota: int = Field(50, ge=0, description="dev submissions per participant and UTC day")
     test_quota: int = Field(3, ge=0, description="test submissions per participant and UTC day")

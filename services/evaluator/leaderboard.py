@@ -12,19 +12,29 @@ from datetime import UTC, datetime
 from services.common.errors import ApiError
 from services.common.schemas.submissions import Leaderboard, LeaderboardEntry, Submission
 from services.evaluator.phases import PhaseConfig
-from services.evaluator.results import METRICS, column, overall
+from services.evaluator.results import LATENCY_COLUMNS, METRICS, column, overall
 
 TEXT_COLUMNS = ("name", "participant", "finished_at")
 _LABELS = {"f1": "F1", "mcc": "MCC", "precision": "P", "recall": "R", "interactions": "interactions"}
+_LATENCY_LABELS = {"step_ms_p50": "step p50 ms", "step_ms_p95": "step p95 ms"}
 
 
 def metric_columns(phase: PhaseConfig) -> list[str]:
     budgets = sorted(phase.budgets, key=lambda b: (b != 0.2, -b))  # the default budget first
-    return [column(m, b) for b in budgets for m in METRICS]
+    return [*(column(m, b) for b in budgets for m in METRICS), *LATENCY_COLUMNS]
+
+
+def _lower_first(key: str) -> bool:
+    return key.startswith("interactions@") or key in LATENCY_COLUMNS or key in TEXT_COLUMNS
 
 
 def default_sort(phase: PhaseConfig) -> str:
     return column("f1", 0.2 if 0.2 in phase.budgets else max(phase.budgets))
+
+
+def _latency(submission: Submission) -> dict[str, float]:
+    figures = submission.step_latency_ms or {}
+    return {k: figures[k] for k in LATENCY_COLUMNS if k in figures}
 
 
 def build(phase: PhaseConfig, submissions: list[Submission], sort: str | None, order: str | None) -> Leaderboard:
@@ -33,8 +43,7 @@ def build(phase: PhaseConfig, submissions: list[Submission], sort: str | None, o
     if sort not in columns and sort not in TEXT_COLUMNS:
         known = ", ".join([*columns, *TEXT_COLUMNS])
         raise ApiError.for_field(422, "validation_error", "sort", f"sort by one of {known}")
-    lower_first = sort.startswith("interactions@") or sort in TEXT_COLUMNS
-    order = order or ("asc" if lower_first else "desc")
+    order = order or ("asc" if _lower_first(sort) else "desc")
     rows = [
         LeaderboardEntry(
             rank=0,
@@ -43,7 +52,7 @@ def build(phase: PhaseConfig, submissions: list[Submission], sort: str | None, o
             participant=s.owner,
             mode=s.mode,
             finished_at=s.finished_at or 0.0,
-            scores=overall(s.results),
+            scores={**overall(s.results), **_latency(s)},
             rooms=s.results,
         )
         for s in submissions
@@ -57,8 +66,9 @@ def build(phase: PhaseConfig, submissions: list[Submission], sort: str | None, o
             value = entry.participant
         elif sort == "finished_at":
             value = entry.finished_at
-        else:
-            value = entry.scores.get(sort, float("-inf"))
+        else:  # a missing figure (a client-mode submission's latency) ranks last either way
+            missing = float("inf") if (order == "asc") else float("-inf")
+            value = entry.scores.get(sort, missing)
         return (value,)
 
     rows.sort(key=lambda e: e.finished_at)  # ties: the earlier submission first (the sort is stable)
@@ -144,6 +154,8 @@ def column_label(key: str) -> str:
     """A column's heading: 'F1 @20%' for a metric column, the text columns' own words for theirs."""
     if key in _TEXT_LABELS:
         return _TEXT_LABELS[key]
+    if key in _LATENCY_LABELS:
+        return _LATENCY_LABELS[key]
     metric, _, budget = key.partition("@")
     return f"{_LABELS.get(metric, metric)} @{float(budget) * 100:g}%"
 
@@ -173,7 +185,7 @@ def render_board(board: Leaderboard, phases: list[str]) -> str:
         ]
         for c in board.columns:
             value = entry.scores.get(c)
-            shown = "-" if value is None else (f"{value:.2f}" if c.startswith("interactions@") else f"{value:.3f}")
+            shown = "-" if value is None else (f"{value:.2f}" if _lower_first(c) else f"{value:.3f}")
             tds.append(f'<td data-value="{value if value is not None else ""}">{shown}</td>')
         tds.append(f'<td class="text" data-value="{entry.finished_at}">{e(_when(entry.finished_at))}</td>')
         rows.append(f'<tr data-submission="{e(entry.submission_id)}">{"".join(tds)}</tr>')
@@ -184,7 +196,8 @@ def render_board(board: Leaderboard, phases: list[str]) -> str:
     empty = '<p class="empty">No finished submission yet.</p>' if not board.items else ""
     body = (
         f"<h1>IFR-Explore leaderboard: {e(board.phase)} phase</h1><nav>{nav}</nav>"
-        f"<p>Means over room types of the per-scene scores; ranked by {e(column_label(board.sort))}, {board.order}."
+        f"<p>Means over room types of the per-scene scores, and each policy server's per-step latency (its act"
+        f" calls' round trips, p50 / p95); ranked by {e(column_label(board.sort))}, {board.order}."
         f" Click a column to sort; a method's name opens its per-room breakdown.</p>{table}{empty}"
     )
     return _page(f"Leaderboard ({board.phase})", body)

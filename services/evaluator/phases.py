@@ -1,10 +1,13 @@
-"""The two phases of remote evaluation and the tasks of a submission (scene x budget, in a fixed order,
+"""The phases of remote evaluation and the tasks of a submission (scene x budget, in a fixed order,
 so a score is reproducible).
 
 - dev: the first scenes of each room type's public test split (what a local run with the same evaluator
   code plays, see ``ifr evaluate``); a generous quota.
 - test: hidden scenes, the benchmark's test split generated from ``IFR_EVAL_TEST_SEED`` (held-out
   geometry as in the public test split), under opaque ids; a small quota.
+- final: more hidden scenes of the same seed, after the test phase's (indices ``test_scenes`` on), which
+  no test submission ever played; by invitation only: the organisers re-run the test board's top K
+  there (``final.py``), as BEHAVIOR's challenge does.
 """
 
 from __future__ import annotations
@@ -27,27 +30,33 @@ class PhaseConfig:
     scenes_per_room_type: int
     budgets: tuple[float, ...]
     daily_quota: int
-    seed: int | None  # test phase: the hidden seed (never leaves the server); dev: None
+    seed: int | None  # test and final phases: the hidden seed (never leaves the server); dev: None
+    first_index: int = 0  # final: its scenes start after the test phase's
 
     @property
     def hidden(self) -> bool:
-        return self.name == "test"
+        return self.name in ("test", "final")
+
+    @property
+    def by_invitation(self) -> bool:
+        return self.name == "final"
 
     @property
     def available(self) -> bool:
         return not self.hidden or self.seed is not None
 
     def public(self) -> Phase:
-        description = (
-            "public test-split scenes: the same as a local run of `ifr evaluate`"
-            if not self.hidden
-            else "hidden scenes (held-out geometry) generated from a seed only the server holds"
-        )
+        description = {
+            "dev": "public test-split scenes: the same as a local run of `ifr evaluate`",
+            "test": "hidden scenes (held-out geometry) generated from a seed only the server holds",
+            "final": "more hidden scenes, which no test submission saw: the test board's top K, re-run",
+        }[self.name]
         return Phase(
             name=self.name,  # type: ignore[arg-type]
             description=description,
             hidden=self.hidden,
             available=self.available,
+            by_invitation=self.by_invitation,
             room_types=list(self.room_types),
             scenes_per_room_type=self.scenes_per_room_type,
             budgets=list(self.budgets),
@@ -68,10 +77,18 @@ def phases_from(settings: EvaluatorSettings) -> dict[str, PhaseConfig]:
     if not budgets or not all(0 < b <= 1 for b in budgets):
         raise ValueError("IFR_EVALUATOR_BUDGETS: budget fractions in (0, 1], comma-separated")
     seed = hidden_seed(settings.eval_test_seed)
-    return {
+    if settings.test_scenes + settings.final_scenes > 90:
+        raise ValueError("IFR_EVALUATOR_TEST_SCENES + IFR_EVALUATOR_FINAL_SCENES: at most 90 (the test split's size)")
+    phases = {
         "dev": PhaseConfig("dev", room_types, settings.dev_scenes, budgets, settings.dev_quota, None),
         "test": PhaseConfig("test", room_types, settings.test_scenes, budgets, settings.test_quota, seed),
     }
+    if settings.final_scenes:
+        final_seed = seed
+        phases["final"] = PhaseConfig(
+            "final", room_types, settings.final_scenes, budgets, 0, final_seed, settings.test_scenes
+        )
+    return phases
 
 
 async def phase_tasks(phase: PhaseConfig, env: AsyncEnvClient) -> list[Task]:
@@ -80,8 +97,9 @@ async def phase_tasks(phase: PhaseConfig, env: AsyncEnvClient) -> list[Task]:
     for room_type in phase.room_types:
         if phase.hidden:
             if phase.seed is None:
-                raise ApiError(409, "phase_unavailable", "the test phase is not configured on this server")
-            ids = [hidden_scene_id(phase.seed, room_type, i) for i in range(phase.scenes_per_room_type)]
+                raise ApiError(409, "phase_unavailable", f"the {phase.name} phase is not configured on this server")
+            indices = range(phase.first_index, phase.first_index + phase.scenes_per_room_type)
+            ids = [hidden_scene_id(phase.seed, room_type, i) for i in indices]
         else:
             page = await env.list_scenes(split="test", room_type=room_type, limit=phase.scenes_per_room_type)
             ids = [s.scene_id for s in page.items]

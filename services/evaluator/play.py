@@ -103,6 +103,7 @@ async def play_task(
         steps = session.steps
     graph = _graph(prediction, n, steps, errors)
     result = score_task(task, graph, truth, interactions, len(errors), worker, time.monotonic() - started)
+    result.step_ms = [round(ms, 2) for ms in picker.step_ms]
     return Played(result, errors)
 
 
@@ -120,6 +121,7 @@ class _PolicyPicker:
         self.opaque = str(uuid.uuid4())  # the policy never learns the env's episode id
         self.last_row: RevealedRow | None = None
         self.last_error: str | None = None
+        self.step_ms: list[float] = []  # each act call's round trip (the leaderboard's per-step latency)
 
     def observation(self, session: EpisodeSession) -> PolicyObservation:
         observation = PolicyObservation(
@@ -136,7 +138,10 @@ class _PolicyPicker:
         return observation
 
     async def pick(self, session: EpisodeSession) -> Choice:
-        answer = await self.policy.act(self.observation(session), self.time_left())
+        observation = self.observation(session)
+        started = time.perf_counter()
+        answer = await self.policy.act(observation, self.time_left())
+        self.step_ms.append((time.perf_counter() - started) * 1e3)
         if isinstance(answer, Malformed):
             return self._failed(answer.reason)
         if answer.action == "stop":

@@ -91,6 +91,7 @@ class TaskResult(BaseModel):
     mcc: float
     evaluated_by: str = ""
     seconds: float = 0.0
+    step_ms: list[float] = []  # policy_server mode: each act call's round trip, ms
 
 
 @dataclass(frozen=True)

@@ -13,6 +13,16 @@ from services.common.schemas.submissions import RoomScores
 from services.evaluator.records import TaskResult
 
 METRICS = ("f1", "mcc", "precision", "recall", "interactions")
+LATENCY_COLUMNS = ("step_ms_p50", "step_ms_p95")  # per-step latency of a policy server, over all its acts
+
+
+def step_latency(results: Iterable[TaskResult]) -> dict[str, float] | None:
+    """p50 / p95 (ms) of every act call's round trip, and how many there were; None without any."""
+    steps = [ms for r in results for ms in r.step_ms]
+    if not steps:
+        return None
+    p50, p95 = np.percentile(steps, [50, 95])
+    return {"step_ms_p50": round(float(p50), 2), "step_ms_p95": round(float(p95), 2), "steps": float(len(steps))}
 
 
 def room_scores(results: Iterable[TaskResult]) -> list[RoomScores]:

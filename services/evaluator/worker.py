@@ -31,7 +31,7 @@ from services.evaluator.play import Played, inline_scene, play_task
 from services.evaluator.policy_client import PolicyCalls, PolicyTimeout, PolicyUnreachable, policy_client
 from services.evaluator.queue import Delivery, EvaluationQueue
 from services.evaluator.records import SubmissionStore, TaskResult, is_terminal
-from services.evaluator.results import room_scores
+from services.evaluator.results import room_scores, step_latency
 
 log = logging.getLogger("ifr.evaluator")
 MAX_STEP_ERRORS_KEPT = 50
@@ -190,6 +190,7 @@ class EvaluationWorker:
         finally:
             await policy.aclose()
         submission.results = room_scores(done[t.task] for t in tasks)
+        submission.step_latency_ms = step_latency(done[t.task] for t in tasks)
         await self._end(submission, None)
 
     async def _play_with_retries(self, submission: Submission, task: Task, policy: PolicyCalls) -> TaskResult:

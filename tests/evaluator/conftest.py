@@ -30,6 +30,7 @@ ROOM_TYPES = "bathroom,bedroom"
 SCENES_PER_ROOM = 5  # per room type: enough for the reference-vs-random gap to be clear
 BUDGETS = (0.1, 0.2)
 TASKS = 2 * SCENES_PER_ROOM * len(BUDGETS)
+FINAL_SCENES_PER_ROOM = 2  # the final phase's hidden scenes, after the test phase's
 CALL_TIMEOUT_S = 3.0
 MAX_FAILED_STEPS = 5
 CLAIM_IDLE_S = 3.0
@@ -118,6 +119,7 @@ def eval_stack(redis_server: RedisServer, auth_secret: str, data_dir: Path, tmp_
         IFR_EVALUATOR_ROOM_TYPES=ROOM_TYPES,
         IFR_EVALUATOR_DEV_SCENES=str(SCENES_PER_ROOM),
         IFR_EVALUATOR_TEST_SCENES=str(SCENES_PER_ROOM),
+        IFR_EVALUATOR_FINAL_SCENES=str(FINAL_SCENES_PER_ROOM),
         IFR_EVALUATOR_BUDGETS=",".join(map(str, BUDGETS)),
         IFR_EVALUATOR_DEV_QUOTA=str(DEV_QUOTA),
         IFR_EVALUATOR_TEST_QUOTA=str(TEST_QUOTA),

@@ -44,7 +44,14 @@ def test_websocket_policies_are_evaluated_and_ranked(eval_stack, random_policy, 
         assert done.tasks_done == TASKS and done.step_errors_total == 0
         assert done.policy_info is not None and done.policy_info["name"] in {"random", "reference"}  # the handshake
         scores[kind] = client.leaderboard_entry(submission_id).scores
-    assert scores["random-ws"] == scores["random-http"]  # the same policy over either protocol
+    def metrics(kind: str) -> dict[str, float]:
+        return {k: v for k, v in scores[kind].items() if not k.startswith("step_ms")}
+
+    assert metrics("random-ws") == metrics("random-http")  # the same policy over either protocol
+    for kind in ids:  # every act call timed: the per-step latency on the board
+        assert 0 < scores[kind]["step_ms_p50"] <= scores[kind]["step_ms_p95"], scores[kind]
+    page = client.leaderboard("dev", sort="step_ms_p50")
+    assert page.order == "asc" and "step_ms_p95" in page.columns
     assert scores["reference-ws"]["f1@0.2"] > scores["random-ws"]["f1@0.2"] + 0.15
     board = [e.submission_id for e in client.leaderboard("dev", sort="f1@0.2").items]
     assert board.index(ids["reference-ws"]) < board.index(ids["random-ws"])

@@ -11,7 +11,6 @@ import pytest
 
 from services.common.errors import ApiError
 from services.common.schemas.submissions import SubmissionCreate
-from services.stack.processes import stop
 from tests.evaluator.conftest import DEV_QUOTA, wait_ended, wait_until
 
 
@@ -26,9 +25,9 @@ def test_quota_counts_policy_failures_gives_infra_failures_back_and_answers_429(
     again = _client_mode(client, submission_id="try-1")
     assert again.submission_id == first.submission_id  # the same submission, not counted again
 
-    gone = start_policy("services.policies.random")
-    stop(gone.pid)
-    failed = client.submit(SubmissionCreate(phase="dev", mode="policy_server", name="gone", policy_url=gone.url))
+    # a policy that passes the handshake, then answers garbage: its fault, counted
+    garbage = start_policy("tests.evaluator.misbehaving", "--kind", "garbage")
+    failed = client.submit(SubmissionCreate(phase="dev", mode="policy_server", name="bad", policy_url=garbage.url))
     assert wait_ended(client, failed.submission_id).failure.category == "policy_error"
 
     slow = start_policy("tests.evaluator.misbehaving", "--kind", "slow", "--delay", "0.2")

@@ -8,6 +8,7 @@ from typing import Any
 from services.common.http_client import Call, ServiceClient, segment
 from services.common.schemas.episodes import Episode
 from services.common.schemas.submissions import (
+    FinalRun,
     Leaderboard,
     LeaderboardEntry,
     PhaseList,
@@ -31,6 +32,10 @@ class _Calls:
     @staticmethod
     def submission(submission_id: str) -> Call[Submission]:
         return Call("GET", f"/v1/submissions/{segment(submission_id)}", Submission)
+
+    @staticmethod
+    def run_final(top_k: int) -> Call[SubmissionPage]:
+        return Call("POST", "/v1/phases/final/run", SubmissionPage, FinalRun(top_k=top_k))
 
     @staticmethod
     def cancel(submission_id: str) -> Call[Submission]:
@@ -74,6 +79,10 @@ class EvaluatorClient(ServiceClient):
 
     def cancel(self, submission_id: str) -> Submission:
         return self.call(_Calls.cancel(submission_id))
+
+    def run_final(self, top_k: int = 3) -> SubmissionPage:
+        """Admin: the test board's top ``top_k`` participants re-run on the final phase's scenes."""
+        return self.call(_Calls.run_final(top_k))
 
     def submissions(self, limit: int = 50, page_token: str | None = None) -> SubmissionPage:
         return self.call(_Calls.submissions(limit, page_token))

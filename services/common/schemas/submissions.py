@@ -14,7 +14,7 @@ from pydantic import BaseModel, Field, model_validator
 from services.common.schemas.policy import Edge
 from services.common.schemas.strict import StrictModel, fields_error
 
-PhaseName = Literal["dev", "test"]
+PhaseName = Literal["dev", "test", "final"]
 Mode = Literal["policy_server", "client"]
 SubmissionState = Literal["submitted", "running", "finished", "failed", "cancelled"]
 FailureCategory = Literal["timeout", "policy_error", "infra_error"]
@@ -26,7 +26,12 @@ class Phase(BaseModel):
     name: PhaseName
     description: str
     hidden: bool = Field(description="true: scenes generated from a seed only the server holds, never listed")
-    available: bool = Field(description="false: the server has no hidden seed configured (test phase)")
+    available: bool = Field(description="false: the server has no hidden seed configured (test and final phases)")
+    by_invitation: bool = Field(
+        default=False,
+        description="final: nobody submits to it; the organisers re-run the test board's top K there on scenes no "
+        "test submission saw",
+    )
     room_types: list[str]
     scenes_per_room_type: int
     budgets: list[float] = Field(description="each scene is played once per budget fraction")
@@ -116,6 +121,9 @@ class Submission(BaseModel):
     deadline_at: float | None = Field(default=None, description="client mode: predictions after this are refused")
     tasks: list[Task] = Field(default_factory=list, description="client mode: what to play, in order")
     results: list[RoomScores] = Field(default_factory=list, description="per room type and budget (finished only)")
+    step_latency_ms: dict[str, float] | None = Field(
+        default=None, description="policy_server mode, finished: step_ms_p50 / step_ms_p95 of the act calls, steps"
+    )
     step_errors: list[StepError] = Field(default_factory=list, description="malformed answers (first 50)")
     step_errors_total: int = 0
     quota_day: str = Field(description="UTC day (YYYYMMDD) whose quota the submission counts in")
@@ -126,6 +134,10 @@ class Submission(BaseModel):
     cancel_requested: bool = Field(
         default=False, description="its owner cancelled it while it ran: it ends at the next task"
     )
+
+
+class FinalRun(StrictModel):
+    top_k: int = Field(3, ge=1, le=50, description="how many of the test board's best participants to re-run")
 
 
 class SubmissionPage(BaseModel):

@@ -22,7 +22,7 @@ OrderQuery = Annotated[Literal["asc", "desc"] | None, Query(description="default
 
 
 async def _board(ctx: SubmissionsContext, phase: str, sort: str | None, order: str | None) -> Leaderboard:
-    return leaderboard.build(ctx.phases[phase], await ctx.store.finished(phase), sort, order)
+    return leaderboard.build(ctx.phase(phase), await ctx.store.finished(phase), sort, order)
 
 
 async def _entry(ctx: SubmissionsContext, submission_id: str) -> LeaderboardEntry:

@@ -21,11 +21,12 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, Query, Request, Response
 
-from services.common.auth import ParticipantDep, Principal, may_access
+from services.common.auth import AdminDep, ParticipantDep, Principal, may_access
 from services.common.errors import ApiError, ErrorDetail, ErrorResponse
 from services.common.limits import TooManyRequests
 from services.common.schemas.episodes import Episode
 from services.common.schemas.submissions import (
+    FinalRun,
     PhaseList,
     PredictionAccepted,
     PredictionCreate,
@@ -33,9 +34,10 @@ from services.common.schemas.submissions import (
     SubmissionCreate,
     SubmissionPage,
 )
-from services.evaluator import client_mode
+from services.evaluator import client_mode, leaderboard
 from services.evaluator.addresses import AddressRefused
 from services.evaluator.context import SubmissionsContext
+from services.evaluator.final import final_submission, finalists
 from services.evaluator.phases import phase_tasks
 from services.evaluator.policy_client import PolicyTimeout, PolicyUnreachable, handshake
 from services.evaluator.records import QuotaExceeded, new_submission_id, utc_day
@@ -102,9 +104,12 @@ async def list_phases(_: ParticipantDep, ctx: ContextDep) -> PhaseList:
 async def create_submission(
     body: SubmissionCreate, principal: ParticipantDep, ctx: ContextDep, response: Response
 ) -> Submission:
-    phase = ctx.phases[body.phase]
+    phase = ctx.phase(body.phase)
     if not phase.available:
         raise ApiError(409, "phase_unavailable", f"the {body.phase} phase is not configured on this server")
+    if phase.by_invitation:
+        message = "nobody submits to the final phase: the test board's top participants are re-run there"
+        raise ApiError.for_field(403, "final_by_invitation", "phase", message)
     policy_info = None
     if body.policy_url is not None:
         try:
@@ -146,6 +151,23 @@ async def create_submission(
     elif body.mode == "client":
         response.status_code = 201
     return public(stored)
+
+
+@router.post(
+    "/phases/final/run",
+    response_model=SubmissionPage,
+    summary="Admin: re-run the test board's top K participants' best submissions on the final phase's scenes",
+    responses=_ERRORS,
+)
+async def run_final(body: FinalRun, _: AdminDep, ctx: ContextDep) -> SubmissionPage:
+    final, test = ctx.phase("final"), ctx.phase("test")
+    if not final.available:
+        raise ApiError(409, "phase_unavailable", "the final phase needs the hidden seed (IFR_EVAL_TEST_SEED)")
+    board = leaderboard.build(test, await ctx.store.finished("test"), None, None)
+    chosen = finalists(board, {s.submission_id: s for s in await ctx.store.finished("test")}, body.top_k)
+    tasks = await phase_tasks(final, ctx.env)
+    items = [await ctx.store.create(final_submission(s, tasks, time.time()), None, enqueue=True) for s in chosen]
+    return SubmissionPage(items=[public(await _with_queue(ctx, stored)) for stored, _ in items])
 
 
 @router.get("/submissions", response_model=SubmissionPage, summary="Your submissions, newest first", responses=_ERRORS)
