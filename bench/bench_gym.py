@@ -3,9 +3,10 @@
     .venv/bin/python bench/bench_gym.py [--data-dir DIR] [--steps 300] [--vector 4] [--preset cpu]
 
 Starts a private redis-server, the env service and a model service (a random init of the preset: the
-arithmetic does not depend on the weights), on loopback, with a participant token and limits raised
-so that a training loop's rate is what is measured, not the rate limiter. Random masked actions, a 20%
-budget, episodes reset as they end. Measures, side by side in one run:
+arithmetic does not depend on the weights), on loopback, with the service's default limits and a
+training-fit participant token (its own inference limits, as `ifr token issue --inference-per-minute
+60000 --inference-in-flight 8` writes them), so that a training loop's rate is what is measured.
+Random masked actions, a 20% budget, episodes reset as they end. Measures, side by side in one run:
   (a) one remote env, no belief provider (reward 0): one env call a step;
   (b) one remote env with the model service as belief provider (the paper's reward): one posterior
       call and one env call a step;
@@ -32,7 +33,7 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 import gymnasium as gym  # noqa: E402
 
-from services.common.auth import issue_token  # noqa: E402
+from services.common.auth import TokenLimits, issue_token  # noqa: E402
 from services.env.gym_env import make_env  # noqa: E402
 from services.stack.processes import spawn, stop, wait_ready  # noqa: E402
 from services.stack.redis_server import RedisServer, free_port  # noqa: E402
@@ -55,8 +56,6 @@ def start(root: Path, args: argparse.Namespace) -> tuple[list[int], RedisServer,
         "IFR_MODEL_STORE": str(root / "models"),
         "IFR_MODEL_INIT_PRESET": args.preset,
         "IFR_MODEL_SHIPPED_DIR": str(root / "none"),
-        "IFR_MODEL_INFERENCE_PER_MINUTE": "1000000",
-        "IFR_MODEL_INFERENCE_BURST": "100000",
     }
     pids = [spawn([sys.executable, "-m", "services.env"], env=env_env, log_path=root / "env.log", pid_path=None)]
     wait_ready(f"http://127.0.0.1:{env_port}", timeout=120, pid=pids[0], log_path=root / "env.log")
@@ -67,7 +66,7 @@ def start(root: Path, args: argparse.Namespace) -> tuple[list[int], RedisServer,
     urls = {
         "env_url": f"http://127.0.0.1:{env_port}",
         "model_url": f"http://127.0.0.1:{model_port}",
-        "token": issue_token(secret, "bench", ["participant"]),
+        "token": issue_token(secret, "bench", ["participant"], limits=TokenLimits(60_000.0, 1_000, 8)),
     }
     return pids, redis, urls
 

@@ -12,7 +12,7 @@ import typer
 from redis.exceptions import RedisClusterException, RedisError
 
 from services.cli.context import environment, stack_root
-from services.common.auth import DEFAULT_TTL_S, RevokedTokens, issue_token, token_id
+from services.common.auth import DEFAULT_TTL_S, RevokedTokens, TokenLimits, issue_token, token_id
 from services.common.redis_client import open_redis
 from services.stack.local import LocalStack, load_env_file
 
@@ -50,11 +50,25 @@ def issue(
         f"admin {DEFAULT_TTL_S['admin'] / 86400:g} d)",
     ),
     secret_file: Path | None = typer.Option(None, help="env file with IFR_AUTH_SECRET (or the bare secret)"),
+    inference_per_minute: float = typer.Option(
+        0.0, help="this token's own model-inference rate (per minute) instead of the service's; 0 = the service's"
+    ),
+    inference_burst: int = typer.Option(
+        0, help="with --inference-per-minute: its burst (default: a second's worth, >= 20)"
+    ),
+    inference_in_flight: int = typer.Option(0, help="with --inference-per-minute: requests at a time (default 8)"),
 ) -> None:
-    """Print a token on stdout; its id (for `ifr token revoke`) and expiry go to stderr."""
+    """Print a token on stdout; its id (for `ifr token revoke`) and expiry go to stderr. A token for training
+    through the gym env (many steps, one user) takes its own inference limits, e.g. --inference-per-minute 60000."""
     secret = _secret(secret_file)
+    limits = None
+    if inference_per_minute > 0:
+        burst = inference_burst or max(20, int(inference_per_minute / 60))
+        limits = TokenLimits(inference_per_minute, burst, inference_in_flight or 8)
+    elif inference_burst or inference_in_flight:
+        _fail("--inference-burst and --inference-in-flight go with --inference-per-minute")
     try:
-        token = issue_token(secret, subject, scope, ttl or None)
+        token = issue_token(secret, subject, scope, ttl or None, limits)
     except ValueError as exc:
         _fail(str(exc))
     typer.echo(token)

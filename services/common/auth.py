@@ -35,11 +35,33 @@ _PREFIX = "ifr1"
 
 
 @dataclass(frozen=True)
+class TokenLimits:
+    """Inference limits an admin wrote into a token (``ifr token issue --inference-per-minute ...``), in
+    place of the service's defaults for participants: what training through the gym env needs (many
+    steps, one user). Signed with the token, so a holder cannot raise them."""
+
+    per_minute: float
+    burst: int
+    in_flight: int
+
+    def claim(self) -> dict[str, float | int]:
+        return {"pm": self.per_minute, "b": self.burst, "f": self.in_flight}
+
+    @classmethod
+    def from_claim(cls, claim: dict[str, Any]) -> TokenLimits:
+        limits = cls(float(claim["pm"]), int(claim["b"]), int(claim["f"]))
+        if limits.per_minute <= 0 or limits.burst < 1 or limits.in_flight < 1:
+            raise ValueError("token limits must be positive")
+        return limits
+
+
+@dataclass(frozen=True)
 class Principal:
     subject: str
     scopes: frozenset[str]
     token_id: str
     expires_at: float | None
+    limits: TokenLimits | None = None  # None: the service's defaults for its scope
 
     def has(self, scope: Scope) -> bool:
         return any(_RANK.get(s, -1) >= _RANK[scope] for s in self.scopes)
@@ -73,9 +95,11 @@ def token_id(token: str) -> str | None:
         return None
 
 
-def issue_token(secret: str, subject: str, scopes: list[str], ttl_seconds: float | None = None) -> str:
+def issue_token(
+    secret: str, subject: str, scopes: list[str], ttl_seconds: float | None = None, limits: TokenLimits | None = None
+) -> str:
     """A signed token for ``subject``; it expires after ``ttl_seconds`` (default ``DEFAULT_TTL_S`` of
-    its most powerful scope)."""
+    its most powerful scope); ``limits`` replace the services' per-token inference limits for it."""
     unknown = set(scopes) - set(_RANK)
     if unknown or not scopes:
         raise ValueError(f"scopes must be a non-empty subset of {sorted(_RANK)}, got {scopes}")
@@ -90,6 +114,8 @@ def issue_token(secret: str, subject: str, scopes: list[str], ttl_seconds: float
         "exp": int(now + ttl),
         "jti": uuid.uuid4().hex,
     }
+    if limits is not None:
+        claims["lim"] = TokenLimits.from_claim(limits.claim()).claim()  # checked: positive
     payload = _b64(json.dumps(claims, separators=(",", ":")).encode())
     return f"{_PREFIX}.{payload}.{_sign(secret, payload)}"
 
@@ -121,6 +147,7 @@ def _verified(secret: str, token: str) -> Principal:
             scopes=frozenset(claims["scp"]),
             token_id=str(claims["jti"]),
             expires_at=float(claims["exp"]) if claims.get("exp") else None,
+            limits=TokenLimits.from_claim(claims["lim"]) if claims.get("lim") is not None else None,
         )
     except (ValueError, KeyError, TypeError):
         raise ApiError(401, "invalid_token", "access token claims are unreadable") from None

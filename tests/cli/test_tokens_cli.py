@@ -8,7 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from services.common.auth import verify_token
+from services.common.auth import TokenLimits, verify_token
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -36,7 +36,15 @@ def test_issue_from_any_directory_with_a_secret_file(tmp_path: Path) -> None:
     assert done.returncode == 0, done.stderr
     principal = verify_token(secret, done.stdout.strip())
     assert principal.subject == "alice" and principal.expires_at is not None
-    assert f"token id {principal.token_id}" in done.stderr
+    assert f"token id {principal.token_id}" in done.stderr and principal.limits is None
+
+    # a training-fit token: limits of its own, signed into it
+    args = ["token", "issue", "--subject", "rl", "--secret-file", str(tmp_path / "stack.env")]
+    fit = _ifr([*args, "--inference-per-minute", "60000", "--inference-in-flight", "8"], elsewhere, _clean_env())
+    assert fit.returncode == 0, fit.stderr
+    assert verify_token(secret, fit.stdout.strip()).limits == TokenLimits(60000.0, 1000, 8)
+    alone = _ifr([*args, "--inference-burst", "5"], elsewhere, _clean_env())
+    assert alone.returncode != 0 and "--inference-per-minute" in alone.stderr
 
 
 def test_issue_from_any_directory_with_the_secret_in_the_environment(tmp_path: Path) -> None:

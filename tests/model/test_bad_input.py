@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import base64
 import json
 
 import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 
+from services.common.auth import TokenLimits, issue_token, verify_token
 from services.common.codec import BINARY_MEDIA_TYPE, array_to_wire, pack
+from services.common.errors import ApiError
 from tests.model._api_data import bearer, make_scene
 
 
@@ -198,8 +201,11 @@ def test_rules_over_several_fields_name_each_field(guarded, tokens) -> None:
 
 @pytest.mark.parametrize(
     ("observation", "field"),
-    [({"object_id": 1}, "changed"), ({"object_id": "1", "changed": []}, "object_id"),
-     ({"object_id": 1, "changed": [], "chnged": [2]}, "chnged")],
+    [
+        ({"object_id": 1}, "changed"),
+        ({"object_id": "1", "changed": []}, "object_id"),
+        ({"object_id": 1, "changed": [], "chnged": [2]}, "chnged"),
+    ],
 )
 def test_observations_are_strict(client, tokens, observation, field) -> None:
     token = tokens["participant"]
@@ -235,3 +241,26 @@ def test_a_participant_over_the_rate_gets_429_with_retry_after(model_settings, t
         # limits are per token: another participant, and the system's own evaluator, still get answers
         assert post_binary(limited, "/v1/priors", body, tokens["participant2"]).status_code == 200
         assert all(post_binary(limited, "/v1/priors", body, tokens["evaluator"]).status_code == 200 for _ in range(3))
+        # a token an admin issued with limits of its own (training through the gym env) meets those instead
+        trainer = issue_token(
+            settings.auth_secret.get_secret_value(), "alice", ["participant"], limits=TokenLimits(600.0, 5, 8)
+        )
+        assert all(post_binary(limited, "/v1/priors", body, trainer).status_code == 200 for _ in range(5))
+        beyond = post_binary(limited, "/v1/priors", body, trainer)
+        assert beyond.status_code == 429 and "600 inference requests per minute" in beyond.json()["error"]["message"]
+
+
+def test_token_limits_are_signed_with_the_token() -> None:
+    secret = "s" * 32
+    token = issue_token(secret, "alice", ["participant"], limits=TokenLimits(6000.0, 100, 8))
+    assert verify_token(secret, token).limits == TokenLimits(6000.0, 100, 8)
+    assert verify_token(secret, issue_token(secret, "bob", ["participant"])).limits is None
+    head, payload, signature = token.split(".")
+    claims = json.loads(base64.urlsafe_b64decode(payload + "=" * (-len(payload) % 4)))
+    claims["lim"]["pm"] = 10**9  # a holder raising its own limit breaks the signature
+    forged = base64.urlsafe_b64encode(json.dumps(claims).encode()).rstrip(b"=").decode()
+    with pytest.raises(ApiError) as refused:
+        verify_token(secret, f"{head}.{forged}.{signature}")
+    assert refused.value.code == "invalid_token"
+    with pytest.raises(ValueError):
+        issue_token(secret, "carol", ["participant"], limits=TokenLimits(0.0, 1, 1))

@@ -80,7 +80,7 @@ async def _limited(
     """``_answer`` within the token's inference limits (participants only, as over REST)."""
     if principal.has("evaluator"):
         return await _answer(websocket, principal, document, session_id)
-    limits: InferenceLimits = websocket.app.state.inference_limits
+    limits: InferenceLimits = websocket.app.state.inference_limits.of(principal)
     limits.rate.take(principal.subject)
     async with limits.in_flight.hold(principal.subject):
         return await _answer(websocket, principal, document, session_id)
