@@ -77,6 +77,10 @@ def _report(submission: Submission, as_json: bool) -> None:
     )
     for error in submission.step_errors[:5]:
         typer.echo(f"  failed step (task {error.task}, step {error.step}): {error.reason}")
+    if submission.failure is not None:
+        if submission.failure.last_policy_error:
+            typer.echo(f"  your policy's last refused answer: {submission.failure.last_policy_error}")
+        typer.echo(f"  what to do: {submission.failure.what_to_do}")
     if submission.results:
         typer.echo(rooms_table(submission.results))
 

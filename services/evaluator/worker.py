@@ -111,6 +111,7 @@ class EvaluationWorker:
         self.allowed = allowed
         self.settings = settings
         self.truths = Truths(env)
+        self._last_error: dict[str, str] = {}  # submission id -> its policy's last refused answer (this process)
 
     @property
     def name(self) -> str:
@@ -161,7 +162,12 @@ class EvaluationWorker:
         try:
             await self._play_all(submission)
         except SubmissionFailed as exc:
-            await self._end(submission, Failure(category=exc.category, message=str(exc)))  # type: ignore[arg-type]
+            kept = submission.step_errors[-1] if submission.step_errors else None  # a resumed one's, at least
+            last = self._last_error.get(submission.submission_id) or (
+                f"task {kept.task}, step {kept.step}: {kept.reason}" if kept else None
+            )
+            failure = Failure(category=exc.category, message=str(exc), last_policy_error=last)  # type: ignore[arg-type]
+            await self._end(submission, failure)
         except SubmissionCancelled:
             await self._end(submission, None, status="cancelled")
         except asyncio.CancelledError:
@@ -169,6 +175,8 @@ class EvaluationWorker:
         except Exception as exc:  # noqa: BLE001 - our side failed: the quota is given back
             log.exception("evaluation of %s failed", submission.submission_id)
             await self._end(submission, Failure(category="infra_error", message=f"{exc.__class__.__name__}: {exc}"))
+        finally:
+            self._last_error.pop(submission.submission_id, None)
 
     async def _play_all(self, submission: Submission) -> None:
         tasks = submission.tasks
@@ -226,6 +234,7 @@ class EvaluationWorker:
 
     def _record_errors(self, submission: Submission, task: Task, errors: list[tuple[int, str]]) -> None:
         for step, reason in errors:
+            self._last_error[submission.submission_id] = f"task {task.task}, step {step}: {reason}"
             if len(submission.step_errors) < MAX_STEP_ERRORS_KEPT:
                 submission.step_errors.append(StepError(task=task.task, step=step, reason=reason))
         submission.step_errors_total += len(errors)

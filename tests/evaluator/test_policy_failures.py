@@ -27,7 +27,7 @@ def test_a_policy_slower_than_the_call_timeout_fails_with_timeout(eval_stack, st
     done = _evaluate(eval_stack, slow.url)
     assert done.status == "failed" and done.failure is not None
     assert done.failure.category == "timeout", done.failure
-    assert "within 3 s" in done.failure.message
+    assert "within 3 s" in done.failure.message and "per-call timeout" in done.failure.what_to_do
     assert done.results == []
 
 
@@ -38,6 +38,9 @@ def test_garbage_answers_are_failed_steps_with_their_reason_then_a_policy_error(
     assert done.step_errors_total > MAX_FAILED_STEPS
     assert all("answer is not JSON" in e.reason for e in done.step_errors if "prediction" not in e.reason)
     assert done.step_errors[0].task == 0 and done.step_errors[0].step == 0
+    # what its owner can act on: the last refused answer, and what to do about it
+    assert done.failure.last_policy_error and "answer is not JSON" in done.failure.last_policy_error
+    assert "ifr evaluate" in done.failure.what_to_do
 
 
 def test_an_unknown_object_is_one_failed_step_and_the_rest_is_scored(eval_stack, start_policy) -> None:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import Any, Literal
 
-from pydantic import BaseModel, Field, model_validator
+from pydantic import BaseModel, Field, computed_field, model_validator
 
 from services.common.schemas.policy import Edge
 from services.common.schemas.strict import StrictModel, fields_error
@@ -64,9 +64,27 @@ class SubmissionCreate(StrictModel):
         return self
 
 
+_WHAT_TO_DO = {
+    "timeout": "answer every call within the per-call timeout (and the whole submission within its limit): "
+    "profile your policy's act on a scene of 128 objects, then resubmit",
+    "policy_error": "fix what last_policy_error (and step_errors) say your server answered, check it with "
+    "`ifr evaluate --policy-url ...` on the dev phase, then resubmit",
+    "infra_error": "nothing on your side: the evaluation failed on ours, and its quota slot was given back; resubmit",
+}
+
+
 class Failure(BaseModel):
     category: FailureCategory
     message: str
+    last_policy_error: str | None = Field(
+        default=None, description="the last answer of the policy that was refused (a failed step), if any"
+    )
+
+    @computed_field  # type: ignore[prop-decorator]
+    @property
+    def what_to_do(self) -> str:
+        """What the owner can do about it, by category."""
+        return _WHAT_TO_DO[self.category]
 
 
 class StepError(BaseModel):
