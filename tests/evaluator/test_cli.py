@@ -50,7 +50,8 @@ def test_submit_list_leaderboard_and_a_local_run_that_matches_the_dev_submission
     figures = json.loads(ran.stdout.strip().splitlines()[-1])
     entry = runner.invoke(cli, ["leaderboard", "--phase", "dev", "--json"], env=_env(eval_stack, tmp_path))
     ranked = {e["submission_id"]: e for e in json.loads(entry.stdout)["items"]}
-    assert figures["scores"] == ranked[submission["submission_id"]]["scores"]
+    board = {k: v for k, v in ranked[submission["submission_id"]]["scores"].items() if not k.startswith("step_ms")}
+    assert figures["scores"] == board  # the same scores (the board adds the policy's per-step latency)
     assert figures["errors"] == []
 
 

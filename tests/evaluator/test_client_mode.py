@@ -47,7 +47,8 @@ def test_both_policies_in_client_mode_reference_far_above_random(eval_stack, ran
     )
     done = wait_ended(client, served.submission_id)
     assert done.status == "finished"
-    assert client.leaderboard_entry(served.submission_id).scores == scores["dev", "random"]
+    served_scores = client.leaderboard_entry(served.submission_id).scores
+    assert {k: v for k, v in served_scores.items() if not k.startswith("step_ms")} == scores["dev", "random"]
 
 
 def test_a_task_has_one_episode_with_the_phase_budget_and_one_prediction(eval_stack) -> None:
