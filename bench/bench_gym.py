@@ -9,7 +9,9 @@ training-fit participant token (its own inference limits, as `ifr token issue --
 Random masked actions, a 20% budget, episodes reset as they end. Measures, side by side in one run:
   (a) one remote env, no belief provider (reward 0): one env call a step;
   (b) one remote env with the model service as belief provider (the paper's reward): one posterior
-      call and one env call a step;
+      call and one env call a step; every reset most likely a scene new to the model (its encoding);
+  (b') the same on a training set of ``--training-scenes`` scenes played before (a training run's
+      steady state: the model service has their encodings cached);
   (c) ``gymnasium.vector.SyncVectorEnv`` and ``AsyncVectorEnv`` of ``--vector`` envs as in (b), total
       steps/s over the vector;
 and prints steps/s. Figures, not assertions.
@@ -34,6 +36,7 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 import gymnasium as gym  # noqa: E402
 
 from services.common.auth import TokenLimits, issue_token  # noqa: E402
+from services.common.clients.env import EnvClient  # noqa: E402
 from services.env.gym_env import make_env  # noqa: E402
 from services.stack.processes import spawn, stop, wait_ready  # noqa: E402
 from services.stack.redis_server import RedisServer, free_port  # noqa: E402
@@ -79,13 +82,25 @@ def kwargs(urls: dict[str, str], beliefs: bool) -> dict[str, Any]:
     return out
 
 
-def one_env(urls: dict[str, str], beliefs: bool, steps: int) -> float:
-    env = make_env(**kwargs(urls, beliefs))
+def one_env(urls: dict[str, str], beliefs: bool, steps: int, scene_ids: list[str] | None = None) -> float:
+    """Steps/s of one env. ``scene_ids``: a training set the env cycles through, played untimed for
+    ``2 * steps`` steps first, so every reset finds its scene's encoding cached (a training run's steady
+    state, its scenes seen every epoch); without it every reset is most likely a scene new to the model."""
+    env = make_env(**kwargs(urls, beliefs), **({"scene_ids": scene_ids} if scene_ids else {}))
     rng = np.random.default_rng(0)
     obs, _ = env.reset(seed=0)
     env.step(int(rng.choice(np.flatnonzero(env.action_masks()[:-1]))))  # warm: scene, features, first posterior
-    done = 0
+    if scene_ids:
+        _play(env, rng, 2 * steps)
     started = time.perf_counter()
+    _play(env, rng, steps)
+    elapsed = time.perf_counter() - started
+    env.close()
+    return steps / elapsed
+
+
+def _play(env: Any, rng: np.random.Generator, steps: int) -> None:
+    done = 0
     while done < steps:
         mask = env.action_masks()[:-1]
         if not mask.any():
@@ -95,9 +110,6 @@ def one_env(urls: dict[str, str], beliefs: bool, steps: int) -> float:
         done += 1
         if terminated or truncated:
             env.reset()
-    elapsed = time.perf_counter() - started
-    env.close()
-    return done / elapsed
 
 
 def vector_env(urls: dict[str, str], n: int, steps: int, asynchronous: bool) -> float:
@@ -123,6 +135,9 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=300)
     parser.add_argument("--vector", type=int, default=4)
     parser.add_argument("--preset", default="cpu")
+    parser.add_argument(
+        "--training-scenes", type=int, default=10, help="(b'): the scenes a training run cycles through"
+    )
     args = parser.parse_args()
     with tempfile.TemporaryDirectory(prefix="bench-gym-") as tmp:
         pids, redis, urls = start(Path(tmp), args)
@@ -133,6 +148,11 @@ def main() -> None:
             )
             print(f"(a) one env, no beliefs:            {one_env(urls, False, args.steps):7.1f} steps/s")
             print(f"(b) one env, model beliefs:         {one_env(urls, True, args.steps):7.1f} steps/s")
+            with EnvClient(urls["env_url"], urls["token"]) as client:
+                page = client.list_scenes(split="test", room_type="bathroom", limit=args.training_scenes)
+            ids = [s.scene_id for s in page.items]
+            rate = one_env(urls, True, args.steps, ids)
+            print(f"(b') one env, model beliefs, {len(ids)} training scenes seen before: {rate:7.1f} steps/s")
             for asynchronous in (False, True):
                 name = "AsyncVectorEnv" if asynchronous else "SyncVectorEnv"
                 rate = vector_env(urls, args.vector, args.steps, asynchronous)
