@@ -56,7 +56,7 @@ class ReproduceConfig:
     edge_ablation: bool = True
     budget_rule: bool = False  # also play Random under the paper's release's budget rule (schedule.py)
     calibration: bool = True
-    validation_fraction: float = 0.2
+    calibration_scenes: int = 10  # the training split's held-out scenes per room type (a run's validation scenes)
     bootstrap_resamples: int = 2000
 
     def __post_init__(self) -> None:

@@ -293,8 +293,11 @@ def write_calibration(out: Path, rows: list[dict], effect: list[dict], head: str
         + "Expected calibration error over 10 bins, over the beliefs >= 0.1 (the bins from 0.1 up: a belief "
         "that could decide an edge) and over every entry (nearly all of them in the bin [0, 0.1) of a sparse "
         "graph, so it says little): prior over every entry, posterior over the rows not observed. "
-        "Ours-Final+T: temperature fitted on the scene priors of a validation slice (the first 20% of the test "
-        "scenes by id), evaluated on the rest. Reliability diagrams: `reliability_<room>.png`.\n\n"
+        "Ours-Final+T: temperature fitted on the scene priors of the training split's held-out validation "
+        "scenes (the 10 per room type no run trains on), evaluated on every test scene; rows whose cells were "
+        "made before that rule (their provenance's commit is older than the one that introduced it) were fitted "
+        "on the first 20% of the test scenes by id and evaluated on the rest. Reliability diagrams: "
+        "`reliability_<room>.png`.\n\n"
     )
     headers = ["method", "room", "scenes", "T", "ECE>=0.1 prior", "ECE>=0.1 posterior", "ECE all prior"]
     text += markdown_table([*headers, "ECE all posterior"], body)

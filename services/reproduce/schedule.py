@@ -67,10 +67,12 @@ class Schedule:
         return self._scenes[test_set]
 
     def validation_split(self, room: str) -> tuple[list[str], list[str]]:
-        """(validation slice, held-out rest) of a room's test scenes for temperature calibration."""
-        ids = self.test_scenes(room)
-        k = max(1, int(round(self.config.validation_fraction * len(ids)))) if len(ids) > 1 else 0
-        return ids[:k], ids[k:]
+        """(calibration scenes, test scenes) of a room: the temperature is fitted on the training split's
+        held-out validation scenes (the last ``calibration_scenes`` by id, the ones an explore-train run
+        holds out and never trains on), and the calibrated rows play every test scene, as the others do.
+        No test scene reaches the fit."""
+        ids = sorted(s.scene_id for s in self.env.iter_scenes(split="train", room_type=room))
+        return ids[-self.config.calibration_scenes :], self.test_scenes(room)
 
     def truth(self, scene_id: str) -> SceneTruth:
         if scene_id not in self._truths:
@@ -286,10 +288,12 @@ class Schedule:
                 yield Cell("calibrated", method.name, room, room, 0, budget), method, held_out, False
 
     def temperature_key(self, room: str) -> str:
-        return f"temperature/{room}/seed0/{self.config.preset}"
+        # "trainval": fitted on the training split's validation scenes (a key without it held a fit on a
+        # slice of the test split, made before; never reused)
+        return f"temperature-trainval/{room}/seed0/{self.config.preset}"
 
     def temperature(self, room: str, validation: list[str]) -> float:
-        """Fit on the scene priors of the validation slice (Ours-Final's version), kept in the state."""
+        """Fit on the scene priors of the calibration scenes (Ours-Final's version), kept in the state."""
         key = self.temperature_key(room)
         saved = self.trainer.state.get(key)
         if "temperature" in saved:
@@ -298,7 +302,7 @@ class Schedule:
         priors = [beliefs.prior(s, self.truth(s).num_objects) for s in validation]
         value = metrics.fit_temperature(priors, [self.truth(s).adjacency for s in validation])
         self.trainer.state.put(key, temperature=value, validation=validation)
-        self.progress(f"temperature of {room} on {len(validation)} validation scenes: T = {value:.3f}")
+        self.progress(f"temperature of {room} on {len(validation)} training-split validation scenes: T = {value:.3f}")
         return value
 
     def cells(self) -> list[tuple[Cell, Method, list[str], bool]]:

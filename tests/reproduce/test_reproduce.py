@@ -107,7 +107,13 @@ def test_reproduce_writes_every_output_and_resumes(stack, tmp_path: Path) -> Non
     edges = json.loads((out / "edge_ablation.json").read_text())["rows"]
     assert len(edges) == 6
     calibration = json.loads((out / "calibration.json").read_text())
-    assert calibration["temperature_effect"] and all(r["scenes"] == 2 for r in calibration["temperature_effect"])
+    # the temperature is fitted on the training split's held-out validation scenes, never a test scene,
+    # and the calibrated rows play every test scene, as the others do
+    assert calibration["temperature_effect"] and all(r["scenes"] == 3 for r in calibration["temperature_effect"])
+    fitted = json.loads((out / "state" / "trainings.json").read_text())["temperature-trainval/bathroom/seed0/cpu"]
+    assert len(fitted["validation"]) == 10 and all("-train-" in s for s in fitted["validation"]), fitted
+    played = {r.scene_id for c in CellStore(out / "cells").records("main") for r in c.scenes}
+    assert played and not set(fitted["validation"]) & played
 
     # resumable: drop one finished cell and leave a partial file of one of its scenes; the rerun plays
     # exactly the two missing scenes of that cell and nothing else
