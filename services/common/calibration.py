@@ -2,9 +2,12 @@
 
 Fitted per model version, separately for the prior R^s and the posterior, on entries of the training
 split's validation scenes (never the test split), and applied by the model service to every answer, so
-that the stop rule and tau read calibrated numbers. Two maps, chosen by measurement (held-out log loss):
+that the stop rule and tau read calibrated numbers. Three maps, chosen by measurement (held-out log loss):
 - ``temperature``: sigmoid(logit(p) / T);
-- ``platt``: sigmoid(a * logit(p) + b).
+- ``platt``: sigmoid(a * logit(p) + b);
+- ``beta``: sigmoid(a * ln(p) - b * ln(1 - p) + c), a, b >= 0 (Kull et al., 2017: beta calibration), which
+  can bend the two tails separately; Platt is its special case a = b. Beliefs of a sparse graph are
+  skewed (nearly every entry near 0), where one slope for both tails does not fit.
 
 The figure that matters is ECE over the entries the decisions read: almost every entry of an N x N
 belief sits near 0, so ECE over all entries is near 0 by construction. ``ece(..., floor=0.1)`` bins
@@ -18,8 +21,8 @@ from typing import Literal
 
 import numpy as np
 
-Method = Literal["identity", "temperature", "platt"]
-METHODS: tuple[Method, ...] = ("temperature", "platt")
+Method = Literal["identity", "temperature", "platt", "beta"]
+METHODS: tuple[Method, ...] = ("temperature", "platt", "beta")
 ECE_FLOOR = 0.1
 _EPS = 1e-6
 
@@ -45,6 +48,10 @@ class Calibration:
             out = p
         elif self.method == "temperature":
             out = _sigmoid(_logit(p) / self.params[0])
+        elif self.method == "beta":
+            q = np.clip(p, _EPS, 1 - _EPS)
+            a, b, c = self.params
+            out = _sigmoid(a * np.log(q) - b * np.log1p(-q) + c)
         else:
             out = _sigmoid(self.params[0] * _logit(p) + self.params[1])
         out = np.where((p == 0.0) | (p == 1.0), p, out)
@@ -93,6 +100,8 @@ def fit(p: np.ndarray, y: np.ndarray, method: Method) -> Calibration:
     p, y = np.asarray(p, dtype=np.float64).ravel(), np.asarray(y, dtype=np.float64).ravel()
     if method == "identity":
         return Calibration()
+    if method == "beta":
+        return _fit_beta(p, y)
     z = _logit(p)
     if method == "temperature":
         grid = np.exp(np.linspace(np.log(0.2), np.log(5.0), 121))
@@ -104,6 +113,37 @@ def fit(p: np.ndarray, y: np.ndarray, method: Method) -> Calibration:
     a_fine, b_fine = np.linspace(a - 0.05, a + 0.05, 11), np.linspace(b - 0.1, b + 0.1, 21)
     a, b = min(((a, b) for a in a_fine for b in b_fine), key=lambda ab: _nll(_sigmoid(ab[0] * z + ab[1]), y))
     return Calibration("platt", [float(a), float(b)])
+
+
+def _logistic(x: np.ndarray, y: np.ndarray, iterations: int = 50, ridge: float = 1e-6) -> np.ndarray:
+    """Weights w minimising the log loss of sigmoid(x @ w): Newton's method (the problem is convex)."""
+    w = np.zeros(x.shape[1])
+    for _ in range(iterations):
+        q = _sigmoid(x @ w)
+        gradient = x.T @ (q - y)
+        hessian = (x * (q * (1 - q))[:, None]).T @ x + ridge * np.eye(x.shape[1])
+        step = np.linalg.solve(hessian, gradient)
+        w -= step
+        if np.abs(step).max() < 1e-9:
+            break
+    return w
+
+
+def _fit_beta(p: np.ndarray, y: np.ndarray) -> Calibration:
+    """Beta calibration by logistic regression on [ln p, -ln(1 - p), 1]; a negative slope (which would
+    make the map non-monotone) is dropped and the rest refitted, as Kull et al. do."""
+    q = np.clip(p, _EPS, 1 - _EPS)
+    features = {"a": np.log(q), "b": -np.log1p(-q)}
+    kept = ["a", "b"]
+    while True:
+        x = np.stack([*(features[k] for k in kept), np.ones_like(q)], axis=1)
+        w = _logistic(x, y)
+        negative = [k for k, v in zip(kept, w[:-1], strict=True) if v < 0]
+        if not negative:
+            break
+        kept.remove(negative[0])
+    weights = dict(zip(kept, w[:-1], strict=True))
+    return Calibration("beta", [float(weights.get("a", 0.0)), float(weights.get("b", 0.0)), float(w[-1])])
 
 
 @dataclass(frozen=True)

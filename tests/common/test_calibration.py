@@ -38,7 +38,24 @@ def test_the_choice_is_made_on_held_out_scenes_and_identity_stays_when_calibrate
     y = rng.random(p.size) < p  # already calibrated
     scenes = rng.integers(0, 20, p.size)
     choice = choose(p, y, scenes)
-    assert set(choice.held_out) == {"identity", "temperature", "platt"}
+    assert set(choice.held_out) == {"identity", "temperature", "platt", "beta"}
     best = min(v["nll"] for v in choice.held_out.values())
     assert choice.held_out["identity"]["nll"] == pytest.approx(best, abs=2e-4)
     assert ece(choice.calibration.apply(p), y, floor=0.1) < 0.02
+
+
+def test_beta_calibration_recovers_a_distortion_platt_cannot() -> None:
+    """Truth sigmoid(1.5 ln p - 0.5 ln(1 - p) - 1): the tails bent differently, which one slope (Platt)
+    cannot follow; the beta map recovers its parameters and calibrates the decision range."""
+    rng = np.random.default_rng(2)
+    p = np.clip(rng.beta(0.4, 4.0, 60_000), 1e-4, 1 - 1e-4)
+    truth = 1 / (1 + np.exp(-(1.5 * np.log(p) - 0.5 * np.log1p(-p) - 1.0)))
+    y = rng.random(p.size) < truth
+    beta = fit(p, y, "beta")
+    assert beta.params == pytest.approx([1.5, 0.5, -1.0], abs=0.1)
+    platt = fit(p, y, "platt")
+    assert ece(beta.apply(p), y, floor=0.1) < 0.5 * ece(platt.apply(p), y, floor=0.1)
+    assert Calibration.from_dict(beta.to_dict()) == beta
+    grid = np.linspace(0.01, 0.99, 99)
+    assert (np.diff(beta.apply(grid)) >= 0).all()  # monotone: a belief's order is kept
+    assert beta.apply(np.array([0.0, 1.0])).tolist() == [0.0, 1.0]  # observed entries stay exact
