@@ -11,6 +11,7 @@ import pytest
 from services.cli import calibrate
 from services.common.clients.env import EnvClient
 from services.common.clients.model import ModelClient
+from services.common.errors import ApiError
 from services.common.schemas.models import CalibrationMap, CalibrationSet, CardUpdate, ValidationFigures
 from services.stack.processes import wait_ready
 
@@ -38,7 +39,7 @@ def test_a_fit_takes_training_scenes_only_and_serving_applies_it(services) -> No
     with pytest.raises(calibrate.NotTrainingSplit):
         calibrate.fit(env, model, version, [*held, test_scene], 0.2)  # a test scene never reaches a fit
     fitted = calibrate.fit(env, model, version, held, 0.2)
-    assert fitted.scene_ids == held and set(fitted.prior.held_out) == {"identity", "temperature", "platt"}
+    assert fitted.scene_ids == held and set(fitted.prior.held_out) == {"identity", "temperature", "platt", "beta"}
     raw = np.asarray(model.prior(scene_id=test_scene, raw=True).scene_prior)
     body = CalibrationSet(
         prior=CalibrationMap(method="temperature", params=[3.0]),
@@ -52,6 +53,17 @@ def test_a_fit_takes_training_scenes_only_and_serving_applies_it(services) -> No
     assert np.allclose(np.asarray(model.prior(scene_id=test_scene, raw=True).scene_prior), raw)
     card = next(m for m in model.models().items if m.version == version).card
     assert card is not None and card.calibration is not None and card.calibration.fitted_on == held
+
+    # a beta map (three parameters) is set and served the same way; one that is not monotone is refused
+    beta = body.model_copy(update={"prior": CalibrationMap(method="beta", params=[1.2, 0.4, -0.5])})
+    model.update_card(version, CardUpdate(calibration=beta))
+    q = np.clip(raw, 1e-6, 1 - 1e-6)
+    expected = 1 / (1 + np.exp(-(1.2 * np.log(q) - 0.4 * np.log1p(-q) - 0.5)))
+    np.testing.assert_allclose(np.asarray(model.prior(scene_id=test_scene).scene_prior), expected, atol=1e-5)
+    with pytest.raises(ApiError) as refused:
+        bad = body.model_copy(update={"prior": CalibrationMap(method="beta", params=[1.2, -0.4, -0.5])})
+        model.update_card(version, CardUpdate(calibration=bad))
+    assert refused.value.status == 422 and "monotone" in refused.value.message
 
 
 def test_sessions_use_the_rule_the_card_chose_and_say_so(services) -> None:

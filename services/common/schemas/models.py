@@ -276,8 +276,10 @@ class JobLogs(BaseModel):
 
 
 class CalibrationMap(StrictModel):
-    method: Literal["identity", "temperature", "platt"]
-    params: list[float] = Field(default_factory=list, max_length=2, description="temperature: [T]; platt: [a, b]")
+    method: Literal["identity", "temperature", "platt", "beta"]
+    params: list[float] = Field(
+        default_factory=list, max_length=3, description="temperature: [T]; platt: [a, b]; beta: [a, b, c], a, b >= 0"
+    )
 
 
 class CalibrationSet(StrictModel):

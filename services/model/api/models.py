@@ -110,10 +110,12 @@ async def update_card(version: str, body: CardUpdate, _: AdminDep, serving: Serv
     if body.calibration is not None:
         for name, mapping in (("prior", body.calibration.prior), ("posterior", body.calibration.posterior)):
             where = f"calibration.{name}.params"
-            if len(mapping.params) != {"identity": 0, "temperature": 1, "platt": 2}[mapping.method]:
+            if len(mapping.params) != {"identity": 0, "temperature": 1, "platt": 2, "beta": 3}[mapping.method]:
                 raise ApiError.for_field(422, "validation_error", where, f"{mapping.method} takes other params")
             if mapping.method == "temperature" and not mapping.params[0] > 0:
                 raise ApiError.for_field(422, "validation_error", where, "a temperature is > 0")
+            if mapping.method == "beta" and not min(mapping.params[:2]) >= 0:
+                raise ApiError.for_field(422, "validation_error", where, "beta's a and b are >= 0 (a monotone map)")
     fields = body.model_dump(mode="json", exclude_none=True)
     meta = await anyio.to_thread.run_sync(lambda: serving.store.set_card(version, **fields))
     await anyio.to_thread.run_sync(serving.forget, version)
