@@ -25,9 +25,9 @@ ROOT = Path(__file__).resolve().parents[2]
 SITES = {
     "services/env/episodes.py": 5,  # _INTERACT, _CLOSE, _APPEND; state's and create's transactions
     "services/env/replay.py": 1,  # a replay page's snapshot (one stream key)
-    "services/model/sessions.py": 2,  # the save transaction, the lock
+    "services/model/sessions.py": 2,  # the creation's transaction, _SAVE_IF (both the session's one hash)
     "services/model/jobs/records.py": 2,  # _CREATE, _TRANSITION
-    "services/evaluator/records.py": 2,  # _CREATE, _SAVE
+    "services/evaluator/records.py": 3,  # _CREATE, _SAVE, _SWAP (a record and its quota set)
     "services/evaluator/queue.py": 3,  # _TAKE, _GIVE_BACK (one key each), _DEFER (the stream)
 }
 _SITE = re.compile(r"register_script\(|\.eval\(_|transaction=True|\.lock\(")
@@ -76,6 +76,7 @@ def test_the_evaluator_family_is_one_slot() -> None:
         f"{records._PREFIX}owner:alice",
         records.quota_key("dev", "alice", "20250101"),
         records.board_key("dev"),
+        records.cancel_key("sub-1"),
         queue.STREAM,
         queue._SLOT + "alice",
     ]
