@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import multiprocessing
+import os
 from collections import Counter
+from concurrent.futures import ProcessPoolExecutor
 from functools import cache
 
 import numpy as np
@@ -14,10 +17,21 @@ from services.env.benchmark.store import BenchmarkStore, benchmark_definition
 from tests.env.benchmark.conftest import SAMPLE_IDS
 
 TOLERANCE = 0.15
-# A scene's layout figures are a pure function of (room type, split, index): the tests below share the
-# ones they have in common (the reachability scan starts with the scenes the samples took) instead of
-# composing them again.
-_layout = cache(layout_figures)
+
+
+@cache
+def _all_layouts() -> dict[tuple[str, str, int], SceneFigures]:
+    """Every scene's layout figures, composed once for the tests below on two processes: a scene's figures
+    are a pure function of (room type, split, index), and the full statistics need all 1,260."""
+    keys = list(benchmark_definition())
+    workers = min(2, os.cpu_count() or 1)
+    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        figures = pool.map(layout_figures, *zip(*keys, strict=True), chunksize=16)
+        return dict(zip(keys, figures, strict=True))
+
+
+def _layout(room_type: str, split: str, index: int) -> SceneFigures:
+    return _all_layouts()[(room_type, split, index)]
 
 
 def _sample(per_group: int) -> list[SceneFigures]:
