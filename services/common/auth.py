@@ -177,6 +177,15 @@ def require(scope: Scope):  # noqa: ANN201 - returns a FastAPI dependency
     return dependency
 
 
+async def still_valid(state: Any, principal: Principal) -> None:
+    """ApiError 401 once ``principal``'s token has expired or been revoked: what a long-lived connection
+    (a websocket) checks before each request, as every HTTP request checks its token."""
+    if principal.expires_at is not None and principal.expires_at < time.time():
+        raise ApiError(401, "token_expired", "access token has expired")
+    if await REVOKED.contains(state.redis, principal.token_id):
+        raise ApiError(401, "token_revoked", "access token has been revoked")
+
+
 async def authorise(state: Any, token: str | None, scope: Scope) -> Principal:
     """The principal of ``token`` if it holds ``scope`` (ApiError 401 / 403 otherwise); ``state`` is
     the app's (its ``auth_secret`` and ``redis``)."""

@@ -16,6 +16,7 @@ from services.common.errors import REDIS_OUTAGES, ApiError
 from services.common.msgpack_numpy import FrameError, packb, plain, unpackb
 
 Handler = Callable[[dict[str, Any]], Awaitable[dict[str, Any]]]
+POLICY_VIOLATION = 1008  # RFC 6455's close code for "refused by policy": the token
 
 
 def error_frame(status: int, code: str, message: str, details: list[Any] | None = None) -> dict[str, Any]:
@@ -72,5 +73,8 @@ async def answer_frames(websocket: WebSocket, handle: Handler) -> None:
             frame["server_timing"] = {"infer_ms": (time.perf_counter() - started) * 1e3, "prev_total_ms": prev_total_ms}
             await websocket.send_bytes(packb(frame))
             prev_total_ms = (time.perf_counter() - started) * 1e3
+            if frame.get("error", {}).get("status") == 401:  # the token went bad mid-connection: told, then closed
+                await websocket.close(code=POLICY_VIOLATION, reason=str(frame["error"]["code"]))
+                return
     except WebSocketDisconnect:
         return

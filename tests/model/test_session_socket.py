@@ -3,14 +3,16 @@ REST for the same scene and observations, errors a client can act on, many clien
 
 from __future__ import annotations
 
+import time
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pytest
+import redis
 from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
-from services.common.auth import issue_token
+from services.common.auth import RevokedTokens, issue_token, token_id
 from services.common.clients.model import ModelClient
 from services.common.clients.session_socket import SessionSocket, socket_url
 from services.common.errors import ApiError
@@ -104,6 +106,28 @@ def test_a_bad_token_is_told_why_and_closed(model, tokens) -> None:  # noqa: ANN
     # openpi's client sends its api_key as 'Api-Key <key>': taken as the token
     with connect(socket_url(model.url), additional_headers={"Authorization": f"Api-Key {tokens['participant']}"}) as ws:
         assert plain(unpackb(ws.recv(timeout=30)))["protocol"] == "ifr-session-websocket"
+
+
+def test_a_token_revoked_while_connected_is_refused_at_its_next_request(model, auth_secret, redis_url) -> None:  # noqa: ANN001
+    token = issue_token(auth_secret, "revoked-robot", ["participant"])
+    with SessionSocket(model.url, token) as socket:
+        state = socket.start(scene=make_scene(6, seed=2), budget_fraction=1.0)
+        with redis.Redis.from_url(redis_url) as r:  # what `ifr token revoke` writes
+            r.hset(RevokedTokens.KEY, str(token_id(token)), str(time.time() + 3600))
+        deadline, refused = time.monotonic() + 15, None
+        for object_id in range(6):  # each service re-reads the revocations every 2 s
+            try:
+                socket.observe(object_id, [])
+            except ApiError as exc:
+                refused = exc
+                break
+            assert time.monotonic() < deadline
+            time.sleep(1.0)
+        assert refused is not None and (refused.status, refused.code) == (401, "token_revoked"), refused
+        with pytest.raises(ApiError) as closed:  # and the connection is closed
+            socket.observe(5, [])
+        assert closed.value.code == "connection_closed"
+    assert state.steps == 0
 
 
 def test_eight_robots_at_once(model, auth_secret) -> None:  # noqa: ANN001

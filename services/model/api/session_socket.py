@@ -9,8 +9,8 @@ client sends is one request and gets one answer, in order:
 - then each: ``Observation``'s fields (as ``POST /v1/sessions/{id}/observations``).
 Every answer is the ``SessionState`` or ``{"error": {status, code, message, details}}``, both with
 ``server_timing`` (``infer_ms``: this request inside the server; ``prev_total_ms``: the previous one,
-receive to send). A request error leaves the connection open; a token that is missing, invalid or
-revoked closes it (1008) after its error frame.
+receive to send). A request error leaves the connection open; a token that is missing, invalid,
+revoked or expired (checked on connect and before every request) closes it (1008) after its error frame.
 
 Inference never runs on the event loop (the encoder and the nets have their own workers), so one
 replica serves many connections at once; a participant's token meets the same per-token limits as over
@@ -23,18 +23,17 @@ from typing import Any
 
 from fastapi import APIRouter, WebSocket
 
-from services.common.auth import Principal, authorise, parse_bearer
+from services.common.auth import Principal, authorise, parse_bearer, still_valid
 from services.common.errors import REDIS_OUTAGES, ApiError
 from services.common.msgpack_numpy import packb
 from services.common.schemas.models import Observation, SessionCreate, SessionState
-from services.common.socket_frames import answer_frames, api_error_frame, error_frame
+from services.common.socket_frames import POLICY_VIOLATION, answer_frames, api_error_frame, error_frame
 from services.model.api.limits import InferenceLimits
 from services.model.api.sessions import start_session
 
 router = APIRouter()
 PROTOCOL = "ifr-session-websocket"
 PROTOCOL_VERSION = "1.0"
-_POLICY_VIOLATION = 1008  # RFC 6455: the close code for "refused by policy" (here: the token)
 
 
 def metadata(websocket: WebSocket) -> dict[str, Any]:
@@ -100,7 +99,7 @@ async def session_socket(websocket: WebSocket) -> None:
         principal = await authorise(websocket.app.state, _token(websocket.headers.get("authorization")), "participant")
     except ApiError as exc:
         await websocket.send_bytes(packb(api_error_frame(exc)))
-        await websocket.close(code=_POLICY_VIOLATION, reason=exc.code)
+        await websocket.close(code=POLICY_VIOLATION, reason=exc.code)
         return
     except REDIS_OUTAGES:
         await websocket.send_bytes(packb(error_frame(503, "redis_unavailable", "the service's Redis does not answer")))
@@ -111,6 +110,7 @@ async def session_socket(websocket: WebSocket) -> None:
 
     async def handle(document: dict[str, Any]) -> dict[str, Any]:
         nonlocal session_id
+        await still_valid(websocket.app.state, principal)  # a token revoked or expired while connected
         state = await _limited(websocket, principal, document, session_id)
         session_id = state.session_id
         return state.model_dump(mode="python")
