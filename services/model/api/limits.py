@@ -9,6 +9,7 @@ token for an RL researcher stepping the gym env, without raising everyone's."""
 from __future__ import annotations
 
 from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
 from dataclasses import dataclass, field
 from typing import Annotated
 
@@ -40,18 +41,26 @@ class InferenceLimits:
         return self._own[own]
 
 
+@asynccontextmanager
+async def held(limits: InferenceLimits, principal: Principal) -> AsyncIterator[None]:
+    """One request of ``principal`` within its limits (its token's own, else ``limits``), held to the end
+    of the block. Only participants are limited: evaluators and admins are the system's own services
+    (the orchestrator's rollouts) and its operators. REST routes and the session websocket both use it."""
+    if principal.has("evaluator"):
+        yield
+        return
+    own = limits.of(principal)
+    own.rate.take(principal.subject)
+    async with own.in_flight.hold(principal.subject):
+        yield
+
+
 async def inference_slot(
     request: Request, principal: Annotated[Principal, Depends(require("participant"))]
 ) -> AsyncIterator[Principal]:
     """The caller's principal, once its token is within both limits; the slot is held to the end of
-    the request. Only participants are limited: evaluators and admins are the system's own services
-    (the orchestrator's rollouts) and its operators."""
-    if principal.has("evaluator"):
-        yield principal
-        return
-    limits: InferenceLimits = request.app.state.inference_limits.of(principal)
-    limits.rate.take(principal.subject)
-    async with limits.in_flight.hold(principal.subject):
+    the request."""
+    async with held(request.app.state.inference_limits, principal):
         yield principal
 
 

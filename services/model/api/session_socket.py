@@ -28,7 +28,7 @@ from services.common.errors import REDIS_OUTAGES, ApiError
 from services.common.msgpack_numpy import packb
 from services.common.schemas.models import Observation, SessionCreate, SessionState
 from services.common.socket_frames import POLICY_VIOLATION, answer_frames, api_error_frame, error_frame
-from services.model.api.limits import InferenceLimits
+from services.model.api.limits import held
 from services.model.api.sessions import start_session
 
 router = APIRouter()
@@ -73,18 +73,6 @@ async def _answer(
     return await state.sessions.observe(session_id, principal, Observation.model_validate(document))
 
 
-async def _limited(
-    websocket: WebSocket, principal: Principal, document: dict[str, Any], session_id: str | None
-) -> SessionState:
-    """``_answer`` within the token's inference limits (participants only, as over REST)."""
-    if principal.has("evaluator"):
-        return await _answer(websocket, principal, document, session_id)
-    limits: InferenceLimits = websocket.app.state.inference_limits.of(principal)
-    limits.rate.take(principal.subject)
-    async with limits.in_flight.hold(principal.subject):
-        return await _answer(websocket, principal, document, session_id)
-
-
 def _token(header: str | None) -> str | None:
     """``Bearer <token>``, or openpi's client form ``Api-Key <token>`` (its ``api_key`` argument)."""
     if header and header.lower().startswith("api-key "):
@@ -111,7 +99,8 @@ async def session_socket(websocket: WebSocket) -> None:
     async def handle(document: dict[str, Any]) -> dict[str, Any]:
         nonlocal session_id
         await still_valid(websocket.app.state, principal)  # a token revoked or expired while connected
-        state = await _limited(websocket, principal, document, session_id)
+        async with held(websocket.app.state.inference_limits, principal):  # as over REST, per frame
+            state = await _answer(websocket, principal, document, session_id)
         session_id = state.session_id
         return state.model_dump(mode="python")
 
